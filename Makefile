@@ -1,0 +1,31 @@
+# Two entry points that work on a fresh machine with only Python and pip.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test slow bench clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): $(PY) pyproject.toml
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/drumflow reproduce --preset quick --out demo_out --force
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_sim.py --preset paper
+	$(PY) benchmarks/bench_coarse.py
+
+clean:
+	rm -rf $(VENV) demo_out .pytest_cache

@@ -1,0 +1,56 @@
+"""drumflow: rotating-drum granular flows, from contact dynamics to the Euler-like closure.
+
+The public API is a handful of entry points, one per pipeline stage:
+
+- :func:`simulate`      -- NSCD simulation of the drum, yields frames (``drumflow.sim``)
+- :func:`coarse_grain`  -- trajectories -> continuum fields (``drumflow.coarse``)
+- :func:`closure`       -- fields -> equation of state, F, G, consistency (``drumflow.closure``)
+- :func:`report`        -- figures, tables, summary.json, report.html (``drumflow.plots``)
+
+plus the file readers/writers in ``drumflow.io`` and the containers in ``drumflow.types``.
+"""
+
+from __future__ import annotations
+
+from .types import ClosureResult, Drum, DrumflowError, Fields, Frame, Run, Snapshot
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "simulate",
+    "coarse_grain",
+    "closure",
+    "report",
+    "load_config",
+    "Drum",
+    "Frame",
+    "Run",
+    "Fields",
+    "Snapshot",
+    "ClosureResult",
+    "DrumflowError",
+]
+
+
+def __getattr__(name):  # lazy: importing drumflow does not compile numba kernels
+    if name == "simulate":
+        from .sim import simulate
+
+        return simulate
+    if name == "load_config":
+        from .sim.config import load_config
+
+        return load_config
+    if name == "coarse_grain":
+        from .coarse import coarse_grain
+
+        return coarse_grain
+    if name == "closure":
+        from .closure import closure
+
+        return closure
+    if name == "report":
+        from .plots import report
+
+        return report
+    raise AttributeError(f"module 'drumflow' has no attribute {name!r}")

@@ -1,0 +1,1 @@
+"""drumflow.sweep"""
