@@ -1,0 +1,118 @@
+"""Helpers shared by the io modules: error messages, output guards, unit tables."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..types import DrumflowError
+
+# Unit systems of the importers: name -> (metres per length unit, seconds per time unit).
+UNIT_SYSTEMS: dict[str, tuple[float, float]] = {
+    "si": (1.0, 1.0),
+    "cgs": (1e-2, 1.0),
+    "mm": (1e-3, 1.0),  # mm, s (common for experimental PTV data)
+    "micro": (1e-6, 1e-6),  # LAMMPS 'micro': micrometre, microsecond
+    "nano": (1e-9, 1e-9),  # LAMMPS 'nano': nanometre, nanosecond
+}
+
+# Unit strings accepted on H5MD datasets written by other tools -> factor to SI.
+LENGTH_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "µm": 1e-6, "micron": 1e-6, "nm": 1e-9}
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9, "ps": 1e-12, "fs": 1e-15}
+
+
+def fail(path, message: str) -> DrumflowError:
+    """A one-line DrumflowError '<path>: <message>' (returned, to be raised)."""
+    text = f"{path}: {message}" if path is not None else message
+    return DrumflowError(" ".join(str(text).split()))
+
+
+def unit_system(name: str | None, where) -> tuple[float, float]:
+    """(m per length unit, s per time unit) of a named unit system."""
+    key = "si" if name is None else str(name).lower()
+    if key == "lammps-si":
+        key = "si"
+    if key not in UNIT_SYSTEMS:
+        raise fail(where, f"unknown units {name!r} (known: {', '.join(sorted(UNIT_SYSTEMS))})")
+    return UNIT_SYSTEMS[key]
+
+
+def _split_unit(unit: str) -> tuple[str, str | None]:
+    """'m/s' | 'm s-1' | 'm s^-1' -> ('m', 's'); 'm' -> ('m', None)."""
+    u = unit.strip().replace("^", "").replace("**", "")
+    if "/" in u:
+        num, den = u.split("/", 1)
+        return num.strip(), den.strip()
+    parts = u.split()
+    if len(parts) == 2 and parts[1].endswith("-1"):
+        return parts[0], parts[1][:-2]
+    return u, None
+
+
+def unit_factor(unit, kind: str, where) -> float:
+    """Factor turning a value with H5MD ``unit`` string into SI; None means SI.
+
+    kind: 'length' (m), 'velocity' (m/s), 'time' (s), 'rate' (rad/s).
+    """
+    if unit is None:
+        return 1.0
+    if isinstance(unit, bytes):
+        unit = unit.decode("utf-8", "replace")
+    unit = str(unit).strip()
+    if kind == "length" and unit in LENGTH_UNITS:
+        return LENGTH_UNITS[unit]
+    if kind == "time" and unit in TIME_UNITS:
+        return TIME_UNITS[unit]
+    num, den = _split_unit(unit)
+    if kind == "velocity" and num in LENGTH_UNITS and den in TIME_UNITS:
+        return LENGTH_UNITS[num] / TIME_UNITS[den]
+    if kind == "rate":
+        if unit in ("rad/s", "rad s-1", "1/s", "s-1", "rad s^-1"):
+            return 1.0
+        if num in ("rad", "1") and den in TIME_UNITS:
+            return 1.0 / TIME_UNITS[den]
+    raise fail(where, f"unsupported {kind} unit {unit!r}")
+
+
+def prepare_output(path, force: bool, what: str = "file") -> Path:
+    """Check that ``path`` may be written: parent exists, no silent overwrite."""
+    p = Path(path)
+    if p.is_dir():
+        raise fail(p, f"is a directory, expected a {what} path")
+    if p.exists() and not force:
+        raise fail(p, "already exists; refusing to overwrite it (use --force / force=True to replace it)")
+    if not p.parent.exists():
+        raise fail(p, f"directory {p.parent} does not exist")
+    return p
+
+
+def temp_sibling(path: Path) -> Path:
+    """A temporary file name next to ``path`` (same filesystem, for os.replace)."""
+    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
+def first_true(mask: np.ndarray) -> int:
+    """Index of the first True in a 1-D mask, or -1."""
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if idx.size else -1
+
+
+def plane_axes(plane: str, where) -> tuple[int, int, int, float]:
+    """Map a plane name to (index of the 2D x axis, of the 2D z axis, normal axis, spin sign).
+
+    ``plane`` names the two 3D axes that become the 2D (x, z) (x right, z up),
+    e.g. 'xz' or 'xy'.  The 2D counter-clockwise spin is ``sign * omega_normal``:
+    +1 when (a, b, normal) is a right-handed (cyclic) permutation of (x, y, z),
+    else -1.  So for 'xz' the normal is y and the CCW spin is ``-omegay``
+    (seen with x right and z up, +y points into the page, so a rotation about +y
+    is clockwise); for 'xy' it is ``+omegaz``; for 'yz' ``+omegax``.
+    """
+    p = str(plane).lower()
+    if len(p) != 2 or p[0] == p[1] or any(c not in "xyz" for c in p):
+        raise fail(where, f"plane must name two of x, y, z such as 'xz' or 'xy', got {plane!r}")
+    a, b = "xyz".index(p[0]), "xyz".index(p[1])
+    c = 3 - a - b
+    sign = 1.0 if (a, b, c) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
+    return a, b, c, sign
