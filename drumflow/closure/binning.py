@@ -1,0 +1,193 @@
+"""Logarithmic psi bins, count-weighted bin statistics and the smooth fit of F and G.
+
+F'(psi) comes from a cubic smoothing spline of the bin means in u = log(psi)
+(scipy's ``make_smoothing_spline``: penalised least squares with the penalty
+chosen by generalised cross-validation, weights = number of cells per bin),
+differentiated analytically: F' = F_u / psi, F'' = (F_uu - F_u) / psi^2.
+Outside the range of bin means the curve is continued linearly in psi with the
+end value and slope (C1), so F', F'' and G, G' are defined for every psi that
+the 2D Newton solver may visit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import make_smoothing_spline
+
+from drumflow.types import DrumflowError
+
+__all__ = ["BinStats", "log_edges", "bin_stats", "interp_bins", "weighted_r2", "LogSpline"]
+
+
+@dataclass(frozen=True)
+class BinStats:
+    """Count-weighted statistics of values in coordinate bins.
+
+    edges   : bin edges (len n + 1)
+    centre  : geometric bin centres sqrt(e_k e_{k+1})
+    coord_mean : count-weighted mean coordinate of the cells in each bin (NaN if empty)
+    mean, std  : count-weighted mean and standard deviation of the values (NaN if empty)
+    weight  : sum of weights (samples) per bin
+    n_cells : number of cells per bin
+    """
+
+    edges: np.ndarray
+    centre: np.ndarray
+    coord_mean: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    weight: np.ndarray
+    n_cells: np.ndarray
+
+    @property
+    def filled(self) -> np.ndarray:
+        return self.n_cells > 0
+
+
+def weighted_quantile(v, w, q):
+    o = np.argsort(v)
+    cw = np.cumsum(w[o])
+    return float(v[o][np.searchsorted(cw, q * cw[-1])])
+
+
+def log_edges(coord, weights, n_bins: int, coord_range=None, lo_quantile: float = 0.005, name: str = "psi"):
+    """n_bins logarithmically spaced edges over coord > 0.
+
+    coord_range : (lo, hi) or None; None takes lo = the count-weighted
+    ``lo_quantile`` of the positive values (so a few near-zero noisy cells do
+    not stretch the bins over many empty decades) and hi = the largest value.
+    """
+    coord = np.asarray(coord, float)
+    weights = np.asarray(weights, float)
+    pos = np.isfinite(coord) & (coord > 0) & (weights > 0)
+    if not pos.any():
+        raise DrumflowError(f"{name}: no positive values in the pile; log-spaced bins need {name} > 0")
+    if n_bins < 5:
+        raise DrumflowError(f"n_bins: {n_bins} is too few; need at least 5 bins")
+    if coord_range is None:
+        lo = weighted_quantile(coord[pos], weights[pos], lo_quantile) if lo_quantile > 0 else coord[pos].min()
+        hi = coord[pos].max()
+    else:
+        lo, hi = map(float, coord_range)
+    if not (0 < lo < hi):
+        raise DrumflowError(f"{name}: bin range ({lo:g}, {hi:g}) is empty or not positive")
+    return np.geomspace(lo, hi * (1 + 1e-12), n_bins + 1)
+
+
+def bin_stats(coord, values, weights, edges) -> BinStats:
+    """Count-weighted mean, std and tallies of ``values`` in the bins of ``coord``.
+
+    Cells outside [edges[0], edges[-1]) or with non-finite value/coordinate are left out.
+    """
+    coord = np.asarray(coord, float).ravel()
+    values = np.asarray(values, float).ravel()
+    weights = np.asarray(weights, float).ravel()
+    nb = len(edges) - 1
+    ok = np.isfinite(coord) & np.isfinite(values) & (weights > 0) & (coord >= edges[0]) & (coord < edges[-1])
+    k = np.searchsorted(edges, coord[ok], side="right") - 1
+    w = weights[ok]
+    sw = np.bincount(k, w, nb)
+    n = np.bincount(k, None, nb).astype(int)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = np.bincount(k, w * values[ok], nb) / sw
+        cm = np.exp(np.bincount(k, w * np.log(coord[ok]), nb) / sw)
+        var = np.bincount(k, w * (values[ok] - m[k]) ** 2, nb) / sw
+    empty = n == 0
+    m[empty] = cm[empty] = var[empty] = np.nan
+    return BinStats(
+        edges=np.asarray(edges, float),
+        centre=np.sqrt(edges[:-1] * edges[1:]),
+        coord_mean=cm,
+        mean=m,
+        std=np.sqrt(var),
+        weight=sw,
+        n_cells=n,
+    )
+
+
+def interp_bins(stats: BinStats, coord):
+    """Bin means interpolated linearly in log(coord) at each coord (constant past the ends).
+
+    Coordinates outside the binned range give NaN.
+    """
+    coord = np.asarray(coord, float)
+    f = stats.filled
+    out = np.full(coord.shape, np.nan)
+    inside = np.isfinite(coord) & (coord >= stats.edges[0]) & (coord < stats.edges[-1])
+    out[inside] = np.interp(np.log(coord[inside]), np.log(stats.coord_mean[f]), stats.mean[f])
+    return out
+
+
+def weighted_r2(values, model, weights) -> float:
+    """R2 = 1 - sum w (y - model)^2 / sum w (y - <y>_w)^2 over finite entries (NaN if < 2)."""
+    y = np.asarray(values, float).ravel()
+    f = np.asarray(model, float).ravel()
+    w = np.asarray(weights, float).ravel()
+    ok = np.isfinite(y) & np.isfinite(f) & (w > 0)
+    if ok.sum() < 2:
+        return float("nan")
+    y, f, w = y[ok], f[ok], w[ok]
+    ybar = np.sum(w * y) / np.sum(w)
+    den = np.sum(w * (y - ybar) ** 2)
+    if den <= 0:
+        return float("nan")
+    return float(1.0 - np.sum(w * (y - f) ** 2) / den)
+
+
+class LogSpline:
+    """Smooth curve y(psi) through bin means: cubic smoothing spline in u = log psi.
+
+    psi, y : bin abscissae (> 0) and values; w : weights (e.g. cells per bin)
+    lam    : smoothing penalty, None = chosen by generalised cross-validation
+    Call ``curve(psi, nu)`` for the value (nu=0), dy/dpsi (nu=1) or d2y/dpsi2 (nu=2).
+    Beyond the data range the curve continues linearly in psi (value and slope
+    of the end point), so nu=2 is 0 there.
+    """
+
+    def __init__(self, psi, y, w=None, lam=None, name: str = "F"):
+        psi = np.asarray(psi, float)
+        y = np.asarray(y, float)
+        ok = np.isfinite(psi) & np.isfinite(y) & (psi > 0)
+        if w is not None:
+            w = np.asarray(w, float)
+            ok &= np.isfinite(w) & (w > 0)
+        if ok.sum() < 5:
+            raise DrumflowError(
+                f"{name}: only {int(ok.sum())} non-empty psi bins; the smooth fit of {name}(psi) needs at least 5"
+            )
+        o = np.argsort(psi[ok])
+        u = np.log(psi[ok][o])
+        ww = None if w is None else w[ok][o] / np.mean(w[ok])
+        self.spline = make_smoothing_spline(u, y[ok][o], w=ww, lam=lam)
+        self.d1 = self.spline.derivative(1)
+        self.d2 = self.spline.derivative(2)
+        self.p_lo, self.p_hi = float(np.exp(u[0])), float(np.exp(u[-1]))
+        self.y_lo, self.y_hi = float(self.spline(u[0])), float(self.spline(u[-1]))
+        self.s_lo = float(self.d1(u[0])) / self.p_lo
+        self.s_hi = float(self.d1(u[-1])) / self.p_hi
+
+    def __call__(self, psi, nu: int = 0):
+        psi = np.asarray(psi, float)
+        out = np.full(psi.shape, np.nan)
+        lo = psi < self.p_lo
+        hi = psi > self.p_hi
+        mid = ~lo & ~hi & np.isfinite(psi)
+        p = psi[mid]
+        u = np.log(p)
+        if nu == 0:
+            out[mid] = self.spline(u)
+            out[lo] = self.y_lo + self.s_lo * (psi[lo] - self.p_lo)
+            out[hi] = self.y_hi + self.s_hi * (psi[hi] - self.p_hi)
+        elif nu == 1:
+            out[mid] = self.d1(u) / p
+            out[lo] = self.s_lo
+            out[hi] = self.s_hi
+        elif nu == 2:
+            out[mid] = (self.d2(u) - self.d1(u)) / p**2
+            out[lo] = 0.0
+            out[hi] = 0.0
+        else:
+            raise ValueError("nu must be 0, 1 or 2")
+        return out
