@@ -1,0 +1,231 @@
+"""The drum protocol: fill, settle at rest, rotate the transient, record frames.
+
+:func:`simulate` returns a :class:`Simulation`; iterating it runs the protocol
+and yields :class:`~drumflow.types.Frame` objects (the caller writes them,
+e.g. with ``drumflow.io``).  A checkpoint taken after any frame resumes the
+run exactly where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time as _time
+from typing import Iterator
+
+import numpy as np
+
+from ..types import Drum, DrumflowError, Frame
+from .config import SimConfig, config_from_dict
+from .fill import FillReport, fill_report, initial_packing
+from .solver import BeadState, Solver
+
+__all__ = ["Simulation", "simulate"]
+
+_SETTLE_CHECK = 50  # steps between settling checks
+
+
+class Simulation:
+    """One run of the drum protocol (SPEC section 3).
+
+    Attributes available before iterating: ``drum`` (:class:`Drum`, omega of
+    the rotation phase), ``diameter`` (N,) m, ``config``.  After settling:
+    ``fill`` (:class:`FillReport`).  ``solver.stats`` holds the NLGS statistics.
+    """
+
+    def __init__(self, config: SimConfig, *, progress: bool = False, record_history: bool = False):
+        self.config = config
+        self.progress = progress
+        self.rng = np.random.default_rng(config.seed)
+        state = initial_packing(config, self.rng)
+        self.solver = Solver(config, state, omega=0.0, record_history=record_history)
+        self.diameter = 2.0 * state.radius.copy()
+        self.drum = Drum(radius=config.drum.radius, center=(0.0, 0.0), omega=config.drum.omega,
+                         gravity=(0.0, -config.gravity))
+        self.fill: FillReport | None = None
+        self.phase = "fill"          # fill -> transient -> record -> done
+        self.frames_done = 0
+        self.rotation_start = math.nan
+        self.settle_time = math.nan
+        self.wall_time = 0.0
+
+    # -- protocol -----------------------------------------------------------------
+    @property
+    def state(self) -> BeadState:
+        return self.solver.state
+
+    @property
+    def turn_period(self) -> float:
+        om = abs(self.config.drum.omega)
+        return 2.0 * math.pi / om if om > 0 else 0.0
+
+    @property
+    def steps_per_frame(self) -> int:
+        p = self.config.protocol
+        interval = p.record_turns * self.turn_period / p.frames if self.turn_period else p.record_turns / p.frames
+        return max(1, int(round(interval / self.config.solver.dt)))
+
+    def _transient_steps(self) -> int:
+        p = self.config.protocol
+        return int(round(p.transient_turns * self.turn_period / self.config.solver.dt))
+
+    def total_steps(self) -> int:
+        """Steps of the rotation phases (transient + recording)."""
+        return self._transient_steps() + self.config.protocol.frames * self.steps_per_frame
+
+    def settle(self) -> FillReport:
+        """Let the pile come to rest in the drum at rest (omega = 0)."""
+        p = self.config.protocol
+        solver = self.solver
+        solver.omega = 0.0
+        max_steps = int(round(p.settle_time / self.config.solver.dt))
+        done = 0
+        bar = _bar(self.progress, max_steps, "settle")
+        while done < max_steps:
+            n = min(_SETTLE_CHECK, max_steps - done)
+            solver.advance(n)
+            done += n
+            _update(bar, n, solver)
+            vmax = float(np.sqrt((self.state.velocity**2).sum(axis=1).max()))
+            if vmax < p.settle_speed and done >= 4 * _SETTLE_CHECK:
+                break
+        _close(bar)
+        self.state.velocity[:] = 0.0
+        self.state.spin[:] = 0.0
+        solver.set_contacts(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0), np.empty(0))
+        self.settle_time = self.state.time
+        self.fill = fill_report(self.state, self.config.drum.radius)
+        self.phase = "transient"
+        return self.fill
+
+    def __iter__(self) -> Iterator[Frame]:
+        t0 = _time.perf_counter()
+        if self.phase == "fill":
+            self.settle()
+        solver = self.solver
+        solver.omega = self.config.drum.omega
+        if self.phase == "transient":
+            self.rotation_start = self.state.time
+            self.phase = "record"
+            n = self._transient_steps()
+            bar = _bar(self.progress, n, "transient")
+            done = 0
+            while done < n:
+                k = min(500, n - done)
+                solver.advance(k)
+                done += k
+                _update(bar, k, solver)
+            _close(bar)
+        frames = self.config.protocol.frames
+        spf = self.steps_per_frame
+        bar = _bar(self.progress, (frames - self.frames_done) * spf, "record")
+        while self.frames_done < frames:
+            solver.advance(spf)
+            _update(bar, spf, solver)
+            self.frames_done += 1
+            if self.frames_done == frames:
+                self.phase = "done"
+            st = self.state
+            self.wall_time += _time.perf_counter() - t0
+            t0 = _time.perf_counter()
+            yield Frame(step=st.step, time=st.time, position=st.position.copy(),
+                        velocity=st.velocity.copy(), angular_velocity=st.spin.copy())
+        _close(bar)
+        self.wall_time += _time.perf_counter() - t0
+
+    # -- checkpoints ----------------------------------------------------------------
+    def checkpoint(self) -> tuple[dict, dict]:
+        """Arrays and attributes that resume this run exactly (see :meth:`from_checkpoint`)."""
+        st = self.state
+        ci, cj, pn, pt = self.solver.contacts()
+        arrays = {"position": st.position.copy(), "velocity": st.velocity.copy(), "spin": st.spin.copy(),
+                  "radius": st.radius.copy(), "contact_i": ci, "contact_j": cj,
+                  "contact_pn": pn, "contact_pt": pt}
+        attrs = {"step": int(st.step), "time": float(st.time), "phase": self.phase,
+                 "frames_done": int(self.frames_done), "rotation_start": float(self.rotation_start),
+                 "settle_time": float(self.settle_time), "config": self.config.to_json(),
+                 "fill": json.dumps(None if self.fill is None else self.fill.__dict__)}
+        return arrays, attrs
+
+    @classmethod
+    def from_checkpoint(cls, arrays: dict, attrs: dict, *, progress: bool = False) -> "Simulation":
+        """Rebuild a run from :meth:`checkpoint` output; iterating it continues the protocol."""
+        try:
+            cfg = config_from_dict(json.loads(attrs["config"]))
+            sim = cls(cfg, progress=progress)
+            st = sim.state
+            if arrays["position"].shape != st.position.shape:
+                raise DrumflowError("checkpoint: position shape does not match the config's bead count")
+            st.position[:] = arrays["position"]
+            st.velocity[:] = arrays["velocity"]
+            st.spin[:] = arrays["spin"]
+            st.radius[:] = arrays["radius"]
+            st.step = int(attrs["step"])
+            st.time = float(attrs["time"])
+            sim.solver.set_contacts(arrays["contact_i"], arrays["contact_j"], arrays["contact_pn"], arrays["contact_pt"])
+            sim.diameter = 2.0 * st.radius.copy()
+            sim.phase = str(attrs["phase"])
+            sim.frames_done = int(attrs["frames_done"])
+            sim.rotation_start = float(attrs["rotation_start"])
+            sim.settle_time = float(attrs["settle_time"])
+            fill = json.loads(attrs.get("fill", "null"))
+            sim.fill = FillReport(**fill) if fill else None
+            if sim.phase != "fill":
+                sim.solver.omega = cfg.drum.omega
+            return sim
+        except KeyError as exc:
+            raise DrumflowError(f"checkpoint: missing entry {exc.args[0]!r}") from None
+
+    def summary(self) -> dict:
+        """Numbers worth reporting about the run (fill, NLGS statistics, timing)."""
+        s = self.solver.stats
+        d_mean = float(self.diameter.mean())
+        return {
+            "beads": int(self.diameter.size),
+            "fill": None if self.fill is None else self.fill.__dict__,
+            "dt": self.config.solver.dt,
+            "tolerance": self.config.solver.tolerance,
+            "steps": s.steps,
+            "mean_iterations": s.mean("iterations"),
+            "capped_steps": s.capped,
+            "mean_contacts": s.mean("contacts"),
+            "mean_active_contacts": s.mean("active"),
+            "last_residual": s.last_residual,
+            "max_residual": s.max_residual,
+            "max_overlap_over_d": s.max_overlap / d_mean,
+            "wall_time_s": self.wall_time,
+        }
+
+
+def simulate(config: SimConfig, *, progress: bool = False, record_history: bool = False) -> Simulation:
+    """Set up one run of the drum; iterate the result to get its frames.
+
+    >>> sim = simulate(preset("quick"))            # doctest: +SKIP
+    >>> for frame in sim: ...                      # doctest: +SKIP
+    """
+    if not isinstance(config, SimConfig):
+        raise DrumflowError(f"simulate: config must be a SimConfig, got {type(config).__name__}")
+    return Simulation(config, progress=progress, record_history=record_history)
+
+
+# -- progress bar -------------------------------------------------------------------------
+def _bar(enabled: bool, total: int, desc: str):
+    if not enabled or total <= 0:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", leave=False, dynamic_ncols=True)
+
+
+def _update(bar, n: int, solver: Solver) -> None:
+    if bar is None:
+        return
+    bar.update(n)
+    s = solver.stats
+    bar.set_postfix(t=f"{solver.state.time:.2f}s", it=s.last_iterations, res=f"{s.last_residual:.1e}",
+                    contacts=s.last_contacts, refresh=False)
+
+
+def _close(bar) -> None:
+    if bar is not None:
+        bar.close()

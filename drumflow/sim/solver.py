@@ -1,0 +1,167 @@
+"""Plain-Python driver of the NSCD kernels: the state of the beads and one solver.
+
+``Solver.advance(n)`` runs n Moreau-Jean steps (each one numba call) and
+keeps the per-step NLGS statistics; nothing here loops over beads or contacts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _nlgs
+from .config import SimConfig
+
+__all__ = ["BeadState", "Solver", "StepStats"]
+
+
+@dataclass
+class BeadState:
+    """Mutable state of the beads, lab frame, SI; 2D per unit thickness.
+
+    position (N, 2) m, velocity (N, 2) m/s, spin (N,) rad/s (+CCW), radius (N,) m,
+    mass (N,) kg/m = rho pi r^2, inertia (N,) kg m = m r^2 / 2.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    spin: np.ndarray
+    radius: np.ndarray
+    density: float
+    time: float = 0.0
+    step: int = 0
+
+    def __post_init__(self):
+        self.position = np.ascontiguousarray(self.position, dtype=np.float64)
+        self.velocity = np.ascontiguousarray(self.velocity, dtype=np.float64)
+        self.spin = np.ascontiguousarray(self.spin, dtype=np.float64)
+        self.radius = np.ascontiguousarray(self.radius, dtype=np.float64)
+
+    @property
+    def mass(self) -> np.ndarray:
+        return self.density * np.pi * self.radius**2
+
+    @property
+    def inertia(self) -> np.ndarray:
+        return 0.5 * self.mass * self.radius**2
+
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy (J/m)."""
+        m = self.mass
+        return float(0.5 * np.sum(m * np.sum(self.velocity**2, axis=1)) + 0.5 * np.sum(self.inertia * self.spin**2))
+
+
+@dataclass
+class StepStats:
+    """Running NLGS statistics over the steps taken so far."""
+
+    steps: int = 0
+    iterations: int = 0
+    capped: int = 0
+    contacts: int = 0
+    active: int = 0
+    max_overlap: float = 0.0
+    last_iterations: int = 0
+    last_residual: float = 0.0
+    last_contacts: int = 0
+    max_residual: float = 0.0
+    history: list = field(default_factory=list)
+
+    def mean(self, what: str) -> float:
+        return getattr(self, what) / self.steps if self.steps else 0.0
+
+
+class Solver:
+    """NSCD solver for disks in a rotating circular drum (SPEC section 4).
+
+    omega (rad/s) can be changed between calls to :meth:`advance` (settling
+    at rest, then rotation); ``gravity`` (m/s^2, a vector) overrides the
+    config's (0, -g), e.g. to switch it off in a collision test.  ``record_history`` keeps one row per step:
+    (step, iterations, residual, contacts, active, max overlap).
+    """
+
+    def __init__(self, config: SimConfig, state: BeadState, *, omega: float = 0.0,
+                 gravity: tuple[float, float] | None = None, record_history: bool = False):
+        self.config = config
+        self.state = state
+        self.omega = float(omega)
+        self.record_history = record_history
+        s = config.solver
+        self.h = s.dt
+        self.theta = s.theta
+        self.tol = s.tolerance
+        self.max_it = s.max_iterations
+        self.relax = s.relaxation
+        self.R = config.drum.radius
+        self.center = (0.0, 0.0)
+        self.gravity = (0.0, -config.gravity) if gravity is None else (float(gravity[0]), float(gravity[1]))
+        r = state.radius
+        self.inv_m = 1.0 / state.mass
+        self.inv_I = 1.0 / state.inertia
+        self.alert_base = s.alert * float(r.min()) * 2.0
+        self.prev_i = np.empty(0, np.int64)
+        self.prev_j = np.empty(0, np.int64)
+        self.prev_pn = np.empty(0)
+        self.prev_pt = np.empty(0)
+        self.stats = StepStats()
+        self._row = np.zeros(6)
+        if s.threads:
+            import numba
+
+            numba.set_num_threads(s.threads)
+
+    def _alert(self) -> float:
+        # the alert distance must exceed the relative motion over a step
+        v = self.state.velocity
+        vmax = float(np.sqrt((v**2).sum(axis=1).max())) if v.size else 0.0
+        vmax += abs(self.omega) * self.R
+        return max(self.alert_base, 2.0 * self.h * vmax)
+
+    def advance(self, n_steps: int = 1) -> None:
+        """Run n Moreau-Jean steps."""
+        st = self.state
+        m = self.config.materials
+        d_max = 2.0 * float(st.radius.max())
+        for _ in range(int(n_steps)):
+            alert = self._alert()
+            cell = d_max + alert
+            ci, cj, pn, pt = _nlgs.step(
+                st.position, st.velocity, st.spin, st.radius, self.inv_m, self.inv_I,
+                self.gravity[0], self.gravity[1], self.center[0], self.center[1], self.R, self.omega,
+                self.h, self.theta, m.restitution_bead, m.restitution_wall,
+                m.friction_bead, m.friction_wall, alert, cell,
+                self.tol, self.max_it, self.relax,
+                self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, self._row,
+            )
+            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = ci, cj, pn, pt
+            st.step += 1
+            st.time += self.h
+            self._record(self._row)
+
+    def _record(self, row) -> None:
+        s = self.stats
+        it = int(row[0])
+        s.steps += 1
+        s.iterations += it
+        s.capped += int(it >= self.max_it and row[1] >= self.tol)
+        s.contacts += int(row[2])
+        s.active += int(row[3])
+        s.max_overlap = max(s.max_overlap, float(row[5]))
+        s.last_iterations = it
+        s.last_residual = float(row[1])
+        s.last_contacts = int(row[2])
+        s.max_residual = max(s.max_residual, float(row[1]))
+        if self.record_history:
+            s.history.append((self.state.step, it, float(row[1]), int(row[2]), int(row[3]), float(row[5])))
+
+    def contacts(self):
+        """The last step's contact list: (i, j, Pn, Pt), j = -1 for the wall."""
+        return self.prev_i.copy(), self.prev_j.copy(), self.prev_pn.copy(), self.prev_pt.copy()
+
+    def set_contacts(self, ci, cj, pn, pt) -> None:
+        """Restore a contact list (resuming from a checkpoint)."""
+        self.prev_i = np.ascontiguousarray(ci, np.int64)
+        self.prev_j = np.ascontiguousarray(cj, np.int64)
+        self.prev_pn = np.ascontiguousarray(pn, np.float64)
+        self.prev_pt = np.ascontiguousarray(pt, np.float64)
