@@ -1,1 +1,46 @@
-"""drumflow.io"""
+"""drumflow.io: every file the package reads or writes (SPEC section 7).
+
+- trajectories, H5MD 1.1: :class:`TrajectoryWriter`, :func:`read_trajectory`
+  (returns an :class:`H5MDRun` that streams frames from disk),
+  :func:`read_checkpoint`, :func:`copy_trajectory`
+- imports from other tools: :func:`import_lammps`, :func:`import_csv`,
+  :func:`import_h5md`, :func:`import_trajectory`
+- fields, NetCDF-4 with CF attributes: :func:`write_fields`, :func:`read_fields`
+- ParaView: :func:`export_vtk`
+
+All failures are one-line :class:`drumflow.types.DrumflowError` messages naming
+the file (and line, column, dataset or attribute) at fault.
+"""
+
+from .fields import GRID_VARIABLES, is_fields_file, read_fields, write_fields
+from .h5md import (
+    Checkpoint,
+    H5MDRun,
+    TrajectoryWriter,
+    copy_trajectory,
+    is_h5md,
+    read_checkpoint,
+    read_trajectory,
+)
+from .importers import IMPORT_FORMATS, import_csv, import_h5md, import_lammps, import_trajectory
+from .vtk import export_vtk
+
+__all__ = [
+    "TrajectoryWriter",
+    "H5MDRun",
+    "Checkpoint",
+    "read_trajectory",
+    "read_checkpoint",
+    "copy_trajectory",
+    "is_h5md",
+    "import_lammps",
+    "import_csv",
+    "import_h5md",
+    "import_trajectory",
+    "IMPORT_FORMATS",
+    "write_fields",
+    "read_fields",
+    "is_fields_file",
+    "GRID_VARIABLES",
+    "export_vtk",
+]

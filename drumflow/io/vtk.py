@@ -1,0 +1,279 @@
+"""ParaView export (``drumflow export-vtk``): VTK XML files, inline base64 binary.
+
+For an H5MD trajectory ``RUN.h5`` the output directory receives
+
+- ``RUN_000000.vtp``, ... one PolyData per frame: the bead centres as vertices
+  at (x, z, 0) (lab frame, m; VTK's Y axis is the lab z, up), point data
+  ``diameter`` (m), ``radius`` (m), ``velocity`` (m/s, 3 components, lab
+  frame), ``velocity_drum`` (m/s, relative to the drum's rigid rotation),
+  ``angular_velocity`` (rad/s, +CCW = about VTK +Z; absent if the file has
+  none) and ``id``; field data ``TimeValue`` (s) and ``step``;
+- ``RUN_drum.vtp``: the drum wall as a closed polyline;
+- ``RUN.pvd``: the time series collection (open this one in ParaView).
+
+For a fields file ``FIELDS.nc``: ``FIELDS.vtr``, a RectilinearGrid whose
+cells are the coarse-graining cells (x, z in units of d, VTK Y = analysis z)
+with every (z, x) variable as cell data (plus ``velocity`` = (vx, vz, 0)) and
+the global numbers (K, nu_star, theta_deg, ...) and the psi-bin curves
+(psi_bin, F, G, F_count) as field data; and ``FIELDS_snapshot.vtp`` with the
+per-bead snapshot when the file has one.
+
+Binary arrays are written as VTK's inline "binary" format: base64 of a UInt64
+byte count followed by the little-endian data (``header_type="UInt64"``).
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+from pathlib import Path
+from typing import Iterable
+from xml.sax.saxutils import escape, quoteattr
+
+import numpy as np
+
+from ..types import DrumflowError
+from ._common import fail
+from .fields import GRID_VARIABLES, is_fields_file, read_fields
+from .h5md import is_h5md, read_trajectory
+
+__all__ = ["export_vtk"]
+
+_VTK_TYPES = {
+    np.dtype("<f8"): "Float64",
+    np.dtype("<f4"): "Float32",
+    np.dtype("<i8"): "Int64",
+    np.dtype("<i4"): "Int32",
+    np.dtype("<u1"): "UInt8",
+}
+_HEADER = (
+    '<?xml version="1.0"?>\n'
+    '<VTKFile type="{kind}" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
+)
+
+
+def _as_vtk(a) -> np.ndarray:
+    a = np.asarray(a)
+    if a.dtype == np.bool_:
+        return a.astype("<u1")
+    if np.issubdtype(a.dtype, np.floating):
+        return a.astype("<f4" if a.dtype == np.float32 else "<f8")
+    if np.issubdtype(a.dtype, np.integer):
+        return a.astype("<i8")
+    raise DrumflowError(f"cannot export an array of dtype {a.dtype} to VTK")
+
+
+def _data_array(name: str | None, a, ncomp: int = 1, tuples: int | None = None) -> str:
+    """One <DataArray> element, inline base64 binary (UInt64 length header)."""
+    a = np.ascontiguousarray(_as_vtk(a))
+    raw = a.tobytes()
+    payload = base64.b64encode(np.uint64(len(raw)).astype("<u8").tobytes() + raw).decode("ascii")
+    attrs = f'type="{_VTK_TYPES[a.dtype]}"'
+    if name is not None:
+        attrs += f" Name={quoteattr(name)}"
+    attrs += f' NumberOfComponents="{ncomp}"'
+    if tuples is not None:
+        attrs += f' NumberOfTuples="{tuples}"'
+    return f'<DataArray {attrs} format="binary">{payload}</DataArray>\n'
+
+
+def _vec3(a2: np.ndarray) -> np.ndarray:
+    a2 = np.asarray(a2, dtype=np.float64)
+    out = np.zeros((a2.shape[0], 3))
+    out[:, :2] = a2
+    return out
+
+
+def _field_data(items: Iterable[tuple[str, np.ndarray]]) -> str:
+    parts = []
+    for name, v in items:
+        v = np.atleast_1d(np.asarray(v))
+        parts.append(_data_array(name, v, 1, tuples=v.size))
+    if not parts:
+        return ""
+    return "<FieldData>\n" + "".join(parts) + "</FieldData>\n"
+
+
+def _polydata(points: np.ndarray, point_data: list[tuple[str, np.ndarray, int]], field: list, lines=None) -> str:
+    n = points.shape[0]
+    s = [_HEADER.format(kind="PolyData"), "<PolyData>\n", _field_data(field)]
+    if lines is None:
+        nverts, nlines = n, 0
+    else:
+        nverts, nlines = 0, 1
+    s.append(f'<Piece NumberOfPoints="{n}" NumberOfVerts="{nverts}" NumberOfLines="{nlines}" NumberOfStrips="0" NumberOfPolys="0">\n')
+    if point_data:
+        scal = [nm for nm, _, c in point_data if c == 1]
+        vec = [nm for nm, _, c in point_data if c == 3]
+        hdr = "<PointData"
+        if scal:
+            hdr += f" Scalars={quoteattr(scal[0])}"
+        if vec:
+            hdr += f" Vectors={quoteattr(vec[0])}"
+        s.append(hdr + ">\n")
+        for nm, a, c in point_data:
+            s.append(_data_array(nm, a, c))
+        s.append("</PointData>\n")
+    s.append("<Points>\n" + _data_array("Points", points, 3) + "</Points>\n")
+    if lines is None:
+        s.append("<Verts>\n" + _data_array("connectivity", np.arange(n)) + _data_array("offsets", np.arange(1, n + 1)) + "</Verts>\n")
+    else:
+        s.append("<Lines>\n" + _data_array("connectivity", lines) + _data_array("offsets", np.array([len(lines)])) + "</Lines>\n")
+    s.append("</Piece>\n</PolyData>\n</VTKFile>\n")
+    return "".join(s)
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    """Cell edges from cell centres (midpoints; the ends extrapolated; one cell: side 1)."""
+    c = np.asarray(c, dtype=np.float64)
+    if c.size == 0:
+        return np.array([0.0])
+    if c.size == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.r_[c[0] - (mid[0] - c[0]), mid, c[-1] + (c[-1] - mid[-1])]
+
+
+def _prepare_dir(out_dir: Path, names: list[str], force: bool) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise fail(out_dir, "exists and is not a directory")
+    if not force:
+        for nm in names:
+            p = out_dir / nm
+            if p.exists():
+                raise fail(p, "already exists; refusing to overwrite it (use --force / force=True to replace it)")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise fail(out_dir, f"cannot create the directory ({exc.strerror or exc})") from None
+
+
+def _write(path: Path, text: str) -> Path:
+    try:
+        path.write_text(text, encoding="ascii")
+    except OSError as exc:
+        raise fail(path, f"cannot write ({exc.strerror or exc})") from None
+    return path
+
+
+def export_vtk(src_path, out_dir, *, force: bool = False, stride: int = 1) -> list[Path]:
+    """Export an H5MD trajectory or a fields NetCDF file for ParaView.
+
+    src_path : RUN.h5 (H5MD) or FIELDS.nc (fields)
+    out_dir  : output directory (created if missing); existing output files
+               are refused unless ``force``
+    stride   : for trajectories, export every ``stride``-th frame
+    Returns the files written (the .pvd collection first for trajectories).
+    """
+    src = Path(src_path)
+    out = Path(out_dir)
+    if not src.exists():
+        raise fail(src, "no such file")
+    if is_h5md(src):
+        return _export_trajectory(src, out, force, max(1, int(stride)))
+    if is_fields_file(src):
+        return _export_fields(src, out, force)
+    # neither: let the readers produce their precise message
+    try:
+        import h5py
+
+        ok = h5py.is_hdf5(src)
+    except OSError:
+        ok = False
+    if not ok:
+        raise fail(src, "not an HDF5/NetCDF-4 file (expected an H5MD trajectory or a fields .nc file)")
+    raise fail(src, "neither an H5MD trajectory (no /h5md group) nor a drumflow fields file (no x, z, vx variables)")
+
+
+def _export_trajectory(src: Path, out: Path, force: bool, stride: int) -> list[Path]:
+    run = read_trajectory(src)
+    stem = src.stem
+    idx = list(range(0, run.n_frames, stride))
+    names = [f"{stem}_{k:06d}.vtp" for k in idx]
+    _prepare_dir(out, names + [f"{stem}.pvd", f"{stem}_drum.vtp"], force)
+    d = run.diameter
+    ids = run.ids if run.ids is not None else np.arange(d.size)
+    drum = run.drum
+    cx, cz = drum.center
+    written = []
+    for k, fr in zip(idx, run.frames(stride=stride)):
+        rel = fr.velocity.copy()
+        rel[:, 0] += drum.omega * (fr.position[:, 1] - cz)  # c - Omega x r, r from the centre
+        rel[:, 1] -= drum.omega * (fr.position[:, 0] - cx)
+        pdata = [
+            ("diameter", d, 1),
+            ("velocity", _vec3(fr.velocity), 3),
+            ("velocity_drum", _vec3(rel), 3),
+            ("radius", 0.5 * d, 1),
+            ("id", ids, 1),
+        ]
+        if fr.angular_velocity is not None:
+            pdata.insert(3, ("angular_velocity", fr.angular_velocity, 1))
+        field = [("TimeValue", np.array([fr.time])), ("step", np.array([fr.step], dtype=np.int64))]
+        written.append(_write(out / f"{stem}_{k:06d}.vtp", _polydata(_vec3(fr.position), pdata, field)))
+    # drum wall
+    m = 128
+    ang = np.linspace(0.0, 2.0 * math.pi, m, endpoint=False)
+    wall = np.stack([cx + drum.radius * np.cos(ang), cz + drum.radius * np.sin(ang)], axis=1)
+    field = [("radius", np.array([drum.radius])), ("omega", np.array([drum.omega]))]
+    drum_path = _write(out / f"{stem}_drum.vtp", _polydata(_vec3(wall), [], field, lines=np.r_[np.arange(m), 0]))
+    # collection
+    rows = [
+        f'<DataSet timestep="{float(run.times[k])!r}" group="" part="0" file={quoteattr(p.name)}/>\n'
+        for k, p in zip(idx, written)
+    ]
+    pvd = (
+        '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
+        f"<!-- {escape(str(src.name))}: {len(written)} frames, lab frame, SI; VTK Y = lab z (up) -->\n"
+        "<Collection>\n" + "".join(rows) + "</Collection>\n</VTKFile>\n"
+    )
+    pvd_path = _write(out / f"{stem}.pvd", pvd)
+    return [pvd_path, drum_path, *written]
+
+
+def _export_fields(src: Path, out: Path, force: bool) -> list[Path]:
+    fields, closure = read_fields(src)
+    stem = src.stem
+    names = [f"{stem}.vtr"] + ([f"{stem}_snapshot.vtp"] if fields.snapshot is not None else [])
+    _prepare_dir(out, names, force)
+    nz, nx = np.asarray(fields.vx).shape
+    cells = []
+    for name in GRID_VARIABLES:
+        cells.append((name, np.asarray(getattr(fields, name)).reshape(-1), 1))
+    vel = np.stack([np.asarray(fields.vx).reshape(-1), np.asarray(fields.vz).reshape(-1)], axis=1)
+    cells.append(("velocity", _vec3(vel), 3))
+    for key, a in fields.variances.items():
+        cells.append((f"{key}_var", np.asarray(a).reshape(-1), 1))
+    field: list[tuple[str, np.ndarray]] = []
+    for key in ("theta_deg", "omega_rpm", "d_mean_m", "g", "n_frames", "n_runs", "threshold", "drum_radius_d"):
+        field.append((key, np.array([getattr(fields, key)])))
+    field.append(("origin_m", np.asarray(fields.origin_m, dtype=np.float64)))
+    field.append(("center_d", np.asarray(fields.center_d, dtype=np.float64)))
+    if closure is not None:
+        for key in ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G"):
+            field.append((key, np.array([getattr(closure, key)])))
+        for key, v in closure.scalars.items():
+            if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+                field.append((str(key), np.array([v])))
+        for key in ("psi_bin", "F", "G", "F_count"):
+            field.append((key, np.asarray(getattr(closure, key))))
+        for key, (dims, a) in closure.arrays.items():
+            a = np.asarray(a)
+            if tuple(dims) == ("z", "x") and a.shape == (nz, nx):
+                cells.append((str(key), a.reshape(-1), 1))
+    xe, ze = _edges(fields.x), _edges(fields.z)
+    ext = f"0 {nx} 0 {nz} 0 0"
+    s = [_HEADER.format(kind="RectilinearGrid"), f'<RectilinearGrid WholeExtent="{ext}">\n', _field_data(field)]
+    s.append(f'<Piece Extent="{ext}">\n<CellData Scalars="T" Vectors="velocity">\n')
+    for nm, a, c in cells:
+        s.append(_data_array(nm, a, c))
+    s.append("</CellData>\n<Coordinates>\n")
+    s.append(_data_array("x", xe) + _data_array("z", ze) + _data_array("unused", np.array([0.0])))
+    s.append("</Coordinates>\n</Piece>\n</RectilinearGrid>\n</VTKFile>\n")
+    written = [_write(out / f"{stem}.vtr", "".join(s))]
+    if fields.snapshot is not None:
+        sn = fields.snapshot
+        pts = _vec3(np.stack([np.asarray(sn.x), np.asarray(sn.z)], axis=1))
+        pdata = [("T", np.asarray(sn.T), 1), ("nu", np.asarray(sn.nu), 1), ("q", np.asarray(sn.q), 1)]
+        written.append(_write(out / f"{stem}_snapshot.vtp", _polydata(pts, pdata, [])))
+    return written
