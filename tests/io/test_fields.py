@@ -1,0 +1,269 @@
+"""Fields NetCDF: SPEC layout, CF attributes, exact round trips, validation errors."""
+
+from __future__ import annotations
+
+import math
+
+import h5py
+import numpy as np
+import pytest
+import xarray as xr
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from drumflow.io import read_fields, write_fields
+from drumflow.types import ClosureResult, DrumflowError, Fields
+
+from .conftest import make_closure, make_fields
+
+
+def _norm(v):
+    """Attribute values as they come back: tuples become lists, numpy scalars Python ones."""
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, tuple):
+        return [_norm(x) for x in v]
+    if isinstance(v, list):
+        return [_norm(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _norm(x) for k, x in v.items()}
+    return v
+
+
+def assert_same_value(a, b):
+    if isinstance(b, np.ndarray):
+        assert isinstance(a, np.ndarray)
+        np.testing.assert_array_equal(a, b)
+    elif isinstance(b, float) and math.isnan(b):
+        assert isinstance(a, float) and math.isnan(a)
+    else:
+        assert a == _norm(b) and type(a) is type(_norm(b)), (a, b)
+
+
+def assert_arrays_identical(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype and a.shape == b.shape
+    np.testing.assert_array_equal(a, b)  # NaN == NaN here
+
+
+def assert_fields_equal(got: Fields, want: Fields):
+    for name in ("x", "z", "vx", "vz", "T", "nu", "q", "psi", "count", "phase"):
+        assert_arrays_identical(getattr(got, name), getattr(want, name))
+    for name in ("theta_deg", "omega_rpm", "d_mean_m", "g", "threshold", "drum_radius_d"):
+        assert_same_value(getattr(got, name), float(getattr(want, name)))
+    assert got.n_frames == want.n_frames and got.n_runs == want.n_runs
+    assert isinstance(got.n_frames, int) and isinstance(got.n_runs, int)
+    assert got.origin_m == tuple(map(float, want.origin_m))
+    assert got.center_d == tuple(map(float, want.center_d))
+    assert set(got.variances) == set(want.variances)
+    for k in want.variances:
+        assert_arrays_identical(got.variances[k], want.variances[k])
+    if want.snapshot is None:
+        assert got.snapshot is None
+    else:
+        for k in ("x", "z", "T", "nu", "q"):
+            assert_arrays_identical(getattr(got.snapshot, k), getattr(want.snapshot, k))
+    assert set(got.attrs) == set(want.attrs)
+    for k, v in want.attrs.items():
+        assert_same_value(got.attrs[k], v)
+
+
+def assert_closure_equal(got: ClosureResult, want: ClosureResult):
+    for name in ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G"):
+        assert_same_value(getattr(got, name), float(getattr(want, name)))
+    for name in ("psi_bin", "psi_edges", "F", "G", "F_count"):
+        assert_arrays_identical(getattr(got, name), getattr(want, name))
+    assert set(got.scalars) == set(want.scalars)
+    for k, v in want.scalars.items():
+        assert_same_value(got.scalars[k], v)
+    assert set(got.arrays) == set(want.arrays)
+    for k, (dims, vals) in want.arrays.items():
+        gd, gv = got.arrays[k]
+        assert gd == tuple(dims)
+        assert_arrays_identical(gv, vals)
+
+
+# --------------------------------------------------------------------------- layout
+
+
+def test_layout_and_cf_attributes(tmp_path):
+    fl, cl = make_fields(), make_closure()
+    p = write_fields(tmp_path / "f.nc", fl, cl)
+    ds = xr.open_dataset(p)  # default engine
+    try:
+        for name in ("vx", "vz", "T", "nu", "q", "psi", "count", "phase"):
+            assert ds[name].dims == ("z", "x")
+            assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
+        for name in ("F", "G", "F_count"):
+            assert ds[name].dims == ("psi_bin",)
+        assert set(ds.coords) >= {"x", "z", "psi_bin"}
+        units = {n: ds[n].attrs["units"] for n in ("x", "z", "vx", "T", "nu", "q", "psi", "F", "G", "psi_bin")}
+        assert units == {
+            "x": "d", "z": "d", "vx": "sqrt(g d)", "T": "g d", "nu": "1", "q": "sqrt(g/d)", "psi": "d sqrt(g d)",
+            "F": "g d", "G": "sqrt(g/d)", "psi_bin": "d sqrt(g d)",
+        }
+        assert ds["T_var"].attrs["units"] == "(g d)^2"
+        assert ds["psi_pred"].attrs["units"] == "d sqrt(g d)"
+        for k in ("K", "nu_star", "theta_deg", "omega_rpm", "d_mean_m", "g", "n_frames", "n_runs", "R2_F", "R2_G"):
+            assert k in ds.attrs, k
+        assert ds.attrs["K"] == cl.K and ds.attrs["n_frames"] == 400
+        assert ds.attrs["R2_F_flowing"] == 0.97  # closure scalars flat as attributes
+        assert ds.attrs["temperature_method"] == "paper"  # Fields.attrs too
+        assert ds.attrs["Conventions"] == "CF-1.8"
+        d, g = fl.d_mean_m, fl.g
+        assert ds.attrs["length_scale_m"] == d
+        assert ds.attrs["velocity_scale_m_s"] == pytest.approx(math.sqrt(g * d))
+        assert ds.attrs["time_scale_s"] == pytest.approx(math.sqrt(d / g))
+        assert ds.attrs["temperature_scale_m2_s2"] == pytest.approx(g * d)
+        assert ds.attrs["vorticity_scale_1_s"] == pytest.approx(math.sqrt(g / d))
+        assert ds.attrs["stream_function_scale_m2_s"] == pytest.approx(d * math.sqrt(g * d))
+        assert ds["snapshot_T"].dims == ("bead",)
+        assert ds["profile_vx"].dims == ("profile",)
+        np.testing.assert_array_equal(ds["vx"].values, fl.vx)
+    finally:
+        ds.close()
+    with h5py.File(p, "r") as f:  # plain HDF5 view of the same file
+        np.testing.assert_array_equal(f["T"][()], fl.T)
+        np.testing.assert_array_equal(f["x"][()], fl.x)
+
+
+# --------------------------------------------------------------------------- round trips
+
+
+def test_round_trip_with_closure(tmp_path):
+    fl, cl = make_fields(), make_closure()
+    p = write_fields(tmp_path / "f.nc", fl, cl)
+    got_f, got_c = read_fields(p)
+    assert_fields_equal(got_f, fl)
+    assert_closure_equal(got_c, cl)
+
+
+def test_round_trip_without_closure(tmp_path):
+    fl = make_fields(snapshot=False, variances=False, attrs={})
+    p = write_fields(tmp_path / "f.nc", fl)
+    ds = xr.open_dataset(p)
+    try:
+        for absent in ("F", "G", "F_count", "psi_bin", "K", "nu_star", "R2_F"):
+            assert absent not in ds.variables and absent not in ds.attrs
+    finally:
+        ds.close()
+    got_f, got_c = read_fields(p)
+    assert got_c is None
+    assert_fields_equal(got_f, fl)
+
+
+def test_round_trip_awkward_attribute_names_and_values(tmp_path):
+    attrs = {
+        "K": "not the closure K",  # clashes with a reserved attribute
+        "R2_F_flowing": 1.5,  # clashes with a closure scalar
+        "flag": True,
+        "nothing": None,
+        "bins": (1, 2, 3),
+        "nested": {"a": [1.0, 2.0], "b": "x"},
+        "vector": np.array([0.5, 1.5]),
+        "big": 2**70,
+        "with space/slash": 3,
+        "n": np.int64(4),
+    }
+    fl = make_fields(attrs=attrs)
+    cl = make_closure()
+    cl = ClosureResult(**{**cl.__dict__, "scalars": {**cl.scalars, "theta_deg": 1.0, "nan_metric": float("nan")},
+                          "arrays": {**cl.arrays, "T": (("psi_bin",), np.ones(cl.psi_bin.size))}})
+    p = write_fields(tmp_path / "f.nc", fl, cl)
+    got_f, got_c = read_fields(p)
+    assert got_f.attrs["n"] == 4 and type(got_f.attrs["n"]) is int
+    assert got_f.attrs["bins"] == [1, 2, 3]
+    assert_fields_equal(got_f, fl)
+    assert_closure_equal(got_c, cl)
+    assert xr.open_dataset(p).attrs["theta_deg"] == fl.theta_deg  # the Fields value is not shadowed
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(nz=st.integers(1, 9), nx=st.integers(1, 9), nb=st.integers(1, 8), seed=st.integers(0, 999),
+       snapshot=st.booleans(), with_closure=st.booleans())
+def test_round_trip_random_shapes(tmp_path, nz, nx, nb, seed, snapshot, with_closure):
+    fl = make_fields(nz, nx, seed=seed, snapshot=snapshot)
+    cl = make_closure(nb, nz, nx, seed=seed) if with_closure else None
+    p = write_fields(tmp_path / f"f_{nz}_{nx}_{nb}_{seed}_{snapshot}_{with_closure}.nc", fl, cl, force=True)
+    got_f, got_c = read_fields(p)
+    assert_fields_equal(got_f, fl)
+    if cl is None:
+        assert got_c is None
+    else:
+        assert_closure_equal(got_c, cl)
+
+
+def test_write_rejects_inconsistent_shapes(tmp_path):
+    fl = make_fields()
+    bad = Fields(**{**fl.__dict__, "T": np.zeros((3, 3))})
+    with pytest.raises(DrumflowError, match=r"T has shape \(3, 3\), expected \(4, 5\)"):
+        write_fields(tmp_path / "bad.nc", bad)
+    cl = make_closure()
+    bad_c = ClosureResult(**{**cl.__dict__, "arrays": {"thing": (("z", "x"), np.zeros((2, 2)))}})
+    with pytest.raises(DrumflowError, match="closure array 'thing'"):
+        write_fields(tmp_path / "bad2.nc", fl, bad_c)
+    assert not (tmp_path / "bad.nc").exists() and not (tmp_path / "bad2.nc").exists()
+    assert not list(tmp_path.iterdir())  # no temporary left behind
+
+
+def test_refuses_to_overwrite_without_force(tmp_path):
+    p = write_fields(tmp_path / "f.nc", make_fields())
+    with pytest.raises(DrumflowError) as e:
+        write_fields(p, make_fields(seed=5))
+    assert str(p) in str(e.value) and "--force" in str(e.value)
+    write_fields(p, make_fields(seed=5), force=True)
+    assert_fields_equal(read_fields(p)[0], make_fields(seed=5))
+
+
+# --------------------------------------------------------------------------- validation errors
+
+
+def test_error_not_a_netcdf_file(tmp_path):
+    p = tmp_path / "x.nc"
+    p.write_text("CDF? no")
+    with pytest.raises(DrumflowError) as e:
+        read_fields(p)
+    assert str(p) in str(e.value) and "not a NetCDF-4/HDF5 file" in str(e.value)
+    with pytest.raises(DrumflowError, match="no such file"):
+        read_fields(tmp_path / "absent.nc")
+
+
+def test_error_missing_variables_named(tmp_path):
+    p = tmp_path / "m.nc"
+    fl = make_fields()
+    ds = xr.Dataset({"vx": (("z", "x"), fl.vx), "T": (("z", "x"), fl.T)}, coords={"x": fl.x, "z": fl.z})
+    ds.to_netcdf(p, engine="h5netcdf")
+    with pytest.raises(DrumflowError) as e:
+        read_fields(p)
+    msg = str(e.value)
+    assert str(p) in msg and "missing variable(s)" in msg
+    for name in ("vz", "nu", "q", "psi", "count", "phase"):
+        assert name in msg
+    assert "\n" not in msg
+
+
+def test_error_missing_attributes_and_closure_parts(tmp_path):
+    fl, cl = make_fields(), make_closure()
+    p = write_fields(tmp_path / "f.nc", fl, cl)
+    with h5py.File(p, "r+") as f:
+        del f.attrs["n_runs"]
+        del f.attrs["theta_deg"]
+    with pytest.raises(DrumflowError, match="missing global attribute.*theta_deg, n_runs"):
+        read_fields(p)
+    p2 = write_fields(tmp_path / "g.nc", fl, cl)
+    ds = xr.load_dataset(p2)
+    ds = ds.drop_vars("G")
+    p3 = tmp_path / "h.nc"
+    ds.to_netcdf(p3, engine="h5netcdf")
+    with pytest.raises(DrumflowError, match="missing closure variable.*G"):
+        read_fields(p3)
+
+
+def test_error_wrong_dimensions(tmp_path):
+    fl = make_fields()
+    p = tmp_path / "w.nc"
+    ds = xr.Dataset({n: (("x", "z"), np.asarray(getattr(fl, n)).T) for n in ("vx", "vz", "T", "nu", "q", "psi", "count", "phase")},
+                    coords={"x": fl.x, "z": fl.z})
+    ds.to_netcdf(p, engine="h5netcdf")
+    with pytest.raises(DrumflowError, match=r"vx has dimensions \('x', 'z'\), expected \('z', 'x'\)"):
+        read_fields(p)
