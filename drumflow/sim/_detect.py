@@ -1,16 +1,14 @@
 """Numba kernels: contact detection with a cell list, and the warm-start match.
 
 Contacts come out sorted by (i, j), bead i < bead j, with the wall written as
-j = -1 and listed first for each bead; that order makes the warm start a
-linear merge with the previous step's list.
+body j = N (one past the last bead) and so listed last for each bead; that
+order makes the warm start a linear merge with the previous step's list.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-
-WALL = -1
 
 
 @njit(cache=True)
@@ -62,29 +60,6 @@ def detect_contacts(x, r, cx, cz, R, alert, cell):
         xi = x[i, 0]
         zi = x[i, 1]
         ri = r[i]
-        # wall
-        dx = xi - cx
-        dz = zi - cz
-        dist = np.sqrt(dx * dx + dz * dz)
-        gw = R - dist - ri
-        if gw < alert:
-            if m >= cap:
-                cap = 2 * cap
-                ci = _grow_i(ci, cap)
-                cj = _grow_i(cj, cap)
-                nx = _grow_f(nx, cap)
-                nz = _grow_f(nz, cap)
-                gap = _grow_f(gap, cap)
-            ci[m] = i
-            cj[m] = WALL
-            if dist > 0.0:
-                nx[m] = -dx / dist
-                nz[m] = -dz / dist
-            else:
-                nx[m] = 0.0
-                nz[m] = 1.0
-            gap[m] = gw
-            m += 1
         # neighbours j > i in the 3x3 block of cells
         k = 0
         c = cell_of[i]
@@ -149,6 +124,29 @@ def detect_contacts(x, r, cx, cz, R, alert, cell):
             nx[m] = buf_nx[a]
             nz[m] = buf_nz[a]
             gap[m] = buf_g[a]
+            m += 1
+        # wall
+        dx = xi - cx
+        dz = zi - cz
+        dist = np.sqrt(dx * dx + dz * dz)
+        gw = R - dist - ri
+        if gw < alert:
+            if m >= cap:
+                cap = 2 * cap
+                ci = _grow_i(ci, cap)
+                cj = _grow_i(cj, cap)
+                nx = _grow_f(nx, cap)
+                nz = _grow_f(nz, cap)
+                gap = _grow_f(gap, cap)
+            ci[m] = i
+            cj[m] = n
+            if dist > 0.0:
+                nx[m] = -dx / dist
+                nz[m] = -dz / dist
+            else:
+                nx[m] = 0.0
+                nz[m] = 1.0
+            gap[m] = gw
             m += 1
     return ci[:m].copy(), cj[:m].copy(), nx[:m].copy(), nz[:m].copy(), gap[:m].copy()
 

@@ -1,16 +1,21 @@
-"""Numba kernels: one Moreau-Jean step with a nonlinear Gauss-Seidel contact solve.
+"""Numba kernels: Moreau-Jean steps with a nonlinear Gauss-Seidel contact solve.
 
 Conventions (SPEC section 4).  For a contact between bead i and body j (a
-bead, or the wall when j = -1), n points from j to i, t is n turned by +90
+bead, or the wall, body N), n points from j to i, t is n turned by +90
 degrees, and the impulse P = Pn n + Pt t acts on i (and -P on j).  The local
 relative velocity of the contact points is
 
     u_n = (v_i - v_j) . n
-    u_t = (v_i - v_j) . t - r_i w_i - r_j w_j        (bead-bead)
-    u_t = v_i . t - r_i w_i - V_wall . t              (bead-wall)
+    u_t = (v_i - v_j) . t - r_i w_i - r_j w_j - V_wall . t
 
-so that an impulse changes (u_n, u_t) through the diagonal Delassus block
+(V_wall . t = -Omega |p - c| for the wall, 0 between beads), so an impulse
+changes (u_n, u_t) through the diagonal Delassus block
 W_nn = 1/m_i + 1/m_j, W_tt = W_nn + r_i^2/I_i + r_j^2/I_j.
+
+Layout, chosen for the sweep's memory traffic (one cache line per contact,
+one per body, no branch on the wall):
+    bodies   V (N + 1, 3) = (v_x, v_z, w); row N is the wall (1/m = 1/I = r = 0)
+    contacts C (nc, 9)    = (n_x, n_z, 1/W_nn, 1/W_tt, mu, target, V_wall.t, P_n, P_t)
 """
 
 from __future__ import annotations
@@ -18,205 +23,183 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._detect import WALL, detect_contacts, warm_start
+from ._detect import detect_contacts, warm_start
+
+NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
+N_COLS = 9
 
 
-@njit(cache=True)
-def _apply(i, j, nxc, nzc, dpn, dpt, r, inv_m, inv_I, v, w):
-    """Add the impulse change (dpn, dpt) to the velocities of i (and -it to j)."""
-    tx = -nzc
-    tz = nxc
-    px = dpn * nxc + dpt * tx
-    pz = dpn * nzc + dpt * tz
-    v[i, 0] += inv_m[i] * px
-    v[i, 1] += inv_m[i] * pz
-    w[i] -= r[i] * inv_I[i] * dpt
-    if j != WALL:
-        v[j, 0] -= inv_m[j] * px
-        v[j, 1] -= inv_m[j] * pz
-        w[j] -= r[j] * inv_I[j] * dpt
-
-
-@njit(cache=True)
-def _local_velocity(i, j, nxc, nzc, wut, r, v, w):
-    tx = -nzc
-    tz = nxc
-    if j != WALL:
-        dvx = v[i, 0] - v[j, 0]
-        dvz = v[i, 1] - v[j, 1]
-        un = dvx * nxc + dvz * nzc
-        ut = dvx * tx + dvz * tz - r[i] * w[i] - r[j] * w[j]
-    else:
-        un = v[i, 0] * nxc + v[i, 1] * nzc
-        ut = v[i, 0] * tx + v[i, 1] * tz - r[i] * w[i] - wut
+@njit(cache=True, fastmath=True)
+def _relative_velocity(C, c, i, j, V, rb):
+    nx = C[c, NX]
+    nz = C[c, NZ]
+    dvx = V[i, 0] - V[j, 0]
+    dvz = V[i, 1] - V[j, 1]
+    un = dvx * nx + dvz * nz
+    ut = -dvx * nz + dvz * nx - rb[i] * V[i, 2] - rb[j] * V[j, 2] - C[c, WUT]
     return un, ut
 
 
-@njit(cache=True)
-def assemble(ci, cj, nx, nz, gap, x_m, v0, vfree, w0, r, inv_m, inv_I,
-             cx, cz, omega, h, theta, e_bead, e_wall, mu_bead, mu_wall,
-             wnn_inv, wtt_inv, mu, target, wut, active):
-    """Per-contact constants of the step.
+@njit(cache=True, fastmath=True)
+def _apply(C, c, i, j, dpn, dpt, V, rb, im, iI):
+    """Add the impulse change (dpn, dpt) to bodies i and j (opposite signs)."""
+    nx = C[c, NX]
+    nz = C[c, NZ]
+    px = dpn * nx - dpt * nz
+    pz = dpn * nz + dpt * nx
+    V[i, 0] += im[i] * px
+    V[i, 1] += im[i] * pz
+    V[i, 2] -= rb[i] * iI[i] * dpt
+    V[j, 0] -= im[j] * px
+    V[j, 1] -= im[j] * pz
+    V[j, 2] -= rb[j] * iI[j] * dpt
 
-    A contact is predicted closed when its gap at the intermediate
-    configuration, carried on by the free velocity over h*theta, closes
-    (gap + h theta u_n,free <= 0): its target is the Newton law
+
+@njit(cache=True)
+def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, theta,
+             e_bead, e_wall, mu_bead, mu_wall, C):
+    """Fill the contact table C for one step; returns the number predicted closed.
+
+    A contact predicted to close within the step (gap at the intermediate
+    configuration + h theta u_n,free <= 0) gets Newton's law
     u_n+ >= -e u_n- (u_n- at the start of the step, only when approaching).
     Any other contact in the list keeps u_n+ >= -gap/(h theta): it gets an
-    impulse only if its gap would otherwise close within the step.
-    Returns the number of contacts predicted closed.
+    impulse only if its gap would otherwise close by the end of the step.
     """
     nc = ci.shape[0]
-    n_active = 0
+    wall = V0.shape[0] - 1
+    n_closed = 0
     for c in range(nc):
         i = ci[c]
         j = cj[c]
-        nxc = nx[c]
-        nzc = nz[c]
-        if j == WALL:
+        C[c, NX] = nx[c]
+        C[c, NZ] = nz[c]
+        if j == wall:
             dx = x_m[i, 0] - cx
             dz = x_m[i, 1] - cz
-            rad = np.sqrt(dx * dx + dz * dz) + r[i]
-            # wall velocity omega x (p - c) projected on t = perp(n): -omega |p - c|
-            wut[c] = -omega * rad
-            wnn = inv_m[i]
-            wtt = wnn + r[i] * r[i] * inv_I[i]
+            C[c, WUT] = -omega * (np.sqrt(dx * dx + dz * dz) + rb[i])
             e = e_wall
-            mu[c] = mu_wall
+            C[c, MU] = mu_wall
         else:
-            wut[c] = 0.0
-            wnn = inv_m[i] + inv_m[j]
-            wtt = wnn + r[i] * r[i] * inv_I[i] + r[j] * r[j] * inv_I[j]
+            C[c, WUT] = 0.0
             e = e_bead
-            mu[c] = mu_bead
-        wnn_inv[c] = 1.0 / wnn
-        wtt_inv[c] = 1.0 / wtt
-        un_minus, _ = _local_velocity(i, j, nxc, nzc, wut[c], r, v0, w0)
-        un_free, _ = _local_velocity(i, j, nxc, nzc, wut[c], r, vfree, w0)
-        if gap[c] + h * theta * un_free <= 0.0 or gap[c] <= 0.0:
-            # predicted to touch within the step: Newton's impact law
-            target[c] = -e * un_minus if un_minus < 0.0 else 0.0
-            active[c] = 1
-            n_active += 1
+            C[c, MU] = mu_bead
+        wnn = im[i] + im[j]
+        wtt = wnn + rb[i] * rb[i] * iI[i] + rb[j] * rb[j] * iI[j]
+        C[c, WNN_INV] = 1.0 / wnn
+        C[c, WTT_INV] = 1.0 / wtt
+        un_minus, _ = _relative_velocity(C, c, i, j, V0, rb)
+        un_free, _ = _relative_velocity(C, c, i, j, Vfree, rb)
+        if gap[c] <= 0.0 or gap[c] + h * theta * un_free <= 0.0:
+            C[c, TARGET] = -e * un_minus if un_minus < 0.0 else 0.0
+            n_closed += 1
         else:
-            # predicted open: a guard that only stops the gap closing by the
-            # end of the step (u_n+ >= -gap / (h theta)), in case the impulses
-            # of other contacts push the bodies together
-            target[c] = -gap[c] / (h * theta)
-            active[c] = 1
-    return n_active
+            C[c, TARGET] = -gap[c] / (h * theta)
+    return n_closed
 
 
-@njit(cache=True)
-def nlgs(ci, cj, nx, nz, active, wnn_inv, wtt_inv, mu, target, wut,
-         r, inv_m, inv_I, v, w, pn, pt, tol, max_it, relax):
+@njit(cache=True, fastmath=True)
+def nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax):
     """Nonlinear Gauss-Seidel sweeps over the contacts, in list order.
 
     Each contact's 2x2 problem is solved exactly (diagonal Delassus block):
     Pn = max(0, Pn - (u_n - target)/W_nn), then Pt = Pt - u_t/W_tt clamped to
-    [-mu Pn, mu Pn]; the two bodies' velocities are updated at once.
-    Convergence: sqrt(sum |dP|^2 / sum |P|^2) over active contacts < tol.
-    Returns (iterations, final norm).
+    [-mu Pn, mu Pn] (times ``relax``, 1 = plain Gauss-Seidel); both bodies'
+    velocities are updated at once.  The impulses already in C (warm start)
+    must already be in V.  Convergence: sqrt(sum |dP|^2 / sum |P|^2) < tol.
+    Returns (sweeps, final norm).
     """
     nc = ci.shape[0]
-    # impulses already held (warm start) enter the velocities first
-    for c in range(nc):
-        if active[c] == 0:
-            pn[c] = 0.0
-            pt[c] = 0.0
-        elif pn[c] != 0.0 or pt[c] != 0.0:
-            _apply(ci[c], cj[c], nx[c], nz[c], pn[c], pt[c], r, inv_m, inv_I, v, w)
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         num = 0.0
         den = 0.0
         for c in range(nc):
-            if active[c] == 0:
-                continue
             i = ci[c]
             j = cj[c]
-            nxc = nx[c]
-            nzc = nz[c]
-            un, ut = _local_velocity(i, j, nxc, nzc, wut[c], r, v, w)
-            pn_old = pn[c]
-            pt_old = pt[c]
-            pn_new = pn_old - relax * (un - target[c]) * wnn_inv[c]
+            un, ut = _relative_velocity(C, c, i, j, V, rb)
+            pn_old = C[c, PN]
+            pt_old = C[c, PT]
+            pn_new = pn_old - relax * (un - C[c, TARGET]) * C[c, WNN_INV]
             if pn_new < 0.0:
                 pn_new = 0.0
-            pt_new = pt_old - relax * ut * wtt_inv[c]
-            lim = mu[c] * pn_new
-            if pt_new > lim:
-                pt_new = lim
-            elif pt_new < -lim:
-                pt_new = -lim
+            pt_new = pt_old - relax * ut * C[c, WTT_INV]
+            lim = C[c, MU] * pn_new
+            pt_new = min(max(pt_new, -lim), lim)
             dpn = pn_new - pn_old
             dpt = pt_new - pt_old
-            if dpn != 0.0 or dpt != 0.0:
-                _apply(i, j, nxc, nzc, dpn, dpt, r, inv_m, inv_I, v, w)
-            pn[c] = pn_new
-            pt[c] = pt_new
+            _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
+            C[c, PN] = pn_new
+            C[c, PT] = pt_new
             num += dpn * dpn + dpt * dpt
             den += pn_new * pn_new + pt_new * pt_new
-        if den > 0.0:
-            err = np.sqrt(num / den)
-        else:
-            err = 0.0
+        err = np.sqrt(num / den) if den > 0.0 else 0.0
         if err < tol:
             break
     return it, err
 
 
 @njit(cache=True)
-def step(x, v, w, r, inv_m, inv_I, gx, gz, cx, cz, R, omega,
-         h, theta, e_bead, e_wall, mu_bead, mu_wall, alert, cell,
-         tol, max_it, relax, prev_i, prev_j, prev_pn, prev_pt, stats):
-    """Advance (x, v, w) in place by one time step h.
+def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
+              h, theta, e_bead, e_wall, mu_bead, mu_wall, alert, cell,
+              tol, max_it, relax, prev_i, prev_j, prev_pn, prev_pt, stats):
+    """Advance positions x (N, 2) and bodies V (N + 1, 3) in place by n_steps steps.
 
-    prev_* are the previous step's contacts (sorted) and impulses for the warm
-    start.  Returns the new (ci, cj, pn, pt).  stats receives
-    [iterations, final norm, contacts, active contacts, persisted,
-    max overlap at the end of the step (m)].
+    prev_* are the contacts (sorted by (i, j)) and impulses of the step before,
+    for the warm start.  Returns the last step's (ci, cj, pn, pt).  Row k of
+    stats (n_steps, 6) receives [sweeps, final norm, contacts, contacts
+    predicted closed, contacts persisted, max overlap at the end of the step (m)].
     """
     n = x.shape[0]
     x_m = np.empty_like(x)
-    v0 = v.copy()
-    w0 = w.copy()
-    for i in range(n):
-        x_m[i, 0] = x[i, 0] + h * (1.0 - theta) * v[i, 0]
-        x_m[i, 1] = x[i, 1] + h * (1.0 - theta) * v[i, 1]
-        v[i, 0] += h * gx
-        v[i, 1] += h * gz
-    ci, cj, nx, nz, gap = detect_contacts(x_m, r, cx, cz, R, alert, cell)
-    nc = ci.shape[0]
-    pn = np.empty(nc)
-    pt = np.empty(nc)
-    hits = warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt)
-    wnn_inv = np.empty(nc)
-    wtt_inv = np.empty(nc)
-    mu = np.empty(nc)
-    target = np.empty(nc)
-    wut = np.empty(nc)
-    active = np.empty(nc, np.int8)
-    n_active = assemble(ci, cj, nx, nz, gap, x_m, v0, v, w0, r, inv_m, inv_I,
-                        cx, cz, omega, h, theta, e_bead, e_wall, mu_bead, mu_wall,
-                        wnn_inv, wtt_inv, mu, target, wut, active)
-    it, err = nlgs(ci, cj, nx, nz, active, wnn_inv, wtt_inv, mu, target, wut,
-                   r, inv_m, inv_I, v, w, pn, pt, tol, max_it, relax)
-    max_overlap = 0.0
-    for c in range(nc):
-        if active[c] == 1:
-            un, _ = _local_velocity(ci[c], cj[c], nx[c], nz[c], wut[c], r, v, w)
+    V0 = np.empty_like(V)
+    ci = prev_i
+    cj = prev_j
+    pn_out = prev_pn
+    pt_out = prev_pt
+    for k in range(n_steps):
+        V0[:, :] = V
+        for i in range(n):
+            x_m[i, 0] = x[i, 0] + h * (1.0 - theta) * V[i, 0]
+            x_m[i, 1] = x[i, 1] + h * (1.0 - theta) * V[i, 1]
+            V[i, 0] += h * gx
+            V[i, 1] += h * gz
+        ci, cj, nx, nz, gap = detect_contacts(x_m, rb, cx, cz, R, alert, cell)
+        nc = ci.shape[0]
+        C = np.empty((nc, 9))
+        pn = np.empty(nc)
+        pt = np.empty(nc)
+        hits = warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt)
+        n_closed = assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, cx, cz, omega, h, theta,
+                            e_bead, e_wall, mu_bead, mu_wall, C)
+        for c in range(nc):
+            C[c, PN] = pn[c]
+            C[c, PT] = pt[c]
+            if pn[c] != 0.0 or pt[c] != 0.0:
+                _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
+        it, err = nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax)
+        max_overlap = 0.0
+        for c in range(nc):
+            un, _ = _relative_velocity(C, c, ci[c], cj[c], V, rb)
             g_end = gap[c] + h * theta * un
             if -g_end > max_overlap:
                 max_overlap = -g_end
-    for i in range(n):
-        x[i, 0] = x_m[i, 0] + h * theta * v[i, 0]
-        x[i, 1] = x_m[i, 1] + h * theta * v[i, 1]
-    stats[0] = it
-    stats[1] = err
-    stats[2] = nc
-    stats[3] = n_active
-    stats[4] = hits
-    stats[5] = max_overlap
-    return ci, cj, pn, pt
+            pn[c] = C[c, PN]
+            pt[c] = C[c, PT]
+        for i in range(n):
+            x[i, 0] = x_m[i, 0] + h * theta * V[i, 0]
+            x[i, 1] = x_m[i, 1] + h * theta * V[i, 1]
+        stats[k, 0] = it
+        stats[k, 1] = err
+        stats[k, 2] = nc
+        stats[k, 3] = n_closed
+        stats[k, 4] = hits
+        stats[k, 5] = max_overlap
+        prev_i = ci
+        prev_j = cj
+        prev_pn = pn
+        prev_pt = pt
+        pn_out = pn
+        pt_out = pt
+    return ci, cj, pn_out, pt_out

@@ -81,6 +81,8 @@ class Solver:
     (step, iterations, residual, contacts, active, max overlap).
     """
 
+    CHUNK = 50  # steps per numba call; the alert distance is updated between calls
+
     def __init__(self, config: SimConfig, state: BeadState, *, omega: float = 0.0,
                  gravity: tuple[float, float] | None = None, record_history: bool = False):
         self.config = config
@@ -105,7 +107,8 @@ class Solver:
         self.prev_pn = np.empty(0)
         self.prev_pt = np.empty(0)
         self.stats = StepStats()
-        self._row = np.zeros(6)
+        # time = t0 + step * h: no accumulated round-off in the frame times
+        self.t0 = state.time - state.step * self.h
         if s.threads:
             import numba
 
@@ -119,25 +122,39 @@ class Solver:
         return max(self.alert_base, 2.0 * self.h * vmax)
 
     def advance(self, n_steps: int = 1) -> None:
-        """Run n Moreau-Jean steps."""
+        """Run n Moreau-Jean steps (in numba calls of at most ``CHUNK`` steps)."""
         st = self.state
         m = self.config.materials
+        n = st.position.shape[0]
         d_max = 2.0 * float(st.radius.max())
-        for _ in range(int(n_steps)):
+        # packed bodies: (v_x, v_z, w) per bead, and the wall as body N (infinite mass)
+        V = np.zeros((n + 1, 3))
+        V[:n, :2] = st.velocity
+        V[:n, 2] = st.spin
+        rb = np.append(st.radius, 0.0)
+        im = np.append(self.inv_m, 0.0)
+        iI = np.append(self.inv_I, 0.0)
+        left = int(n_steps)
+        while left > 0:
+            k = min(left, self.CHUNK)
             alert = self._alert()
-            cell = d_max + alert
-            ci, cj, pn, pt = _nlgs.step(
-                st.position, st.velocity, st.spin, st.radius, self.inv_m, self.inv_I,
+            rows = np.zeros((k, 6))
+            ci, cj, pn, pt = _nlgs.run_steps(
+                k, st.position, V, rb, im, iI,
                 self.gravity[0], self.gravity[1], self.center[0], self.center[1], self.R, self.omega,
                 self.h, self.theta, m.restitution_bead, m.restitution_wall,
-                m.friction_bead, m.friction_wall, alert, cell,
+                m.friction_bead, m.friction_wall, alert, d_max + alert,
                 self.tol, self.max_it, self.relax,
-                self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, self._row,
+                self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, rows,
             )
             self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = ci, cj, pn, pt
-            st.step += 1
-            st.time += self.h
-            self._record(self._row)
+            st.velocity[:] = V[:n, :2]
+            st.spin[:] = V[:n, 2]
+            for row in rows:
+                st.step += 1
+                self._record(row)
+            st.time = self.t0 + st.step * self.h
+            left -= k
 
     def _record(self, row) -> None:
         s = self.stats
@@ -156,7 +173,7 @@ class Solver:
             s.history.append((self.state.step, it, float(row[1]), int(row[2]), int(row[3]), float(row[5])))
 
     def contacts(self):
-        """The last step's contact list: (i, j, Pn, Pt), j = -1 for the wall."""
+        """The last step's contact list: (i, j, Pn, Pt), j = N (the bead count) for the wall."""
         return self.prev_i.copy(), self.prev_j.copy(), self.prev_pn.copy(), self.prev_pt.copy()
 
     def set_contacts(self, ci, cj, pn, pt) -> None:

@@ -13,7 +13,8 @@ def small_pile(**over):
 
 
 def _settled(tol):
-    sim = simulate(small_pile(**{"solver.tolerance": tol, "protocol.settle_time": 2.0}))
+    sim = simulate(small_pile(**{"solver.tolerance": tol, "protocol.settle_time": 3.0,
+                                 "protocol.settle_speed": 1e-5}))
     sim.settle()
     return sim
 

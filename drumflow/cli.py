@@ -1,0 +1,202 @@
+"""The ``drumflow`` command line: a thin layer over the Python API (SPEC section 8).
+
+Errors a user can fix (bad config, missing file, existing output) print one
+line naming the file, key or value at fault and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .types import DrumflowError
+
+__all__ = ["main"]
+
+
+def _add_sim_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", choices=["quick", "paper"], default=None, help="base configuration (default: paper)")
+    p.add_argument("--config", type=Path, help="TOML file on top of the preset")
+    p.add_argument("--rpm", type=float, help="drum speed (rpm, + counter-clockwise)")
+    p.add_argument("--seed", type=int, help="random seed of the packing")
+    p.add_argument("--dt", type=float, help="time step (s)")
+    p.add_argument("--tolerance", type=float, help="NLGS tolerance")
+    p.add_argument("--rotations", type=float, help="transient turns before recording")
+    p.add_argument("--record-turns", type=float, help="turns over which frames are recorded")
+    p.add_argument("--frames", type=int, help="frames to record")
+    p.add_argument("--threads", type=int, help="numba threads")
+
+
+def _config(args):
+    from .sim import load_config, with_overrides
+
+    cfg = load_config(args.config, preset_name=args.preset)
+    return with_overrides(
+        cfg,
+        **{
+            "drum.rpm": args.rpm,
+            "seed": args.seed,
+            "solver.dt": args.dt,
+            "solver.tolerance": args.tolerance,
+            "solver.threads": args.threads,
+            "protocol.transient_turns": args.rotations,
+            "protocol.record_turns": args.record_turns,
+            "protocol.frames": args.frames,
+        },
+    )
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="drumflow", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="verb", required=True, metavar="VERB")
+
+    p = sub.add_parser("simulate", help="simulate one run of the drum into an H5MD file")
+    _add_sim_options(p)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("analyze", help="coarse-grain trajectories and run the closure into a NetCDF file")
+    p.add_argument("runs", nargs="+", type=Path)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--theta", type=float, default=None, help="free-surface slope (deg); measured if omitted")
+    p.add_argument("--threshold", type=float, default=0.2, help="flowing phase: vx > threshold (sqrt(g d))")
+    p.add_argument("--cell", type=float, default=1.0, help="cell side (units of d)")
+    p.add_argument("--temperature", choices=["paper", "local"], default="paper")
+    p.add_argument("--force", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("report", help="figures, summary.json and report.html from fields files")
+    p.add_argument("fields", nargs="+", type=Path)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--force", action="store_true")
+
+    p = sub.add_parser("sweep", help="speeds x packings, simulated and coarse-grained (dask)")
+    _add_sim_options(p)
+    p.add_argument("--runs", type=int, default=1, help="independent packings per speed")
+    p.add_argument("--speeds", "--rpm-list", dest="speeds", type=float, nargs="+", default=None,
+                   help="speeds (rpm); also accepted as --rpm X Y ...")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--workers", type=int, default=None, help="local dask workers")
+    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
+    p.add_argument("--force", action="store_true")
+
+    p = sub.add_parser("reproduce", help="sweep + analyze + report: the paper's results")
+    _add_sim_options(p)
+    p.add_argument("--runs", type=int, default=None)
+    p.add_argument("--speeds", type=float, nargs="+", default=None)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--scheduler", default=None)
+    p.add_argument("--force", action="store_true")
+
+    p = sub.add_parser("import", help="convert a LAMMPS/LIGGGHTS dump or CSV into an H5MD trajectory")
+    p.add_argument("source", type=Path)
+    p.add_argument("--format", choices=["lammps", "csv", "h5md"], required=True)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--drum-radius", type=float, help="drum radius (m)")
+    p.add_argument("--drum-center", type=float, nargs=2, default=(0.0, 0.0), help="drum centre x z (m)")
+    p.add_argument("--omega", type=float, help="drum angular velocity (rad/s, + CCW)")
+    p.add_argument("--rpm", type=float, help="drum speed (rpm, + CCW), instead of --omega")
+    p.add_argument("--gravity", type=float, default=9.81, help="|g| (m/s^2), along -z")
+    p.add_argument("--plane", choices=["xz", "xy"], default="xz", help="plane of the 2D drum in the dump")
+    p.add_argument("--force", action="store_true")
+
+    p = sub.add_parser("export-vtk", help="ParaView time series from a trajectory or fields file")
+    p.add_argument("source", type=Path)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--force", action="store_true")
+    return ap
+
+
+def _speeds(args, default):
+    if args.speeds:
+        return list(args.speeds)
+    if args.rpm is not None:
+        return [args.rpm]
+    return list(default)
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _dispatch(args)
+    except DrumflowError as exc:
+        print(f"drumflow {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"drumflow {args.verb}: interrupted; completed work is kept "
+              "(simulate/sweep: rerun with --resume / the same command to continue)", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args) -> int:
+    from .sweep import tasks
+
+    if args.verb == "simulate":
+        cfg = _config(args)
+        summary = tasks.simulate_to_file(cfg, args.out, force=args.force, resume=args.resume,
+                                         progress=not args.no_progress)
+        print(json.dumps(summary, indent=1))
+        print(f"wrote {args.out}", file=sys.stderr)
+        return 0
+    if args.verb == "analyze":
+        fields, result = tasks.analyze_files(args.runs, args.out, theta_deg=args.theta, threshold=args.threshold,
+                                             cell=args.cell, temperature=args.temperature, force=args.force,
+                                             progress=not args.no_progress)
+        print(f"theta = {fields.theta_deg:.2f} deg, K = {result.K:.3f} +- {result.K_err:.3f}, "
+              f"nu* = {result.nu_star:.4f} +- {result.nu_star_err:.4f}, R2_F = {result.R2_F:.3f}, "
+              f"R2_G = {result.R2_G:.3f}")
+        print(f"wrote {args.out}", file=sys.stderr)
+        return 0
+    if args.verb == "report":
+        written = tasks.report_files(args.fields, args.out, force=args.force)
+        print(f"wrote {len(written)} files into {args.out}", file=sys.stderr)
+        return 0
+    if args.verb in ("sweep", "reproduce"):
+        from .sweep import run_sweep
+
+        cfg = _config(args)
+        preset = args.preset or "paper"
+        default_speeds = [6.0] if preset == "quick" else [2.0, 4.0, 5.0, 6.0, 10.0, 15.0]
+        runs = args.runs if args.runs is not None else (1 if preset == "quick" else 20)
+        result = run_sweep(cfg, _speeds(args, default_speeds), runs, args.out, workers=args.workers,
+                           scheduler=args.scheduler, force=args.force,
+                           analyze=args.verb == "reproduce", report=args.verb == "reproduce")
+        print(json.dumps(result, indent=1, default=str))
+        return 0
+    if args.verb == "import":
+        import math
+
+        from .io import import_trajectory
+        from .types import Drum
+
+        drum = None
+        if args.drum_radius is not None:
+            omega = args.omega if args.omega is not None else (
+                args.rpm * 2 * math.pi / 60 if args.rpm is not None else 0.0)
+            drum = Drum(radius=args.drum_radius, center=tuple(args.drum_center), omega=omega,
+                        gravity=(0.0, -args.gravity))
+        elif args.format != "h5md":
+            raise DrumflowError("import: --drum-radius is required (and --omega or --rpm) for "
+                                f"--format {args.format}")
+        options = {"force": args.force}
+        if args.format == "lammps":
+            options["plane"] = args.plane
+        run = import_trajectory(args.source, args.out, args.format, drum, **options)
+        print(f"wrote {args.out}: {run.n_frames} frames of {run.n_beads} beads", file=sys.stderr)
+        return 0
+    if args.verb == "export-vtk":
+        from .io import export_vtk
+
+        written = export_vtk(args.source, args.out, force=args.force)
+        print(f"wrote {len(written)} files into {args.out}", file=sys.stderr)
+        return 0
+    raise DrumflowError(f"unknown verb {args.verb!r}")  # argparse already refuses this
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
