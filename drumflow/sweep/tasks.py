@@ -53,7 +53,8 @@ def simulate_to_file(config, out, *, force: bool = False, resume: bool = False,
             raise DrumflowError(f"{out}: has no checkpoint to resume from (use --force to start again)")
         if ck.attrs.get("phase") == "done":
             log(f"{out}: run already complete, nothing to do")
-            return dict(ck.attrs.get("summary") or {})
+            summary = ck.attrs.get("summary") or "{}"
+            return json.loads(summary) if isinstance(summary, str) else dict(summary)
         sim = Simulation.from_checkpoint(ck.arrays, ck.attrs, progress=progress)
         writer = TrajectoryWriter(out, sim.drum, sim.diameter, append=True)
         if writer.n_frames > ck.n_frames:
@@ -96,7 +97,8 @@ def analyze_files(paths: Sequence, out, *, theta_deg=None, threshold: float = 0.
     """
     from ..closure import closure
     from ..coarse import coarse_grain
-    from ..io import prepare_output, read_trajectory, write_fields
+    from ..io import read_trajectory, write_fields
+    from ..io._common import prepare_output
 
     out = Path(out)
     prepare_output(out, force, "fields file")
