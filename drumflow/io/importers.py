@@ -160,7 +160,9 @@ def _iter_dump(path: Path, min_step: int | None) -> Iterator[_DumpFrame]:
             lines = []
             for _ in range(n_atoms):
                 row = fh.readline()
-                if not row:
+                if not row or (not row.endswith("\n") and len(lines) + 1 < n_atoms):
+                    if row:
+                        ln += 1
                     raise fail(f"{path}:{ln}", f"file ends inside the ATOMS block of step {step} (line {header_line}): {len(lines)} of {n_atoms} atoms")
                 ln += 1
                 lines.append(row)
