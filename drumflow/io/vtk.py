@@ -12,8 +12,8 @@ For an H5MD trajectory ``RUN.h5`` the output directory receives
 - ``RUN.pvd``: the time series collection (open this one in ParaView).
 
 For a fields file ``FIELDS.nc``: ``FIELDS.vtr``, a RectilinearGrid whose
-cells are the coarse-graining cells (x, z in units of d, VTK Y = analysis z)
-with every (z, x) variable as cell data (plus ``velocity`` = (vx, vz, 0)) and
+cells are the coarse-graining cells (x, z in units of d, VTK Y = analysis z,
+both ascending: rows are reordered when the file's z decreases) with every (z, x) variable as cell data (plus ``velocity`` = (vx, vz, 0)) and
 the global numbers (K, nu_star, theta_deg, ...) and the psi-bin curves
 (psi_bin, F, G, F_count) as field data; and ``FIELDS_snapshot.vtp`` with the
 per-bead snapshot when the file has one.
@@ -237,13 +237,20 @@ def _export_fields(src: Path, out: Path, force: bool) -> list[Path]:
     names = [f"{stem}.vtr"] + ([f"{stem}_snapshot.vtp"] if fields.snapshot is not None else [])
     _prepare_dir(out, names, force)
     nz, nx = np.asarray(fields.vx).shape
+    # VTK wants ascending coordinates: reorder the cells when x or z decrease
+    ix = np.argsort(np.asarray(fields.x), kind="stable")
+    iz = np.argsort(np.asarray(fields.z), kind="stable")
+
+    def flat(a):
+        return np.asarray(a)[iz][:, ix].reshape(-1)
+
     cells = []
     for name in GRID_VARIABLES:
-        cells.append((name, np.asarray(getattr(fields, name)).reshape(-1), 1))
-    vel = np.stack([np.asarray(fields.vx).reshape(-1), np.asarray(fields.vz).reshape(-1)], axis=1)
+        cells.append((name, flat(getattr(fields, name)), 1))
+    vel = np.stack([flat(fields.vx), flat(fields.vz)], axis=1)
     cells.append(("velocity", _vec3(vel), 3))
     for key, a in fields.variances.items():
-        cells.append((f"{key}_var", np.asarray(a).reshape(-1), 1))
+        cells.append((f"{key}_var", flat(a), 1))
     field: list[tuple[str, np.ndarray]] = []
     for key in ("theta_deg", "omega_rpm", "d_mean_m", "g", "n_frames", "n_runs", "threshold", "drum_radius_d"):
         field.append((key, np.array([getattr(fields, key)])))
@@ -260,8 +267,8 @@ def _export_fields(src: Path, out: Path, force: bool) -> list[Path]:
         for key, (dims, a) in closure.arrays.items():
             a = np.asarray(a)
             if tuple(dims) == ("z", "x") and a.shape == (nz, nx):
-                cells.append((str(key), a.reshape(-1), 1))
-    xe, ze = _edges(fields.x), _edges(fields.z)
+                cells.append((str(key), flat(a), 1))
+    xe, ze = _edges(np.asarray(fields.x)[ix]), _edges(np.asarray(fields.z)[iz])
     ext = f"0 {nx} 0 {nz} 0 0"
     s = [_HEADER.format(kind="RectilinearGrid"), f'<RectilinearGrid WholeExtent="{ext}">\n', _field_data(field)]
     s.append(f'<Piece Extent="{ext}">\n<CellData Scalars="T" Vectors="velocity">\n')

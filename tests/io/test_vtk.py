@@ -100,14 +100,16 @@ def test_fields_export_rectilinear_grid(tmp_path):
     assert grid.get("WholeExtent") == "0 5 0 4 0 0"
     coords = [decode(el) for el in grid.find("Piece/Coordinates").findall("DataArray")]
     np.testing.assert_allclose(coords[0], np.arange(6) - 2.5)  # x edges around centres -2..2
-    np.testing.assert_allclose(coords[1], -np.arange(5.0))  # z edges around -0.5..-3.5
+    np.testing.assert_allclose(coords[1], np.arange(-4.0, 0.5))  # z centres -0.5..-3.5, ascending edges
     cells = arrays(grid.find("Piece/CellData"))
     for name in ("vx", "vz", "T", "nu", "q", "psi", "count", "phase", "T_var", "vx_var", "psi_pred"):
         assert cells[name].shape == (20,)
-    np.testing.assert_array_equal(cells["T"], fl.T.reshape(-1))  # x fastest: VTK cell order
-    np.testing.assert_array_equal(cells["vx"], fl.vx.reshape(-1))  # NaN survive
-    np.testing.assert_array_equal(cells["count"], fl.count.reshape(-1))
-    np.testing.assert_array_equal(cells["velocity"][:, 1], fl.vz.reshape(-1))
+    up = slice(None, None, -1)  # the file's z decreases: VTK rows go bottom-up
+    np.testing.assert_array_equal(cells["T"], fl.T[up].reshape(-1))  # x fastest: VTK cell order
+    np.testing.assert_array_equal(cells["vx"], fl.vx[up].reshape(-1))  # NaN survive
+    np.testing.assert_array_equal(cells["count"], fl.count[up].reshape(-1))
+    np.testing.assert_array_equal(cells["velocity"][:, 1], fl.vz[up].reshape(-1))
+    np.testing.assert_array_equal(cells["psi_pred"], cl.arrays["psi_pred"][1][up].reshape(-1))
     field = arrays(grid.find("FieldData"))
     assert field["K"][0] == cl.K and field["theta_deg"][0] == fl.theta_deg
     np.testing.assert_array_equal(field["F"], cl.F)
@@ -130,3 +132,29 @@ def test_export_rejects_other_files(tmp_path):
         export_vtk(q, tmp_path / "o")
     with pytest.raises(DrumflowError, match="no such file"):
         export_vtk(tmp_path / "absent.h5", tmp_path / "o")
+
+
+def test_files_load_in_vtk_when_available(tmp_path):
+    """Cross-check with VTK's own XML readers (skipped where the vtk package is absent)."""
+    pytest.importorskip("vtkmodules.vtkIOXML")
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataReader, vtkXMLRectilinearGridReader
+
+    frames, d = make_frames(7, 2), make_diameter(7)
+    export_vtk(write_run(tmp_path / "run.h5", frames, d), tmp_path / "o")
+    r = vtkXMLPolyDataReader()
+    r.SetFileName(str(tmp_path / "o" / "run_000001.vtp"))
+    r.Update()
+    poly = r.GetOutput()
+    assert r.GetErrorCode() == 0 and poly.GetNumberOfPoints() == 7 and poly.GetNumberOfVerts() == 7
+    np.testing.assert_array_equal(vtk_to_numpy(poly.GetPoints().GetData())[:, :2], frames[1].position)
+    np.testing.assert_array_equal(vtk_to_numpy(poly.GetPointData().GetArray("angular_velocity")), frames[1].angular_velocity)
+
+    fl = make_fields(3, 4)
+    export_vtk(write_fields(tmp_path / "f.nc", fl), tmp_path / "o")
+    g = vtkXMLRectilinearGridReader()
+    g.SetFileName(str(tmp_path / "o" / "f.vtr"))
+    g.Update()
+    grid = g.GetOutput()
+    assert grid.GetDimensions() == (5, 4, 1) and grid.GetNumberOfCells() == 12
+    np.testing.assert_array_equal(vtk_to_numpy(grid.GetCellData().GetArray("T")), fl.T[::-1].reshape(-1))
