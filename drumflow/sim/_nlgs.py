@@ -148,8 +148,9 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
 
     prev_* are the contacts (sorted by (i, j)) and impulses of the step before,
     for the warm start.  Returns the last step's (ci, cj, pn, pt).  Row k of
-    stats (n_steps, 6) receives [sweeps, final norm, contacts, contacts
-    predicted closed, contacts persisted, max overlap at the end of the step (m)].
+    stats (n_steps, 8) receives [sweeps, final norm, contacts, contacts
+    predicted closed, contacts persisted, max overlap at the end of the step (m),
+    sum of the overlaps (m), number of overlapping contacts].
     """
     n = x.shape[0]
     x_m = np.empty_like(x)
@@ -180,11 +181,16 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
                 _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
         it, err = nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax)
         max_overlap = 0.0
+        sum_overlap = 0.0
+        n_overlap = 0
         for c in range(nc):
             un, _ = _relative_velocity(C, c, ci[c], cj[c], V, rb)
             g_end = gap[c] + h * theta * un
-            if -g_end > max_overlap:
-                max_overlap = -g_end
+            if g_end < 0.0:
+                sum_overlap -= g_end
+                n_overlap += 1
+                if -g_end > max_overlap:
+                    max_overlap = -g_end
             pn[c] = C[c, PN]
             pt[c] = C[c, PT]
         for i in range(n):
@@ -196,6 +202,8 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
         stats[k, 3] = n_closed
         stats[k, 4] = hits
         stats[k, 5] = max_overlap
+        stats[k, 6] = sum_overlap
+        stats[k, 7] = n_overlap
         prev_i = ci
         prev_j = cj
         prev_pn = pn

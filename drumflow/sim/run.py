@@ -18,7 +18,7 @@ import numpy as np
 from ..types import Drum, DrumflowError, Frame
 from .config import SimConfig, config_from_dict
 from .fill import FillReport, fill_report, initial_packing
-from .solver import BeadState, Solver
+from .solver import BeadState, Solver, StepStats
 
 __all__ = ["Simulation", "simulate"]
 
@@ -43,6 +43,7 @@ class Simulation:
         self.drum = Drum(radius=config.drum.radius, center=(0.0, 0.0), omega=config.drum.omega,
                          gravity=(0.0, -config.gravity))
         self.fill: FillReport | None = None
+        self.settle_stats: StepStats | None = None
         self.phase = "fill"          # fill -> transient -> record -> done
         self.frames_done = 0
         self.rotation_start = math.nan
@@ -94,6 +95,9 @@ class Simulation:
         self.state.spin[:] = 0.0
         solver.set_contacts(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0), np.empty(0))
         self.settle_time = self.state.time
+        # statistics of the rotation phases start afresh (the settling collapse has its own)
+        self.settle_stats = solver.stats
+        solver.stats = StepStats()
         self.fill = fill_report(self.state, self.config.drum.radius)
         self.phase = "transient"
         return self.fill
@@ -193,6 +197,9 @@ class Simulation:
             "last_residual": s.last_residual,
             "max_residual": s.max_residual,
             "max_overlap_over_d": s.max_overlap / d_mean,
+            "mean_overlap_over_d": s.mean_overlap / d_mean,
+            "settle_max_overlap_over_d": (None if self.settle_stats is None
+                                          else self.settle_stats.max_overlap / d_mean),
             "wall_time_s": self.wall_time,
         }
 

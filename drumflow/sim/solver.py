@@ -62,6 +62,8 @@ class StepStats:
     contacts: int = 0
     active: int = 0
     max_overlap: float = 0.0
+    overlap_sum: float = 0.0
+    overlap_count: int = 0
     last_iterations: int = 0
     last_residual: float = 0.0
     last_contacts: int = 0
@@ -70,6 +72,11 @@ class StepStats:
 
     def mean(self, what: str) -> float:
         return getattr(self, what) / self.steps if self.steps else 0.0
+
+    @property
+    def mean_overlap(self) -> float:
+        """Mean overlap (m) over the contacts that overlap at the end of their step."""
+        return self.overlap_sum / self.overlap_count if self.overlap_count else 0.0
 
 
 class Solver:
@@ -138,7 +145,7 @@ class Solver:
         while left > 0:
             k = min(left, self.CHUNK)
             alert = self._alert()
-            rows = np.zeros((k, 6))
+            rows = np.zeros((k, 8))
             ci, cj, pn, pt = _nlgs.run_steps(
                 k, st.position, V, rb, im, iI,
                 self.gravity[0], self.gravity[1], self.center[0], self.center[1], self.R, self.omega,
@@ -165,6 +172,8 @@ class Solver:
         s.contacts += int(row[2])
         s.active += int(row[3])
         s.max_overlap = max(s.max_overlap, float(row[5]))
+        s.overlap_sum += float(row[6])
+        s.overlap_count += int(row[7])
         s.last_iterations = it
         s.last_residual = float(row[1])
         s.last_contacts = int(row[2])
