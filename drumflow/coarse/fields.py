@@ -13,18 +13,16 @@ def stream_function(vx, x, z, *, center, radius, return_filled=False):
     vx     : (nz, nx) cell means (sqrt(g d)), NaN where a cell has no sample
     x, z   : cell centres (d), uniform spacing h in z
     center : drum centre (d); radius : drum radius (d)
-    Returns (nz, nx) psi (d sqrt(g d)) at the cell centres (and, with
-    ``return_filled``, the number of empty cells integrated through); NaN below the wall
-    cell, above the highest sampled cell of the column and off the drum.
+    Returns (nz, nx) psi (d sqrt(g d)) at the cell centres from the lowest to the
+    highest sampled cell of each column, NaN elsewhere (and, with
+    ``return_filled``, the number of empty cells integrated through).
 
-    Per column the wall sits at ``z_w = cz - sqrt(R^2 - (x - cx)^2)`` exactly.
-    From z_w to the centre of the cell holding the wall, vx is the linear
-    profile through the first two cells evaluated at the segment's midpoint;
-    then the trapezoid rule between cell centres, so that
-    ``(psi[j+1] - psi[j]) / h = (vx[j] + vx[j+1]) / 2``.  Empty cells below the
-    column's highest sampled cell are filled by linear interpolation along z
-    (from vx = 0 at the wall, which is at rest in the drum frame, when the
-    gap touches the wall); the caller masks them out of the output.
+    In each column vx(u) is the piecewise-linear profile through the sampled
+    cell centres (empty cells in between are interpolated, linear extrapolation
+    below the lowest), integrated exactly from the wall ``z_w = cz - sqrt(R^2 -
+    (x - cx)^2)`` (``z_w = cz`` for a column centred beyond the drum).  Between
+    centres this is the trapezoid rule, so ``(psi[j+1] - psi[j]) / h = (vx[j] +
+    vx[j+1]) / 2``; cells below z_w (samples in a steep column) get psi < 0.
     """
     vx = np.asarray(vx, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -35,35 +33,37 @@ def stream_function(vx, x, z, *, center, radius, return_filled=False):
     psi = np.full((nz, nx), np.nan)
     filled = 0
     for i in range(nx):
-        dx = x[i] - cx
-        if abs(dx) >= radius:
-            continue
-        zw = cz - np.sqrt(radius * radius - dx * dx)
         col = vx[:, i]
-        fin_all = np.isfinite(col)
-        if not fin_all.any():
+        fin = np.isfinite(col)
+        if not fin.any():
             continue
-        j0 = int(np.searchsorted(z + 0.5 * h, zw, side="right"))
-        jtop = int(np.flatnonzero(fin_all)[-1])
-        if jtop < j0:
-            continue
-        v = col[j0:jtop + 1].copy()
-        zz = z[j0:jtop + 1]
-        fin = np.isfinite(v)
-        if not fin.all():
-            xp, fp = zz[fin], v[fin]
-            if not fin[0]:
-                xp = np.concatenate(([zw], xp))
-                fp = np.concatenate(([0.0], fp))
-            v[~fin] = np.interp(zz[~fin], xp, fp)
-            filled += int((~fin).sum())
-        slope = (v[1] - v[0]) / h if v.size > 1 else 0.0
-        zmid = 0.5 * (zw + zz[0])
-        p = np.empty_like(v)
-        p[0] = (zz[0] - zw) * (v[0] + slope * (zmid - zz[0]))
-        if v.size > 1:
-            p[1:] = p[0] + np.cumsum(0.5 * h * (v[1:] + v[:-1]))
-        psi[j0:jtop + 1, i] = p
+        dx = x[i] - cx
+        zw = cz - np.sqrt(max(radius * radius - dx * dx, 0.0))
+        idx = np.flatnonzero(fin)
+        jlo, jhi = int(idx[0]), int(idx[-1])
+        zz = z[jlo:jhi + 1]
+        v = col[jlo:jhi + 1].copy()
+        gap = ~fin[jlo:jhi + 1]
+        if gap.any():
+            v[gap] = np.interp(zz[gap], zz[~gap], v[~gap])
+            filled += int(gap.sum())
+        F = np.zeros_like(v)  # integral from the lowest sampled centre
+        F[1:] = np.cumsum(0.5 * h * (v[1:] + v[:-1]))
+        if v.size == 1:
+            Fw = (zw - zz[0]) * v[0]
+        elif zw <= zz[0] or zw >= zz[-1]:
+            k = 0 if zw <= zz[0] else v.size - 2
+            slope = (v[k + 1] - v[k]) / h
+            zref = zz[0] if k == 0 else zz[-1]
+            vref = v[0] if k == 0 else v[-1]
+            Fref = F[0] if k == 0 else F[-1]
+            Fw = Fref + (zw - zref) * (vref + slope * 0.5 * (zw - zref))
+        else:
+            k = min(int((zw - zz[0]) // h), v.size - 2)
+            t = (zw - zz[k]) / h
+            vw = v[k] + t * (v[k + 1] - v[k])
+            Fw = F[k] + (zw - zz[k]) * 0.5 * (v[k] + vw)
+        psi[jlo:jhi + 1, i] = F - Fw
     return (psi, filled) if return_filled else psi
 
 
