@@ -116,3 +116,17 @@ def plane_axes(plane: str, where) -> tuple[int, int, int, float]:
     c = 3 - a - b
     sign = 1.0 if (a, b, c) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
     return a, b, c, sign
+
+
+def h5file(path, mode: str):
+    """h5py.File with HDF5 file locking where the filesystem supports it.
+
+    'best-effort' locking still refuses a file another process is writing,
+    but does not fail on filesystems without locks (some network mounts).
+    """
+    import h5py
+
+    try:
+        return h5py.File(path, mode, locking="best-effort")
+    except (TypeError, ValueError):  # h5py/HDF5 without the option
+        return h5py.File(path, mode)

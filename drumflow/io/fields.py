@@ -43,7 +43,7 @@ import h5py
 import numpy as np
 
 from ..types import ClosureResult, Fields, Snapshot
-from ._common import fail, prepare_output, temp_sibling
+from ._common import fail, h5file, prepare_output, temp_sibling
 
 __all__ = ["write_fields", "read_fields", "is_fields_file", "GRID_VARIABLES", "UNITS"]
 
@@ -385,7 +385,7 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
 def is_fields_file(path) -> bool:
     """True when ``path`` is a NetCDF-4/HDF5 file with the (z, x) variable ``vx``."""
     try:
-        with h5py.File(path, "r") as f:
+        with h5file(path, "r") as f:
             return "vx" in f and "x" in f and "z" in f and "h5md" not in f
     except (OSError, ValueError):
         return False

@@ -37,7 +37,7 @@ import h5py
 import numpy as np
 
 from ..types import Drum, DrumflowError, Frame, Run
-from ._common import fail, plane_axes, prepare_output, unit_factor
+from ._common import fail, h5file, plane_axes, prepare_output, unit_factor
 
 __all__ = [
     "TrajectoryWriter",
@@ -171,7 +171,7 @@ class TrajectoryWriter:
             except OSError as exc:
                 raise fail(self.path, f"cannot remove the existing file ({exc.strerror})") from None
         try:
-            f = h5py.File(self.path, "w")
+            f = h5file(self.path, "w")
         except OSError as exc:
             raise fail(self.path, f"cannot create the file ({exc})") from None
         self._file = f
@@ -248,7 +248,7 @@ class TrajectoryWriter:
             have = "has" if run.has_angular_velocity else "has no"
             raise fail(self.path, f"cannot append: the file {have} angular_velocity but with_angular_velocity={self.with_angular_velocity}")
         try:
-            self._file = h5py.File(self.path, "r+")
+            self._file = h5file(self.path, "r+")
         except OSError as exc:
             raise fail(self.path, f"cannot open for appending ({exc})") from None
         if not self._file[PARTICLES + "/position/value"].maxshape[0] is None:
@@ -536,8 +536,11 @@ class _open_h5:
         if not ok:
             raise fail(p, "not an HDF5 file (expected an H5MD trajectory)")
         try:
-            self.f = h5py.File(p, "r")
+            self.f = h5file(p, "r")
         except OSError as exc:
+            if "lock" in str(exc).lower():
+                raise fail(p, "is open for writing by another process (a running simulation?); "
+                              "read it when the writer has finished") from None
             raise fail(p, f"cannot open the HDF5 file ({exc})") from None
         return self.f
 
@@ -549,7 +552,7 @@ class _open_h5:
 def is_h5md(path) -> bool:
     """True when ``path`` is an HDF5 file with an /h5md group."""
     try:
-        with h5py.File(path, "r") as f:
+        with h5file(path, "r") as f:
             return "h5md" in f
     except (OSError, ValueError):
         return False

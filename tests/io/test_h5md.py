@@ -308,6 +308,8 @@ def test_sigkill_midway_leaves_a_valid_file(tmp_path):
                 break
             reported = int(line)
         assert reported >= 12, proc.stderr.read()
+        with pytest.raises(DrumflowError, match="open for writing by another process"):
+            read_trajectory(p)
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
