@@ -1,13 +1,13 @@
 """drumflow.closure: equation of state, F(psi), G(psi), collapse quality and consistency (SPEC section 6).
 
 Public entry point :func:`closure` (Fields -> ClosureResult), plus the pieces it
-is built from, usable on their own: :func:`fit_eos`, :class:`LogSpline` (the F'
+is built from, usable on their own: :func:`fit_eos`, :class:`PsiSpline` (the F'
 smoother), :func:`solve_psi_newton` (the 2D Newton solver), the 1D profiles
 (:func:`psi_flowing_1d`, :func:`psi_static_1d_ivp`, :func:`psi_static_1d_bvp`)
 and :func:`collapse_scatter` (scatter against statistics).
 """
 
-from .binning import BinStats, LogSpline, bin_stats, interp_bins, log_edges, weighted_r2
+from .binning import BinStats, PsiSpline, bin_stats, interp_bins, log_edges, weighted_r2
 from .core import ClosureWarning, closure
 from .eos import EOSExclusion, EOSFit, eos_mask, fit_eos, wall_distance
 from .newton import NewtonConvergenceError, NewtonSolution, laplacian_system, solve_psi_newton
@@ -30,7 +30,7 @@ __all__ = [
     "eos_mask",
     "wall_distance",
     "BinStats",
-    "LogSpline",
+    "PsiSpline",
     "bin_stats",
     "interp_bins",
     "log_edges",

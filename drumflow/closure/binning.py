@@ -1,9 +1,9 @@
 """Logarithmic psi bins, count-weighted bin statistics and the smooth fit of F and G.
 
-F'(psi) comes from a cubic smoothing spline of the bin means in u = log(psi)
-(scipy's ``make_smoothing_spline``: penalised least squares with the penalty
-chosen by generalised cross-validation, weights = number of cells per bin),
-differentiated analytically: F' = F_u / psi, F'' = (F_uu - F_u) / psi^2.
+F'(psi) comes from a cubic smoothing spline of the bin means against psi
+(scipy's ``make_smoothing_spline``: penalised least squares, penalty on
+int F''(psi)^2 dpsi chosen by generalised cross-validation, weights = number of
+inverse variances of the bin means), differentiated analytically.
 Outside the range of bin means the curve is continued linearly in psi with the
 end value and slope (C1), so F', F'' and G, G' are defined for every psi that
 the 2D Newton solver may visit.
@@ -18,7 +18,7 @@ from scipy.interpolate import make_smoothing_spline
 
 from drumflow.types import DrumflowError
 
-__all__ = ["BinStats", "log_edges", "bin_stats", "interp_bins", "weighted_r2", "LogSpline"]
+__all__ = ["BinStats", "log_edges", "bin_stats", "interp_bins", "weighted_r2", "PsiSpline", "gcv_lambda"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,19 @@ class BinStats:
     @property
     def filled(self) -> np.ndarray:
         return self.n_cells > 0
+
+    def precision(self) -> np.ndarray:
+        """Weights of the bin means for the smooth fit: n_cells / std^2 (inverse variance of the
+        mean), std^2 floored at 1% of the median over bins of >= 2 cells (single-cell bins
+        and bins of identical values would otherwise weigh infinitely); 0 for empty bins."""
+        v = self.std**2
+        multi = (self.n_cells >= 2) & np.isfinite(v)
+        med = np.median(v[multi]) if multi.any() else 0.0
+        floor = max(0.01 * med, 1e-300)
+        out = np.zeros(self.n_cells.shape)
+        f = self.filled
+        out[f] = self.n_cells[f] / np.maximum(np.nan_to_num(v[f]), floor)
+        return out
 
 
 def weighted_quantile(v, w, q):
@@ -86,6 +99,11 @@ def bin_stats(coord, values, weights, edges) -> BinStats:
     weights = np.asarray(weights, float).ravel()
     nb = len(edges) - 1
     ok = np.isfinite(coord) & np.isfinite(values) & (weights > 0) & (coord >= edges[0]) & (coord < edges[-1])
+    # sum in a canonical order (by coordinate, then value, weight) so that the bin statistics do
+    # not depend on how the grid is laid out, down to the last bit
+    o = np.lexsort((weights[ok], values[ok], coord[ok]))
+    coord, values, weights = coord[ok][o], values[ok][o], weights[ok][o]
+    ok = np.ones(coord.size, bool)
     k = np.searchsorted(edges, coord[ok], side="right") - 1
     w = weights[ok]
     sw = np.bincount(k, w, nb)
@@ -108,15 +126,26 @@ def bin_stats(coord, values, weights, edges) -> BinStats:
 
 
 def interp_bins(stats: BinStats, coord):
-    """Bin means interpolated linearly in log(coord) at each coord (constant past the ends).
+    """Bin means interpolated linearly in log(coord) at each coord.
 
-    Coordinates outside the binned range give NaN.
+    Between the first and last bin means: linear interpolation; cells of the end
+    bins lying beyond their bin's mean: linear extrapolation from the two end bins.
+    Coordinates outside the binned range [edges[0], edges[-1]) give NaN.
     """
     coord = np.asarray(coord, float)
     f = stats.filled
     out = np.full(coord.shape, np.nan)
     inside = np.isfinite(coord) & (coord >= stats.edges[0]) & (coord < stats.edges[-1])
-    out[inside] = np.interp(np.log(coord[inside]), np.log(stats.coord_mean[f]), stats.mean[f])
+    u = np.log(coord[inside])
+    uk = np.log(stats.coord_mean[f])
+    yk = stats.mean[f]
+    v = np.interp(u, uk, yk)
+    if uk.size >= 2:
+        lo = u < uk[0]
+        hi = u > uk[-1]
+        v[lo] = yk[0] + (u[lo] - uk[0]) * (yk[1] - yk[0]) / (uk[1] - uk[0])
+        v[hi] = yk[-1] + (u[hi] - uk[-1]) * (yk[-1] - yk[-2]) / (uk[-1] - uk[-2])
+    out[inside] = v
     return out
 
 
@@ -136,14 +165,50 @@ def weighted_r2(values, model, weights) -> float:
     return float(1.0 - np.sum(w * (y - f) ** 2) / den)
 
 
-class LogSpline:
-    """Smooth curve y(psi) through bin means: cubic smoothing spline in u = log psi.
+def gcv_lambda(x, y, w=None, per_decade: int = 4, decades=(-12, 2)) -> float:
+    """Penalty of the cubic smoothing spline minimising the weighted GCV score
+    V = n sum w (y - yhat)^2 / (n - tr H)^2, searched on a fixed log grid of
+    lam = span(x)^3 * 10^k (k from decades[0] to decades[1], per_decade steps).
+
+    A fixed grid makes the choice deterministic: rounding-level changes of the
+    data (e.g. another summation order) cannot move it, unlike a continuous
+    optimiser on a flat GCV curve.
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    n = x.size
+    w = np.ones(n) if w is None else np.asarray(w, float)
+    span = x[-1] - x[0]
+    ks = np.arange(decades[0] * per_decade, decades[1] * per_decade + 1) / per_decade
+    eye = np.eye(n)
+    best, best_lam = np.inf, None
+    for k in ks:
+        lam = span**3 * 10.0**k
+        H = make_smoothing_spline(x, eye, w=w, lam=lam)(x)  # column j: fit of the unit vector e_j
+        yhat = H @ y
+        tr = np.trace(H)
+        if n - tr <= 1e-9 * n:
+            continue
+        V = n * np.sum(w * (y - yhat) ** 2) / (n - tr) ** 2
+        if V < best * (1 - 1e-9):
+            best, best_lam = V, lam
+    return float(best_lam if best_lam is not None else span**3 * 10.0 ** decades[0])
+
+
+class PsiSpline:
+    """Smooth curve y(psi) through bin means: cubic smoothing spline in psi.
 
     psi, y : bin abscissae (> 0) and values; w : weights (e.g. cells per bin)
-    lam    : smoothing penalty, None = chosen by generalised cross-validation
+    lam    : smoothing penalty on int y''(psi)^2 dpsi, None = chosen by generalised
+             cross-validation over a fixed grid of penalties (:func:`gcv_lambda`)
     Call ``curve(psi, nu)`` for the value (nu=0), dy/dpsi (nu=1) or d2y/dpsi2 (nu=2).
-    Beyond the data range the curve continues linearly in psi (value and slope
-    of the end point), so nu=2 is 0 there.
+    Beyond the data range the curve continues linearly in psi (value and slope of
+    the end point), so nu=2 is 0 there.
+
+    The spline lives in psi, not log psi: the curvature penalty in psi makes
+    wiggles on the tiny psi intervals of the lowest log bins expensive, so the
+    noise of the near-zero bins is not amplified into F' (a spline in log psi
+    gives F' = F_u / psi, which multiplies that noise by 1/psi).
     """
 
     def __init__(self, psi, y, w=None, lam=None, name: str = "F"):
@@ -158,15 +223,18 @@ class LogSpline:
                 f"{name}: only {int(ok.sum())} non-empty psi bins; the smooth fit of {name}(psi) needs at least 5"
             )
         o = np.argsort(psi[ok])
-        u = np.log(psi[ok][o])
+        p = psi[ok][o]
         ww = None if w is None else w[ok][o] / np.mean(w[ok])
-        self.spline = make_smoothing_spline(u, y[ok][o], w=ww, lam=lam)
+        yy = y[ok][o]
+        if lam is None:
+            lam = gcv_lambda(p, yy, ww)
+        self.lam = float(lam)
+        self.spline = make_smoothing_spline(p, yy, w=ww, lam=lam)
         self.d1 = self.spline.derivative(1)
         self.d2 = self.spline.derivative(2)
-        self.p_lo, self.p_hi = float(np.exp(u[0])), float(np.exp(u[-1]))
-        self.y_lo, self.y_hi = float(self.spline(u[0])), float(self.spline(u[-1]))
-        self.s_lo = float(self.d1(u[0])) / self.p_lo
-        self.s_hi = float(self.d1(u[-1])) / self.p_hi
+        self.p_lo, self.p_hi = float(p[0]), float(p[-1])
+        self.y_lo, self.y_hi = float(self.spline(p[0])), float(self.spline(p[-1]))
+        self.s_lo, self.s_hi = float(self.d1(p[0])), float(self.d1(p[-1]))
 
     def __call__(self, psi, nu: int = 0):
         psi = np.asarray(psi, float)
@@ -175,17 +243,16 @@ class LogSpline:
         hi = psi > self.p_hi
         mid = ~lo & ~hi & np.isfinite(psi)
         p = psi[mid]
-        u = np.log(p)
         if nu == 0:
-            out[mid] = self.spline(u)
+            out[mid] = self.spline(p)
             out[lo] = self.y_lo + self.s_lo * (psi[lo] - self.p_lo)
             out[hi] = self.y_hi + self.s_hi * (psi[hi] - self.p_hi)
         elif nu == 1:
-            out[mid] = self.d1(u) / p
+            out[mid] = self.d1(p)
             out[lo] = self.s_lo
             out[hi] = self.s_hi
         elif nu == 2:
-            out[mid] = (self.d2(u) - self.d1(u)) / p**2
+            out[mid] = self.d2(p)
             out[lo] = 0.0
             out[hi] = 0.0
         else:

@@ -15,7 +15,7 @@ import numpy as np
 
 from drumflow.types import ClosureResult, DrumflowError, Fields
 
-from .binning import LogSpline, bin_stats, interp_bins, log_edges, weighted_r2
+from .binning import PsiSpline, bin_stats, interp_bins, log_edges, weighted_r2
 from .eos import EOSExclusion, eos_mask, fit_eos
 from .newton import NewtonConvergenceError, solve_psi_newton
 from .profiles import (
@@ -184,14 +184,14 @@ def closure(
     # --- F(psi) ----------------------------------------------------------------------------
     edges = log_edges(psi[pile], cnt[pile], n_bins, psi_range, psi_lo_quantile, name="Fields.psi")
     Fst = bin_stats(psi[pile], T[pile], cnt[pile], edges)
-    Fcurve = LogSpline(Fst.coord_mean, Fst.mean, Fst.n_cells, lam=smoothing, name="F")
+    Fcurve = PsiSpline(Fst.coord_mean, Fst.mean, Fst.precision(), lam=smoothing, name="F")
     binned = pile & (psi >= edges[0]) & (psi < edges[-1])
     dF_cell = np.where(pile, Fcurve(np.where(pile, psi, 1.0), 1), np.nan)
 
     # --- G(psi) ----------------------------------------------------------------------------
     Gval = np.where(pile & np.isfinite(q), q + K * dF_cell * logTref, np.nan)
     Gst = bin_stats(psi[pile], Gval[pile], cnt[pile], edges)
-    Gcurve = LogSpline(Gst.coord_mean, Gst.mean, Gst.n_cells, lam=smoothing, name="G")
+    Gcurve = PsiSpline(Gst.coord_mean, Gst.mean, Gst.precision(), lam=smoothing, name="G")
 
     # --- collapse quality ------------------------------------------------------------------
     F_at = np.where(binned, interp_bins(Fst, np.where(binned, psi, 1.0)), np.nan)

@@ -39,11 +39,9 @@ def G0_default(psi):
     return 0.3 * psi / (1.0 + 0.2 * psi)
 
 
-def _grid(R, h, z_top, flip_z=False):
+def _grid(R, h, z_top):
     x = np.arange(-R + h / 2, R, h)
     z = np.arange(-R + h / 2, z_top, h)
-    if flip_z:
-        z = z[::-1]
     X, Z = np.meshgrid(x, z)
     inside = (np.hypot(X, Z) < R) & (Z < 0)
     return x, z, X, Z, inside
@@ -85,7 +83,7 @@ def exp_layer_fields(
     with_snapshot=True,
 ) -> Fields:
     rng = np.random.default_rng(seed)
-    x, z, X, Z, inside = _grid(R, h, 3.0, flip_z)
+    x, z, X, Z, inside = _grid(R, h, 3.0)
     cos_t = np.cos(np.deg2rad(theta_deg))
     with np.errstate(invalid="ignore", divide="ignore"):
         s = np.sqrt(R**2 - X**2)
@@ -115,9 +113,10 @@ def exp_layer_fields(
             lambda bx, bz: nu_star * (1 + K * F0(psi_at(bx, bz)) / (np.minimum(bz, -0.5) * cos_t)),
             lambda bx, bz: (V / lam) * np.exp(bz / lam),
         )
+    fl = (lambda a: a[::-1]) if flip_z else (lambda a: a)  # same cells, z listed top to bottom
     return Fields(
-        x=x, z=z, vx=nan(vx), vz=nan(vz), T=nan(T), nu=nan(nu), q=nan(q), psi=nan(psi),
-        count=cnt, phase=phase, theta_deg=theta_deg, omega_rpm=omega_rpm, d_mean_m=3.3e-3, g=9.81,
+        x=x, z=fl(z), vx=fl(nan(vx)), vz=fl(nan(vz)), T=fl(nan(T)), nu=fl(nan(nu)), q=fl(nan(q)),
+        psi=fl(nan(psi)), count=fl(cnt), phase=fl(phase), theta_deg=theta_deg, omega_rpm=omega_rpm, d_mean_m=3.3e-3, g=9.81,
         n_frames=n_frames, n_runs=n_runs, threshold=threshold, drum_radius_d=R, center_d=(0.0, 0.0),
         snapshot=snap, attrs={"manufactured": "exp_layer"},
     )

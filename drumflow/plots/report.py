@@ -1,0 +1,228 @@
+"""report(): the paper's figures, the K table, summary.json and one report.html."""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from drumflow.types import ClosureResult, DrumflowError, Fields
+
+from . import figures as F
+from .style import style
+
+__all__ = ["report", "summary_dict"]
+
+_PER_SPEED = [
+    ("vx_map", F.fig_vx_map, "Drum-frame velocity v<sub>x</sub> with the flowing/static interface (paper fig. 1)"),
+    ("fields", F.fig_fields, "Instantaneous (per bead) and mean T, &nu;, q (paper fig. 2)"),
+    ("psi_map", F.fig_psi_map, "Stream function &psi; (paper fig. 3)"),
+    ("eos", F.fig_eos, "Equation of state: &nu; against &minus;T/(z cos&theta;) with the fit (paper fig. 4)"),
+    ("T_vs_psi", F.fig_T_vs_psi, "T against &psi; coloured by phase, with F(&psi;) (paper fig. 5a)"),
+    ("G_vs_psi", F.fig_G_vs_psi, "q + K F'(&psi;) log T<sub>ref</sub> against &psi;, with G(&psi;) (paper fig. 6a)"),
+    ("psi_compare", F.fig_psi_compare, "Consistency: measured against predicted &psi; (2D Newton, x = 0 profile, 1D forms)"),
+]
+_ALL_SPEEDS = [
+    ("F_all", F.fig_F_all, "F(&psi;) for every speed (paper fig. 5b)"),
+    ("G_all", F.fig_G_all, "G(&psi;) for every speed (paper fig. 6b)"),
+    ("K_table", F.fig_K_table, "K and &nu;<sub>*</sub> per speed beside the paper's values (Table 1)"),
+    ("collapse", F.fig_collapse, "Collapse quality R<sup>2</sup> per speed and phase, against the depth-only null model"),
+]
+
+_FIELD_SCALARS = ("omega_rpm", "theta_deg", "d_mean_m", "g", "n_frames", "n_runs", "threshold", "drum_radius_d")
+
+
+def _clean(v):
+    if isinstance(v, (np.floating, float)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    return v
+
+
+def summary_dict(items) -> dict:
+    """Per speed: every scalar of Fields and ClosureResult (NaN -> null)."""
+    speeds = []
+    for f, r in items:
+        d = {k: _clean(getattr(f, k)) for k in _FIELD_SCALARS}
+        d.update(K=_clean(r.K), K_err=_clean(r.K_err), nu_star=_clean(r.nu_star), nu_star_err=_clean(r.nu_star_err),
+                 R2_F=_clean(r.R2_F), R2_G=_clean(r.R2_G))
+        for k, v in (r.scalars or {}).items():
+            d.setdefault(k, _clean(v))
+        kp = F.PAPER_K.get(float(round(f.omega_rpm, 6)))
+        d["K_paper"] = kp
+        speeds.append(d)
+    return {
+        "speeds": speeds,
+        "paper": {"K": {f"{k:g}": v for k, v in F.PAPER_K.items()}, "nu_star": F.PAPER_NU_STAR[0],
+                  "nu_star_err": F.PAPER_NU_STAR[1], "theta_deg_6rpm": 19.7},
+        "units": {"length": "d", "time": "sqrt(d/g)", "velocity": "sqrt(g d)", "temperature": "g d",
+                  "vorticity": "sqrt(g/d)", "stream_function": "d sqrt(g d)", "d_mean_m": "m", "g": "m s^-2"},
+    }
+
+
+def _tag(f: Fields, used: set) -> str:
+    t = f"{f.omega_rpm:g}".replace(".", "p").replace("-", "m") + "rpm"
+    base, i = t, 2
+    while t in used:
+        t = f"{base}_{i}"
+        i += 1
+    used.add(t)
+    return t
+
+
+def _fmt(v, nd=4):
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return "—"
+        return f"{v:.{nd}g}"
+    return html.escape(str(v))
+
+
+def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("png", "pdf"), progress=False,
+           scatter_study: dict | None = None) -> dict:
+    """Write the report of one or several rotation speeds into ``out_dir``.
+
+    items : list of (Fields, ClosureResult), one per rotation speed
+    formats : figure formats ("png", "pdf", "svg")
+    scatter_study : optional output of drumflow.closure.collapse_scatter, adds its figure
+    Returns {"figures": {name: {fmt: path}}, "summary": path, "html": path, "files": [paths]}.
+    Existing files in out_dir are replaced (the CLI decides about --force).
+    """
+    items = list(items)
+    if not items:
+        raise DrumflowError("report: no (Fields, ClosureResult) items given")
+    for i, it in enumerate(items):
+        if not (isinstance(it, (tuple, list)) and len(it) == 2):
+            raise DrumflowError(f"report: item {i} is not a (Fields, ClosureResult) pair")
+    formats = tuple(formats)
+    bad = [f for f in formats if f not in ("png", "pdf", "svg")]
+    if bad or not formats:
+        raise DrumflowError(f"report: formats {formats!r}; choose from png, pdf, svg")
+    items.sort(key=lambda it: it[0].omega_rpm)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    used: set = set()
+    tags = [_tag(f, used) for f, _ in items]
+    tasks = []
+    for (f, r), tag in zip(items, tags):
+        for name, fn, cap in _PER_SPEED:
+            tasks.append((f"{name}_{tag}", lambda fn=fn, f=f, r=r: fn(f, r), cap, tag))
+    for name, fn, cap in _ALL_SPEEDS:
+        tasks.append((name, lambda fn=fn: fn(items), cap, None))
+    if scatter_study is not None:
+        tasks.append(("scatter_stats", lambda: F.fig_scatter_stats(scatter_study),
+                      "Residual scatter about F and G against the number of samples", None))
+    it = tasks
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            it = tqdm(tasks, desc="report", unit="fig")
+        except ImportError:  # pragma: no cover
+            pass
+    written: dict[str, dict[str, str]] = {}
+    captions = {}
+    with style():
+        for name, make, cap, tag in it:
+            fig = make()
+            written[name] = {}
+            for fmt in formats:
+                p = out / f"{name}.{fmt}"
+                fig.savefig(p, format=fmt)
+                written[name][fmt] = str(p)
+            captions[name] = (cap, tag)
+            fig.clear()
+    summ = summary_dict(items)
+    summ["figures"] = {k: {fmt: os.path.basename(p) for fmt, p in v.items()} for k, v in written.items()}
+    summary_path = out / "summary.json"
+    summary_path.write_text(json.dumps(summ, indent=2, allow_nan=False))
+    html_path = out / "report.html"
+    html_path.write_text(_html(items, tags, summ, written, captions, formats))
+    files = [p for v in written.values() for p in v.values()] + [str(summary_path), str(html_path)]
+    return {"figures": written, "summary": str(summary_path), "html": str(html_path), "files": files}
+
+
+_CSS = """body{font-family:Georgia,serif;max-width:1100px;margin:2em auto;color:#222;line-height:1.4}
+table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #bbb;padding:2px 8px;text-align:right}
+th{background:#eee}figure{margin:1em 0 2em}figure img{max-width:100%}figcaption{font-size:0.9em;color:#444}
+.bad{color:#b00;font-weight:bold}.ok{color:#070}h2{border-bottom:1px solid #ccc}code{font-size:0.9em}"""
+
+_KEY_ROWS = [
+    ("omega_rpm", "Ω (rpm)"), ("theta_deg", "θ (deg)"), ("n_frames", "frames"), ("n_runs", "runs"),
+    ("K", "K"), ("K_err", "σ(K)"), ("K_paper", "K (paper)"), ("nu_star", "ν*"), ("nu_star_err", "σ(ν*)"),
+    ("R2_F", "R²_F"), ("R2_F_flowing", "R²_F flowing"), ("R2_F_static", "R²_F static"),
+    ("R2_F_null_depth", "R²_F null (depth)"), ("R2_G", "R²_G"), ("R2_G_null_depth", "R²_G null (depth)"),
+    ("a_flow", "a (F ≈ a ψ, flowing)"), ("b_flow", "b (G ≈ b, flowing)"), ("c_static", "c (F ≈ c ψ², static)"),
+    ("d_static", "d (G ≈ d ψ, static)"), ("psi1d_flow_rms_error", "1D flowing ψ rms error"),
+    ("psi1d_static_bvp_rms_error", "1D static ψ rms error"), ("newton_converged", "2D Newton converged"),
+    ("newton_iterations", "Newton iterations"), ("newton_residual_rel", "Newton relative residual"),
+    ("psi2d_rel_L2_error", "2D ψ relative L2 error"), ("vx2d_rel_L2_error", "2D v_x relative L2 error"),
+]
+
+
+def _img(name, written, formats):
+    fmts = written.get(name, {})
+    shown = next((f for f in ("png", "svg") if f in fmts), None)
+    links = " ".join(f'<a href="{html.escape(os.path.basename(p))}">{f}</a>' for f, p in fmts.items())
+    img = f'<img src="{html.escape(os.path.basename(fmts[shown]))}" alt="{name}">' if shown else ""
+    return img, links
+
+
+def _html(items, tags, summ, written, captions, formats) -> str:
+    sp = summ["speeds"]
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>drumflow report</title>"
+             f"<style>{_CSS}</style></head><body>",
+             "<h1>drumflow: Euler-like closure of the rotating-drum flow</h1>",
+             "<p>Units: length d (mean bead diameter), velocity √(gd), temperature gd, vorticity √(g/d), "
+             "stream function d√(gd). Numbers also in <a href='summary.json'>summary.json</a>.</p>",
+             "<h2>Equation of state per speed</h2><table><tr><th>Ω (rpm)</th><th>K</th><th>K paper</th>"
+             "<th>ν*</th><th>ν* paper</th><th>θ (deg)</th></tr>"]
+    for d in sp:
+        parts.append(f"<tr><td>{_fmt(d['omega_rpm'])}</td><td>{_fmt(d['K'], 3)} ± {_fmt(d['K_err'], 2)}</td>"
+                     f"<td>{_fmt(d['K_paper'])}</td><td>{_fmt(d['nu_star'], 4)} ± {_fmt(d['nu_star_err'], 2)}</td>"
+                     f"<td>0.824 ± 0.003</td><td>{_fmt(d['theta_deg'], 3)}</td></tr>")
+    parts.append("</table>")
+    parts.append("<h2>Closure and consistency numbers</h2><table><tr><th></th>"
+                 + "".join(f"<th>{_fmt(d['omega_rpm'])} rpm</th>" for d in sp) + "</tr>")
+    for key, lab in _KEY_ROWS:
+        cells = []
+        for d in sp:
+            v = d.get(key)
+            if key == "newton_converged":
+                cls, txt = ("ok", "yes") if v == 1 else ("bad", "NO") if v == 0 else ("", "not solved")
+                cells.append(f"<td class='{cls}'>{txt}</td>")
+            else:
+                cells.append(f"<td>{_fmt(v)}</td>")
+        parts.append(f"<tr><th>{html.escape(lab)}</th>{''.join(cells)}</tr>")
+    parts.append("</table>")
+    for d in sp:
+        if d.get("newton_converged") == 0:
+            parts.append(f"<p class='bad'>Ω = {_fmt(d['omega_rpm'])} rpm: the 2D Newton solve did NOT converge; "
+                         "its errors are not reported.</p>")
+    parts.append("<h2>All speeds</h2>")
+    for name, (cap, tag) in captions.items():
+        if tag is None:
+            img, links = _img(name, written, formats)
+            parts.append(f"<figure>{img}<figcaption>{cap} [{links}]</figcaption></figure>")
+    for (f, r), tag, d in zip(items, tags, sp):
+        parts.append(f"<h2>Ω = {_fmt(d['omega_rpm'])} rpm</h2><p>K = {_fmt(d['K'], 3)} ± {_fmt(d['K_err'], 2)}, "
+                     f"ν* = {_fmt(d['nu_star'], 4)} ± {_fmt(d['nu_star_err'], 2)}, R²_F = {_fmt(d['R2_F'], 3)}, "
+                     f"R²_G = {_fmt(d['R2_G'], 3)}; {_fmt(d['n_frames'])} frames × {_fmt(d['n_runs'])} runs.</p>")
+        for name, (cap, t) in captions.items():
+            if t == tag:
+                img, links = _img(name, written, formats)
+                parts.append(f"<figure>{img}<figcaption>{cap} [{links}]</figcaption></figure>")
+        parts.append("<details><summary>every scalar</summary><table>"
+                     + "".join(f"<tr><th>{html.escape(k)}</th><td>{_fmt(v, 6)}</td></tr>" for k, v in d.items())
+                     + "</table></details>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
