@@ -7,6 +7,8 @@ import gzip
 import h5py
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from drumflow.io import import_csv, import_h5md, import_lammps, import_trajectory, read_trajectory
 from drumflow.types import Drum, DrumflowError
@@ -343,3 +345,21 @@ def test_import_h5md_and_dispatch(tmp_path):
     src_csv = tmp_path / "t.csv"
     src_csv.write_text(csv_text(frames, d, IDS))
     assert import_trajectory(src_csv, tmp_path / "z.h5", "csv", Drum(radius=0.05, center=DRUM.center)).n_frames == 3
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(n=st.integers(1, 15), nf=st.integers(1, 4), plane=st.sampled_from(["xz", "xy", "yz", "zx"]),
+       seed=st.integers(0, 10_000), fmt=st.sampled_from(["lammps", "csv"]))
+def test_import_round_trip_random(tmp_path, n, nf, plane, seed, fmt):
+    frames, d = make_frames(n, nf, seed=seed), make_diameter(n, seed)
+    ids = np.random.default_rng(seed).permutation(10 * n)[:n] + 1
+    src = tmp_path / f"src_{n}_{nf}_{plane}_{seed}.{fmt}"
+    out = tmp_path / f"out_{n}_{nf}_{plane}_{seed}_{fmt}.h5"
+    if fmt == "lammps":
+        src.write_text(dump_text(frames, d, ids, plane=plane, seed=seed))
+        run = import_lammps(src, out, DRUM, plane=plane, force=True)
+        check_import(run, frames, d, ids)
+    else:
+        src.write_text(csv_text(frames, d, ids, seed=seed, columns=["frame", "step", "time", "id", "x", "z", "vx", "vz", "diameter", "omega"]))
+        run = import_csv(src, out, DRUM, force=True)
+        check_import(run, frames, d, ids)
