@@ -1,0 +1,89 @@
+"""report(): every figure written and non-empty, summary.json complete, report.html links only existing files."""
+
+import json
+import re
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drumflow.closure import ClosureWarning, closure
+from drumflow.plots import report
+from drumflow.types import DrumflowError
+from tests.closure.manufactured import exp_layer_fields
+
+PER_SPEED = ["vx_map", "fields", "psi_map", "eos", "T_vs_psi", "G_vs_psi", "psi_compare"]
+ALL_SPEEDS = ["F_all", "G_all", "K_table", "collapse"]
+
+
+def _check_outputs(out_dir: Path, result, expected_names, formats):
+    assert set(result["figures"]) == set(expected_names)
+    for name in expected_names:
+        assert set(result["figures"][name]) == set(formats)
+        for fmt, p in result["figures"][name].items():
+            p = Path(p)
+            assert p.parent == out_dir and p.suffix == "." + fmt
+            assert p.is_file() and p.stat().st_size > 1000
+    for p in result["files"]:
+        assert Path(p).is_file() and Path(p).stat().st_size > 0
+    page = Path(result["html"]).read_text()
+    refs = re.findall(r'(?:src|href)="([^"#]+)"', page) + re.findall(r"(?:src|href)='([^'#]+)'", page)
+    assert refs
+    for ref in refs:
+        assert "/" not in ref and not ref.startswith("http"), ref  # relative, inside out_dir
+        assert (out_dir / ref).is_file(), ref
+    shown = set(re.findall(r'<img src="([^"]+)"', page))
+    for name in expected_names:  # every figure appears on the page
+        assert f"{name}.png" in shown
+    return page
+
+
+def test_report_one_speed(tmp_path):
+    f = exp_layer_fields(sigma_T=0.001, sigma_nu=0.002, seed=1)
+    r = closure(f)
+    out = tmp_path / "rep"
+    res = report([(f, r)], out, formats=("png", "pdf"))
+    names = [f"{n}_6rpm" for n in PER_SPEED] + ALL_SPEEDS
+    page = _check_outputs(out, res, names, ("png", "pdf"))
+    assert Path(res["figures"]["eos_6rpm"]["pdf"]).read_bytes().startswith(b"%PDF")
+    assert Path(res["figures"]["eos_6rpm"]["png"]).read_bytes().startswith(b"\x89PNG")
+    summ = json.loads(Path(res["summary"]).read_text())
+    (s,) = summ["speeds"]
+    for key in ("K", "K_err", "nu_star", "nu_star_err", "theta_deg", "omega_rpm", "d_mean_m", "g", "n_frames",
+                "n_runs", "R2_F", "R2_G"):
+        assert key in s
+    assert s["K"] == pytest.approx(r.K) and s["nu_star"] == pytest.approx(r.nu_star)
+    assert s["omega_rpm"] == 6.0 and s["K_paper"] == 1.1
+    for k, v in r.scalars.items():  # every scalar of the closure is in the summary
+        assert k in s
+        assert (s[k] is None) == (not np.isfinite(v))
+    assert summ["paper"]["nu_star"] == 0.824
+    assert f"{r.K:.3g}" in page and "1.1" in page
+
+
+def test_report_several_speeds_with_failed_newton_and_no_snapshot(tmp_path):
+    f2 = exp_layer_fields(V=1.2, lam=1.5, omega_rpm=2, sigma_T=0.001, seed=2, with_snapshot=False)
+    f15 = exp_layer_fields(V=3.5, lam=3.5, omega_rpm=15, sigma_T=0.001, seed=15)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ClosureWarning)
+        items = [(f15, closure(f15)), (f2, closure(f2, newton_max_iter=1))]
+    out = tmp_path / "multi"
+    res = report(items, out, formats=("png",), scatter_study={"n_samples": [100, 400], "rms_F": [0.02, 0.01],
+                                                              "rms_G": [0.2, 0.1]})
+    names = [f"{n}_{rpm}rpm" for rpm in (2, 15) for n in PER_SPEED] + ALL_SPEEDS + ["scatter_stats"]
+    page = _check_outputs(out, res, names, ("png",))
+    summ = json.loads(Path(res["summary"]).read_text())
+    assert [s["omega_rpm"] for s in summ["speeds"]] == [2.0, 15.0]  # sorted by speed
+    assert [s["K_paper"] for s in summ["speeds"]] == [0.4, 0.8]
+    assert summ["speeds"][0]["newton_converged"] == 0 and summ["speeds"][0]["psi2d_L2_error"] is None
+    assert summ["speeds"][1]["newton_converged"] == 1
+    assert Path(res["figures"]["fields_2rpm"]["png"]).stat().st_size > 1000
+    assert "did NOT converge" in page
+
+
+def test_report_refuses_empty_input(tmp_path):
+    with pytest.raises(DrumflowError, match="no \\(Fields, ClosureResult\\) items"):
+        report([], tmp_path)
+    with pytest.raises(DrumflowError, match="formats"):
+        report([(None, None)], tmp_path, formats=("gif",))
