@@ -264,7 +264,7 @@ def coarse_grain(runs, *, theta_deg=None, threshold=0.2, cell=1.0, temperature="
         raise DrumflowError(f"temperature {temperature!r} must be one of {TEMPERATURES}")
     if not np.isfinite(threshold):
         raise DrumflowError(f"threshold {threshold!r} must be a finite number (sqrt(g d))")
-    labels = [run_label(r, k if len(runs) > 1 else None) for k, r in enumerate(runs)]
+    labels = [run_label(r, k) for k, r in enumerate(runs)]
     grid = analysis_grid(runs, theta_deg=theta_deg, cell=cell, progress=progress)
     acc = None
     for k, (run, lab) in enumerate(zip(runs, labels)):

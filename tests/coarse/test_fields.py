@@ -243,6 +243,35 @@ def test_stream_function_and_vorticity_of_a_known_incompressible_flow():
     assert np.nanmin(f.psi) > -0.01 * scale
 
 
+def test_stream_function_starts_at_the_exact_wall():
+    """Analytic: a rotation v = w (-z, x) about the drum centre has psi = w/2 (R^2 - r^2),
+    with vx = -w z non-zero at the wall, so where the wall cuts the first cell matters
+    (an error of half a cell would be ~ d/R = 5%).  The measured psi matches in every
+    sampled cell, the wall cells included, within 1% of w R^2 / 2."""
+    d = 1e-3
+    R = 20 * d
+    w = 3.0
+    n = 540
+
+    def make(k):
+        rng = np.random.default_rng([22, k])
+        pos = lattice(R, 1.1 * d, jitter=0.08 * d, rng=rng, offset=rng.uniform(0, 1.1 * d, 2),
+                      margin=0.5 * d)
+        pos = pos[rng.permutation(pos.shape[0])[:n]]
+        return pos, rotation(pos, (0, 0), w)
+
+    f = coarse_grain([StreamRun(Drum(radius=R), np.full(n, d), 40, make)], theta_deg=0.0)
+    vs, _ = _scales(d)
+    X, Z = np.meshgrid(f.x, f.z)
+    cx, cz = f.center_d
+    r2 = ((X - cx) ** 2 + (Z - cz) ** 2) * d * d
+    has = f.count > 0
+    assert not np.isnan(f.psi[has]).any()
+    expect = 0.5 * w * (R * R - r2) / (d * vs)
+    scale = 0.5 * w * R * R / (d * vs)
+    assert np.abs(f.psi - expect)[has].max() < 0.01 * scale
+
+
 def test_counts_sum_to_frames_times_beads_and_outside_is_tallied():
     """Exact: every bead of every frame is one sample: sum(count) + outside = frames x beads.
     One bead put far outside the drum each frame lands in the outside tally."""
