@@ -1,9 +1,23 @@
 """drumflow.coarse: trajectories -> coarse-grained fields on the analysis axes (SPEC section 5).
 
 Entry point :func:`coarse_grain`.  For sweeps, the pieces: :func:`analysis_grid`
-(or :func:`surface_density` per member + :func:`grid_from_density`),
-:func:`accumulate_run` per member, :meth:`GridAccumulator.merge`, optionally
-:func:`accumulate_local_temperature`, then :func:`fields_from_accumulators`.
+(or :func:`surface_density` per member, merged, then :func:`grid_from_density`),
+:func:`accumulate_run` per member, :meth:`GridAccumulator.merge` (Chan et al.,
+exact), optionally :func:`accumulate_local_temperature` per member, then
+:func:`fields_from_accumulators`.
+
+Methods, in short (details in each module):
+
+- axes (:mod:`.axes`): free surface = half-bulk iso-line of a bead-area density
+  on a gravity-aligned lab grid, line fit over the central half of the drum;
+  e_x downhill (lab -x for Omega > 0: the frame is then mirrored), e_z the
+  outward normal, origin = surface point closest to the drum centre.
+- nu and q (:mod:`.voronoi`): own half-plane-clipping Voronoi (no Qhull),
+  cells clipped by the drum wall and by a disk of 1 d about each bead (the
+  free-surface cap); q from the circulation around the cell dilated by 2,
+  over the dilated area; beads on the wall or the cap get no q.
+- psi (:mod:`.fields`): exact integral of the piecewise-linear vx profile of
+  each column from the exact wall height.
 """
 
 from .accumulators import CellAccumulator, GridAccumulator
