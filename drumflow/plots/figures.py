@@ -172,10 +172,10 @@ def fig_eos(fields, res):
     xs = np.linspace(0, np.nanmax(Xp[used]) if used.any() else 1.0, 50)
     ax.plot(xs, res.nu_star - res.K * res.nu_star * xs, color=FIT_COLOR,
             label=rf"$\nu_*={res.nu_star:.4f}\pm{res.nu_star_err:.4f}$, $K={res.K:.3f}\pm{res.K_err:.3f}$")
-    ax.set_xlabel(r"$-T/(z\cos\theta)$  (units of $g d / d$)")
+    ax.set_xlabel(r"$-T/(z\cos\theta)$  ($T$ in $gd$, $z$ in $d$)")
     ax.set_ylabel(r"$\nu$")
     if used.any():
-        ax.set_xlim(-0.02 * xs[-1], xs[-1] * 1.6)
+        ax.set_xlim(-0.03 * xs[-1], xs[-1] * 1.08)
         lo, hi = _robust(nu[used], 0.5, 100)
         ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.2 * (hi - lo))
     ax.legend(loc="lower left", frameon=False)
@@ -204,6 +204,9 @@ def fig_T_vs_psi(fields, res):
     if std is not None:
         ax.fill_between(pm[ok], (res.F - std)[ok], (res.F + std)[ok], color=FIT_COLOR, alpha=0.15, lw=0)
     ax.plot(pm[ok], res.F[ok], "-", color=FIT_COLOR, label=r"$F(\psi)$ (bin means $\pm$ std)")
+    sm = arr(res, "F_smooth")
+    if sm is not None:
+        ax.plot(res.psi_bin, sm, "--", color="k", lw=0.8, label="smoothing spline (gives $F'$)")
     ax.set_xscale("log")
     ax.set_xlim(res.psi_edges[0], res.psi_edges[-1])
     ax.set_xlabel(r"$\psi/(d\sqrt{gd})$")
@@ -224,6 +227,9 @@ def fig_G_vs_psi(fields, res):
     pm = res.psi_bin if pm is None else pm
     ok = np.isfinite(res.G)
     ax.plot(pm[ok], res.G[ok], "-", color=FIT_COLOR, label=r"$G(\psi)$ (bin means)")
+    sm = arr(res, "G_smooth")
+    if sm is not None:
+        ax.plot(res.psi_bin, sm, "--", color="k", lw=0.8, label="smoothing spline (2D solve)")
     ax.set_xscale("log")
     ax.set_xlim(res.psi_edges[0], res.psi_edges[-1])
     vals = np.concatenate([res.G[ok], Gc[np.isfinite(Gc)] if Gc is not None else []])
@@ -340,7 +346,7 @@ def fig_psi_compare(fields, res):
 def fig_K_table(items):
     """K and nu* per speed beside the paper's values (Table 1 and section 4.2 of the paper)."""
     fig = new_figure(8.2, 3.2)
-    gs = fig.add_gridspec(1, 3, width_ratios=[1, 1, 1.3])
+    gs = fig.add_gridspec(1, 3, width_ratios=[1, 1, 1.5])
     ax = fig.add_subplot(gs[0])
     om = np.array([f.omega_rpm for f, _ in items])
     K = np.array([r.K for _, r in items])
@@ -359,17 +365,20 @@ def fig_K_table(items):
     ax.set_xlabel(r"$\Omega$ (rpm)")
     ax.set_ylabel(r"$\nu_*$")
     ax.legend(frameon=False)
+    for a_ in fig.axes:
+        a_.set_xlim(0, max(16.0, float(np.max(om)) + 1))
     ax = fig.add_subplot(gs[2])
     ax.set_axis_off()
     rows = []
     for f, r in items:
         kp = PAPER_K.get(float(round(f.omega_rpm, 6)))
-        rows.append([f"{f.omega_rpm:g}", f"{r.K:.3f} ± {r.K_err:.3f}", "—" if kp is None else f"{kp:.1f}",
-                     f"{r.nu_star:.4f} ± {r.nu_star_err:.4f}", "0.824 ± 0.003"])
-    tab = ax.table(cellText=rows, colLabels=["Ω (rpm)", "K", "K paper", "ν*", "ν* paper"], loc="center",
-                   cellLoc="center")
+        rows.append([f"{f.omega_rpm:g}", f"{r.K:.2f} ± {r.K_err:.2f}", "—" if kp is None else f"{kp:.1f}",
+                     f"{r.nu_star:.4f} ± {r.nu_star_err:.4f}"])
+    tab = ax.table(cellText=rows, colLabels=["Ω (rpm)", "K", "K (paper)", "ν* (paper: 0.824 ± 0.003)"],
+                   loc="center", cellLoc="center")
     tab.auto_set_font_size(False)
-    tab.set_fontsize(7.5)
+    tab.set_fontsize(7)
+    tab.auto_set_column_width(list(range(4)))
     tab.scale(1, 1.3)
     fig.suptitle(r"Equation of state $\nu=\nu_*+K\nu_*T/(z\cos\theta)$ per rotation speed")
     return fig

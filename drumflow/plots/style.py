@@ -59,7 +59,7 @@ def new_figure(w, h) -> Figure:
 def colorbar(fig, mappable, ax, quantity, fields):
     """Colorbar labelled in paper units, with the SI scale on its left side (as the paper does)."""
     label, si_label, scale = QUANTITIES[quantity]
-    cb = fig.colorbar(mappable, ax=ax, shrink=0.9, pad=0.02)
+    cb = fig.colorbar(mappable, ax=ax, shrink=0.8, pad=0.02)
     cb.set_label(label)
     s = float(scale(fields.d_mean_m, fields.g)) if (si_label and np.isfinite(fields.d_mean_m) and fields.d_mean_m > 0) else None
     if s and np.isfinite(s) and s > 0:
