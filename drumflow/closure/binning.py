@@ -3,7 +3,8 @@
 F'(psi) comes from a cubic smoothing spline of the bin means against psi
 (scipy's ``make_smoothing_spline``: penalised least squares, penalty on
 int F''(psi)^2 dpsi chosen by generalised cross-validation, weights = number of
-inverse variances of the bin means), differentiated analytically.
+inverse variances of the bin means, each within-bin variance shrunk towards the
+median of its neighbours'), differentiated analytically.
 Outside the range of bin means the curve is continued linearly in psi with the
 end value and slope (C1), so F', F'' and G, G' are defined for every psi that
 the 2D Newton solver may visit.
@@ -45,17 +46,31 @@ class BinStats:
     def filled(self) -> np.ndarray:
         return self.n_cells > 0
 
-    def precision(self) -> np.ndarray:
-        """Weights of the bin means for the smooth fit: n_cells / std^2 (inverse variance of the
-        mean), std^2 floored at 1% of the median over bins of >= 2 cells (single-cell bins
-        and bins of identical values would otherwise weigh infinitely); 0 for empty bins."""
-        v = self.std**2
-        multi = (self.n_cells >= 2) & np.isfinite(v)
-        med = np.median(v[multi]) if multi.any() else 0.0
-        floor = max(0.01 * med, 1e-300)
+    def precision(self, prior_dof: float = 5.0, window: int = 2) -> np.ndarray:
+        """Weights of the bin means for the smooth fit: n_cells / v (inverse variance of the mean).
+
+        v is the within-bin variance shrunk towards the local median m_k of the variances of
+        the filled bins within +-window filled bins, v = ((n - 1) s^2 + k m_k) / (n - 1 + k),
+        k = prior_dof: a bin of two or three nearly equal cells (s^2 ~ 0) cannot claim a large
+        weight among noisy neighbours. Variances are floored at (1e-6 max|bin mean|)^2 so
+        rounding noise never sets a weight. 0 for empty bins.
+        """
+        f = np.flatnonzero(self.filled)
         out = np.zeros(self.n_cells.shape)
-        f = self.filled
-        out[f] = self.n_cells[f] / np.maximum(np.nan_to_num(v[f]), floor)
+        if f.size == 0:
+            return out
+        # variances below (1e-6 max|mean|)^2 are rounding noise (e.g. cells of identical values)
+        floor = max((1e-6 * float(np.max(np.abs(self.mean[f])))) ** 2, 1e-300)
+        vf = np.maximum(np.nan_to_num(self.std[f] ** 2), floor)
+        nf = self.n_cells[f]
+        m = np.empty(f.size)
+        for i in range(f.size):
+            sl = slice(max(i - window, 0), i + window + 1)
+            ref = vf[sl][nf[sl] >= 2]
+            m[i] = np.median(ref) if ref.size else np.max(vf)
+        n1 = np.maximum(nf - 1, 0)
+        shrunk = (n1 * vf + prior_dof * m) / (n1 + prior_dof)
+        out[f] = nf / shrunk
         return out
 
 
@@ -220,7 +235,8 @@ class PsiSpline:
             ok &= np.isfinite(w) & (w > 0)
         if ok.sum() < 5:
             raise DrumflowError(
-                f"{name}: only {int(ok.sum())} non-empty psi bins; the smooth fit of {name}(psi) needs at least 5"
+                f"{name}: only {int(ok.sum())} usable psi bins (non-empty, enough cells); "
+                f"the smooth fit of {name}(psi) needs at least 5"
             )
         o = np.argsort(psi[ok])
         p = psi[ok][o]

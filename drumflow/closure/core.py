@@ -60,6 +60,11 @@ def _validate(f: Fields):
     return h
 
 
+def _fit_weights(stats, min_bin_cells):
+    """Weights of the bin means in the smooth fit: inverse variance, 0 for bins of < min_bin_cells cells."""
+    return np.where(stats.n_cells >= min_bin_cells, stats.precision(), 0.0)
+
+
 def _wls(cols, y, w):
     """Weighted least squares y ~ cols @ beta; returns (beta, stderr) or NaNs when underdetermined."""
     A = np.column_stack(cols)
@@ -112,6 +117,7 @@ def closure(
     psi_range: tuple[float, float] | None = None,
     psi_lo_quantile: float = 0.005,
     smoothing: float | None = None,
+    min_bin_cells: int = 5,
     solve_2d: bool = True,
     newton_tol: float = 1e-9,
     newton_max_iter: int = 50,
@@ -125,6 +131,7 @@ def closure(
     psi_range   : (lo, hi) of the bins; None: count-weighted ``psi_lo_quantile``
                   of the positive psi values to the largest
     smoothing   : penalty of the smoothing spline for F and G; None = GCV
+    min_bin_cells : bins with fewer cells stay in F, G but not in their smooth fits
     solve_2d    : solve the 2D problem Laplacian psi = -K F'(psi) log T_ref + G(psi)
     on_newton_failure : "flag" (default): scalars['newton_converged'] = 0, the 2D
                   errors NaN, a ClosureWarning; "raise": NewtonConvergenceError
@@ -184,14 +191,14 @@ def closure(
     # --- F(psi) ----------------------------------------------------------------------------
     edges = log_edges(psi[pile], cnt[pile], n_bins, psi_range, psi_lo_quantile, name="Fields.psi")
     Fst = bin_stats(psi[pile], T[pile], cnt[pile], edges)
-    Fcurve = PsiSpline(Fst.coord_mean, Fst.mean, Fst.precision(), lam=smoothing, name="F")
+    Fcurve = PsiSpline(Fst.coord_mean, Fst.mean, _fit_weights(Fst, min_bin_cells), lam=smoothing, name="F")
     binned = pile & (psi >= edges[0]) & (psi < edges[-1])
     dF_cell = np.where(pile, Fcurve(np.where(pile, psi, 1.0), 1), np.nan)
 
     # --- G(psi) ----------------------------------------------------------------------------
     Gval = np.where(pile & np.isfinite(q), q + K * dF_cell * logTref, np.nan)
     Gst = bin_stats(psi[pile], Gval[pile], cnt[pile], edges)
-    Gcurve = PsiSpline(Gst.coord_mean, Gst.mean, Gst.precision(), lam=smoothing, name="G")
+    Gcurve = PsiSpline(Gst.coord_mean, Gst.mean, _fit_weights(Gst, min_bin_cells), lam=smoothing, name="G")
 
     # --- collapse quality ------------------------------------------------------------------
     F_at = np.where(binned, interp_bins(Fst, np.where(binned, psi, 1.0)), np.nan)
@@ -217,6 +224,8 @@ def closure(
     for k, v in R2.items():
         scalars["R2_" + k] = v
     scalars["n_bins"] = float(n_bins)
+    scalars["min_bin_cells"] = float(min_bin_cells)
+    scalars["n_bins_in_smooth_fit"] = float(np.sum(Fst.n_cells >= min_bin_cells))
     scalars["n_cells_below_bins"] = float((pile & (psi < edges[0])).sum())
 
     # --- 1D forms: fits per phase ----------------------------------------------------------

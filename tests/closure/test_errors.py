@@ -40,7 +40,7 @@ def test_too_few_cells_for_the_eos_fit_says_how_many(good):
 def test_too_few_psi_bins_says_how_many(good):
     # psi takes only 3 distinct positive values -> 3 non-empty bins < 5
     psi = np.where(np.isfinite(good.psi), np.round(np.clip(good.psi, 1, 3)), np.nan)
-    msg = _raises(replace(good, psi=psi), r"F: only 3 non-empty psi bins")
+    msg = _raises(replace(good, psi=psi), r"F: only 3 usable psi bins")
     assert "at least 5" in msg
 
 
