@@ -180,10 +180,13 @@ def weighted_r2(values, model, weights) -> float:
     return float(1.0 - np.sum(w * (y - f) ** 2) / den)
 
 
-def gcv_lambda(x, y, w=None, per_decade: int = 4, decades=(-12, 2)) -> float:
-    """Penalty of the cubic smoothing spline minimising the weighted GCV score
-    V = n sum w (y - yhat)^2 / (n - tr H)^2, searched on a fixed log grid of
+def gcv_lambda(x, y, w=None, per_decade: int = 4, decades=(-12, 2), gamma: float = 1.4) -> float:
+    """Penalty of the cubic smoothing spline minimising the weighted, modified GCV score
+    V = n sum w (y - yhat)^2 / (n - gamma tr H)^2, searched on a fixed log grid of
     lam = span(x)^3 * 10^k (k from decades[0] to decades[1], per_decade steps).
+    gamma = 1.4 (instead of 1) is the usual guard against GCV's undersmoothing of few,
+    noisy points (Kim & Gu 2004); an undersmoothed F makes F'' noisy and the 2D problem
+    ill-posed.
 
     A fixed grid makes the choice deterministic: rounding-level changes of the
     data (e.g. another summation order) cannot move it, unlike a continuous
@@ -201,7 +204,7 @@ def gcv_lambda(x, y, w=None, per_decade: int = 4, decades=(-12, 2)) -> float:
         lam = span**3 * 10.0**k
         H = make_smoothing_spline(x, eye, w=w, lam=lam)(x)  # column j: fit of the unit vector e_j
         yhat = H @ y
-        tr = np.trace(H)
+        tr = gamma * np.trace(H)
         if n - tr <= 1e-9 * n:
             continue
         V = n * np.sum(w * (y - yhat) ** 2) / (n - tr) ** 2

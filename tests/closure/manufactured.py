@@ -4,7 +4,8 @@ exp_layer_fields : half-disk pile (radius R d, centre on the free surface z = 0)
     drum-frame v_x = V exp(z/lam) (a flowing layer decaying with depth),
     psi = int_wall^z v_x du = V lam (exp(z/lam) - exp(z_w(x)/lam)), z_w = -sqrt(R^2 - x^2),
     q = Laplacian psi (analytic) or, with G0 given, q = G0(psi) - K F0'(psi) log T_ref,
-    T = F0(psi), nu = nu* + K nu* T/(z cos theta), optional Gaussian noise.
+    T = F0(psi), nu = nu* + K nu* T/(z cos theta), optional Gaussian noise (absolute sigma_T,
+    relative rel_sigma_T, sigma_nu).
 ode_column_fields : psi(z) solving the closure ODE exactly (independent of x), with
     F = c psi^2 (static) joined C1 to F = a0 + a psi (flowing, a = 2 c psi_i) and
     G = d psi joined to G = b (b = d psi_i); static part from a two-point problem
@@ -72,6 +73,7 @@ def exp_layer_fields(
     dF0=dF0_default,
     G0=None,
     sigma_T=0.0,
+    rel_sigma_T=0.0,
     sigma_nu=0.0,
     count=400,
     n_frames=400,
@@ -96,7 +98,7 @@ def exp_layer_fields(
             q = (V / lam) * np.exp(Z / lam) - V * Ew * ((X / s) ** 2 / lam + R**2 / s**3)
         else:
             q = G0(psi) - K * dF0(psi) * np.log(-Z * cos_t / K)
-    T = F0(psi) + sigma_T * rng.standard_normal(X.shape)
+    T = F0(psi) * (1 + rel_sigma_T * rng.standard_normal(X.shape)) + sigma_T * rng.standard_normal(X.shape)
     nu = nu_star * (1 + K * T / (Z * cos_t)) + sigma_nu * rng.standard_normal(X.shape)
     nan = lambda a: np.where(inside, a, np.nan)  # noqa: E731
     cnt = np.where(inside, float(count), 0.0)

@@ -114,16 +114,15 @@ def test_closure_flags_non_convergence_and_can_raise():
         closure(f, newton_max_iter=1, on_newton_failure="raise")
 
 
-def test_closure_2d_reproduces_a_field_that_solves_the_closure():
-    """Manufacture psi solving the discrete problem Laplacian psi = -K F0'(psi) log T_ref + G0(psi)
-    (wall psi = 0, top row given), with T = F0(psi), q = Laplacian psi.  closure() must recover F, G
-    from the cells and its Newton solve must give psi back: relative L2 error < 1%, set by the
-    smoothed F' and G (each within ~1-2%)."""
+def consistent_fields(R=20.0, rel_noise=0.0, seed=0):
+    """psi solving the discrete problem Laplacian psi = -K F0'(psi) log T_ref + G0(psi) on the half disk
+    (wall psi = 0, top row from exp_layer_fields), T = F0(psi), q = discrete Laplacian of psi,
+    v_x = central difference of psi; optional relative Gaussian noise on T and q."""
     from dataclasses import replace
 
     from .manufactured import F0_default, G0_default, dF0_default
 
-    f0 = exp_layer_fields()
+    f0 = exp_layer_fields(R=R, with_snapshot=False)
     Z = np.broadcast_to(f0.z[:, None], f0.T.shape)
     pile = (f0.count > 0) & (Z < 0)
     top = pile & ~np.roll(pile, -1, axis=0)
@@ -131,32 +130,50 @@ def test_closure_2d_reproduces_a_field_that_solves_the_closure():
     start = np.pad(np.where(pile, f0.psi, 0.0), 1)
     unk = np.pad(unknown, 1)
     logT = np.pad(np.log(np.where(pile, -Z * COS / K, 1.0)), 1)[unk]
-    h = 1e-5
+    e = 1e-5
 
     def dF0p(p):
-        return (dF0_default(p + h) - dF0_default(p - h)) / (2 * h)
+        return (dF0_default(p + e) - dF0_default(p - e)) / (2 * e)
 
     def dG0(p):
-        return (G0_default(p + h) - G0_default(p - h)) / (2 * h)
+        return (G0_default(p + e) - G0_default(p - e)) / (2 * e)
 
     sol = solve_psi_newton(start, unk, 1.0, lambda u: (-K * dF0_default(u) * logT + G0_default(u),
                                                        -K * dF0p(u) * logT + dG0(u)))
     psi = np.where(pile, sol.psi[1:-1, 1:-1], np.nan)
     P = np.pad(np.where(pile, psi, 0.0), 1)
-    lap = (P[2:, 1:-1] + P[:-2, 1:-1] + P[1:-1, 2:] + P[1:-1, :-2] - 4 * P[1:-1, 1:-1])
+    lap = P[2:, 1:-1] + P[:-2, 1:-1] + P[1:-1, 2:] + P[1:-1, :-2] - 4 * P[1:-1, 1:-1]
     vx = (P[2:, 1:-1] - P[:-2, 1:-1]) / 2
-    q = np.where(unknown, lap, np.nan)
-    T = np.where(pile, F0_default(psi), np.nan)
+    rng = np.random.default_rng(seed)
+    q = np.where(unknown, lap * (1 + rel_noise * rng.standard_normal(lap.shape)), np.nan)
+    T = np.where(pile, F0_default(psi) * (1 + rel_noise * rng.standard_normal(psi.shape)), np.nan)
     nu = 0.824 * (1 + K * T / (np.minimum(Z, -0.5) * COS))
-    f = replace(f0, psi=psi, q=q, T=T, nu=nu, vx=np.where(pile, vx, np.nan),
-                phase=np.where(pile, (vx > 0.2).astype(float), np.nan))
+    return replace(f0, psi=psi, q=q, T=T, nu=nu, vx=np.where(pile, vx, np.nan),
+                   phase=np.where(pile, (vx > 0.2).astype(float), np.nan))
+
+
+def test_closure_2d_reproduces_a_field_that_solves_the_closure():
+    """closure() must recover F, G from the cells of a field that solves the closure, and its Newton
+    solve must give psi back: relative L2 error < 1%, set by the smoothed F' and G (each ~1-2%)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ClosureWarning)
-        res = closure(f)
+        res = closure(consistent_fields())
     assert res.scalars["newton_converged"] == 1
     assert res.scalars["psi_meas_pde_residual_rel"] < 0.05
     assert res.scalars["psi2d_rel_L2_error"] < 0.01
     assert res.scalars["vx2d_rel_L2_error"] < 0.02
+
+
+@pytest.mark.parametrize("R,seed", [(20.0, 1), (40.0, 2), (40.0, 3)])
+def test_closure_2d_converges_on_noisy_fields(R, seed):
+    """5% relative noise on every cell's T and q (about 400 samples per cell): ~30 cells per bin leave
+    ~1% noise on the bin means, so the smooth fits stay smooth, Newton converges and psi comes back
+    within 1% (relative L2)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ClosureWarning)
+        res = closure(consistent_fields(R=R, rel_noise=0.05, seed=seed))
+    assert res.scalars["newton_converged"] == 1
+    assert res.scalars["psi2d_rel_L2_error"] < 0.01
 
 
 def test_orientation_of_z_does_not_matter():
