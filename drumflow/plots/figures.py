@@ -105,7 +105,7 @@ def fig_vx_map(fields, res):
     ax = fig.add_subplot()
     _map(fig, ax, fields, fields.vx, "vx", cmap="viridis")
     _interface(ax, fields)
-    ax.set_title(_title(fields, rf"$v_x$ (drum frame); black: $v_x = {fields.threshold:g}\sqrt{{gd}}$"))
+    ax.set_title(_title(fields, rf"$v_x$, drum frame; line: $v_x = {fields.threshold:g}\sqrt{{gd}}$"))
     return fig
 
 
@@ -151,7 +151,7 @@ def fig_psi_map(fields, res):
     if np.isfinite(p).sum() > 4 and np.nanmax(p) > 0:
         ax.contour(x, z, p, levels=np.linspace(0, np.nanmax(p), 12)[1:-1], colors="w", linewidths=0.4)
     _interface(ax, fields, color="c")
-    ax.set_title(_title(fields, r"stream function $\psi$ (white: streamlines, cyan: interface)"))
+    ax.set_title(_title(fields, r"stream function $\psi$"))
     return fig
 
 

@@ -21,7 +21,7 @@ __all__ = ["report", "summary_dict"]
 _PER_SPEED = [
     ("vx_map", F.fig_vx_map, "Drum-frame velocity v<sub>x</sub> with the flowing/static interface (paper fig. 1)"),
     ("fields", F.fig_fields, "Instantaneous (per bead) and mean T, &nu;, q (paper fig. 2)"),
-    ("psi_map", F.fig_psi_map, "Stream function &psi; (paper fig. 3)"),
+    ("psi_map", F.fig_psi_map, "Stream function &psi; (paper fig. 3); white: streamlines (iso-&psi;), cyan: flowing/static interface"),
     ("eos", F.fig_eos, "Equation of state: &nu; against &minus;T/(z cos&theta;) with the fit (paper fig. 4)"),
     ("T_vs_psi", F.fig_T_vs_psi, "T against &psi; coloured by phase, with F(&psi;) (paper fig. 5a)"),
     ("G_vs_psi", F.fig_G_vs_psi, "q + K F'(&psi;) log T<sub>ref</sub> against &psi;, with G(&psi;) (paper fig. 6a)"),

@@ -87,3 +87,21 @@ def test_report_refuses_empty_input(tmp_path):
         report([], tmp_path)
     with pytest.raises(DrumflowError, match="formats"):
         report([(None, None)], tmp_path, formats=("gif",))
+
+
+def test_figures_survive_a_result_without_extra_arrays():
+    """A ClosureResult read back with only its core fields (no .arrays, few scalars) still plots."""
+    from dataclasses import replace
+
+    from drumflow.plots import figures as F
+    from drumflow.plots.style import style
+
+    f = exp_layer_fields(with_snapshot=False)
+    r = replace(closure(f, solve_2d=False), arrays={}, scalars={})
+    with style():
+        for fn in (F.fig_vx_map, F.fig_fields, F.fig_psi_map, F.fig_eos, F.fig_T_vs_psi, F.fig_G_vs_psi,
+                   F.fig_psi_compare):
+            fig = fn(f, r)
+            assert fig.axes
+        for fn in (F.fig_F_all, F.fig_G_all, F.fig_K_table, F.fig_collapse):
+            assert fn([(f, r)]).axes
