@@ -21,7 +21,7 @@ one per body, no branch on the wall):
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ._detect import detect_contacts, warm_start
 
@@ -57,7 +57,7 @@ def _apply(C, c, i, j, dpn, dpt, V, rb, im, iI):
 
 @njit(cache=True)
 def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, theta,
-             e_bead, e_wall, mu_bead, mu_wall, C):
+             e_bead, e_wall, mu_bead, mu_wall, restore, restore_free, C):
     """Fill the contact table C for one step; returns the number predicted closed.
 
     A contact predicted to close within the step (gap at the intermediate
@@ -65,6 +65,9 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
     u_n+ >= -e u_n- (u_n- at the start of the step, only when approaching).
     Any other contact in the list keeps u_n+ >= -gap/(h theta): it gets an
     impulse only if its gap would otherwise close by the end of the step.
+    restore > 0 (used only while settling) also asks a contact overlapping by
+    more than restore_free (m) to separate at u_n+ >= -restore excess/(h theta),
+    removing that fraction of the excess overlap per step.
     """
     nc = ci.shape[0]
     wall = V0.shape[0] - 1
@@ -92,6 +95,9 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
         un_free, _ = _relative_velocity(C, c, i, j, Vfree, rb)
         if gap[c] <= 0.0 or gap[c] + h * theta * un_free <= 0.0:
             C[c, TARGET] = -e * un_minus if un_minus < 0.0 else 0.0
+            excess = gap[c] + restore_free
+            if restore > 0.0 and excess < 0.0:
+                C[c, TARGET] = max(C[c, TARGET], -restore * excess / (h * theta))
             n_closed += 1
         else:
             C[c, TARGET] = -gap[c] / (h * theta)
@@ -140,14 +146,107 @@ def nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax):
     return it, err
 
 
+@njit(cache=True, fastmath=True)
+def _sweep(lo, hi, ci, cj, C, V, rb, im, iI, relax):
+    """One Gauss-Seidel pass over contacts lo..hi-1; returns (sum |dP|^2, sum |P|^2)."""
+    num = 0.0
+    den = 0.0
+    for c in range(lo, hi):
+        i = ci[c]
+        j = cj[c]
+        un, ut = _relative_velocity(C, c, i, j, V, rb)
+        pn_old = C[c, PN]
+        pt_old = C[c, PT]
+        pn_new = pn_old - relax * (un - C[c, TARGET]) * C[c, WNN_INV]
+        if pn_new < 0.0:
+            pn_new = 0.0
+        pt_new = pt_old - relax * ut * C[c, WTT_INV]
+        lim = C[c, MU] * pn_new
+        pt_new = min(max(pt_new, -lim), lim)
+        dpn = pn_new - pn_old
+        dpt = pt_new - pt_old
+        _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
+        C[c, PN] = pn_new
+        C[c, PT] = pt_new
+        num += dpn * dpn + dpt * dpt
+        den += pn_new * pn_new + pt_new * pt_new
+    return num, den
+
+
+@njit(cache=True, parallel=True)
+def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax):
+    """NLGS with the contacts grouped by domain: contacts starts[k]..starts[k+1]-1
+    of domain k (k < D) share no bead with another domain and are swept in
+    parallel; the interface group (k = D, last) is swept after them.
+
+    A sweep is therefore the Gauss-Seidel sweep of the ordering (domain 0, ...,
+    domain D-1, interface), whatever the number of threads: results do not
+    depend on it.  Returns (sweeps, final norm) as :func:`nlgs`.
+    """
+    n_dom = starts.shape[0] - 2
+    part = np.zeros((n_dom + 1, 2))
+    err = 0.0
+    it = 0
+    for it in range(1, max_it + 1):
+        for k in prange(n_dom):
+            num, den = _sweep(starts[k], starts[k + 1], ci, cj, C, V, rb, im, iI, relax)
+            part[k, 0] = num
+            part[k, 1] = den
+        num, den = _sweep(starts[n_dom], starts[n_dom + 1], ci, cj, C, V, rb, im, iI, relax)
+        part[n_dom, 0] = num
+        part[n_dom, 1] = den
+        num = 0.0
+        den = 0.0
+        for k in range(n_dom + 1):
+            num += part[k, 0]
+            den += part[k, 1]
+        err = np.sqrt(num / den) if den > 0.0 else 0.0
+        if err < tol:
+            break
+    return it, err
+
+
+@njit(cache=True)
+def domain_order(ci, cj, x_m, splits, wall):
+    """Permutation grouping the contacts by domain (beads split at x = splits), interface last.
+
+    Returns (perm, starts) with starts of length D + 2.
+    """
+    nc = ci.shape[0]
+    n_dom = splits.shape[0] + 1
+    group = np.empty(nc, np.int64)
+    counts = np.zeros(n_dom + 2, np.int64)
+    for c in range(nc):
+        gi = np.searchsorted(splits, x_m[ci[c], 0])
+        j = cj[c]
+        if j == wall:
+            g = gi
+        else:
+            gj = np.searchsorted(splits, x_m[j, 0])
+            g = gi if gi == gj else n_dom
+        group[c] = g
+        counts[g + 1] += 1
+    for g in range(n_dom + 1):
+        counts[g + 1] += counts[g]
+    starts = counts.copy()
+    fill = counts[:-1].copy()
+    perm = np.empty(nc, np.int64)
+    for c in range(nc):
+        g = group[c]
+        perm[fill[g]] = c
+        fill[g] += 1
+    return perm, starts
+
+
 @njit(cache=True)
 def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
               h, theta, e_bead, e_wall, mu_bead, mu_wall, alert, cell,
-              tol, max_it, relax, prev_i, prev_j, prev_pn, prev_pt, stats):
+              tol, max_it, relax, restore, restore_free, splits, prev_i, prev_j, prev_pn, prev_pt, stats):
     """Advance positions x (N, 2) and bodies V (N + 1, 3) in place by n_steps steps.
 
     prev_* are the contacts (sorted by (i, j)) and impulses of the step before,
-    for the warm start.  Returns the last step's (ci, cj, pn, pt).  Row k of
+    for the warm start.  splits (D - 1,) cut the beads into D domains along x
+    for the parallel sweep (:func:`nlgs_domains`); empty: one serial sweep.  Returns the last step's (ci, cj, pn, pt).  Row k of
     stats (n_steps, 8) receives [sweeps, final norm, contacts, contacts
     predicted closed, contacts persisted, max overlap at the end of the step (m),
     sum of the overlaps (m), number of overlapping contacts].
@@ -173,13 +272,26 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
         pt = np.empty(nc)
         hits = warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt)
         n_closed = assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, cx, cz, omega, h, theta,
-                            e_bead, e_wall, mu_bead, mu_wall, C)
+                            e_bead, e_wall, mu_bead, mu_wall, restore, restore_free, C)
         for c in range(nc):
             C[c, PN] = pn[c]
             C[c, PT] = pt[c]
             if pn[c] != 0.0 or pt[c] != 0.0:
                 _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
-        it, err = nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax)
+        if splits.shape[0] == 0:
+            it, err = nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax)
+        else:
+            perm, starts = domain_order(ci, cj, x_m, splits, n)
+            Cp = np.empty_like(C)
+            cip = np.empty_like(ci)
+            cjp = np.empty_like(cj)
+            for a in range(nc):
+                Cp[a, :] = C[perm[a], :]
+                cip[a] = ci[perm[a]]
+                cjp[a] = cj[perm[a]]
+            it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, tol, max_it, relax)
+            for a in range(nc):
+                C[perm[a], :] = Cp[a, :]
         max_overlap = 0.0
         sum_overlap = 0.0
         n_overlap = 0

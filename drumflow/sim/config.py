@@ -135,6 +135,10 @@ class SolverConfig:
     max_iterations : iteration cap per step (steps that hit it are counted)
     alert       : alert distance for contact detection, as a fraction of d_min
     relaxation  : over-relaxation factor of the local update, in (0, 2)
+    domains     : the beads are cut along x into this many groups of equal count; the
+                  contacts inside each group are swept in parallel, the contacts between
+                  groups after them (1 = one serial sweep).  Results depend on this number,
+                  never on the number of threads.
     threads     : numba threads (0 = numba's default)
     """
 
@@ -144,6 +148,7 @@ class SolverConfig:
     max_iterations: int = 1000
     alert: float = 0.2
     relaxation: float = 1.0
+    domains: int = 2
     threads: int = 0
 
     def __post_init__(self):
@@ -153,6 +158,7 @@ class SolverConfig:
         _check("solver.max_iterations", self.max_iterations, lo=1, hi=10_000_000, kind=int)
         _check("solver.alert", self.alert, lo=0.0, hi=1.0, lo_open=True)
         _check("solver.relaxation", self.relaxation, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
+        _check("solver.domains", self.domains, lo=1, hi=256, kind=int)
         _check("solver.threads", self.threads, lo=0, hi=1024, kind=int)
 
 

@@ -33,6 +33,8 @@ class Simulation:
     ``fill`` (:class:`FillReport`).  ``solver.stats`` holds the NLGS statistics.
     """
 
+    SETTLE_RESTORE = 0.2  # overlap fraction removed per step while settling (the collapse of the fill)
+
     def __init__(self, config: SimConfig, *, progress: bool = False, record_history: bool = False):
         self.config = config
         self.progress = progress
@@ -79,6 +81,7 @@ class Simulation:
         p = self.config.protocol
         solver = self.solver
         solver.omega = 0.0
+        solver.restore = self.SETTLE_RESTORE
         max_steps = int(round(p.settle_time / self.config.solver.dt))
         done = 0
         bar = _bar(self.progress, max_steps, "settle")
@@ -91,6 +94,7 @@ class Simulation:
             if vmax < p.settle_speed and done >= 4 * _SETTLE_CHECK:
                 break
         _close(bar)
+        solver.restore = 0.0
         self.state.velocity[:] = 0.0
         self.state.spin[:] = 0.0
         solver.set_contacts(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0), np.empty(0))

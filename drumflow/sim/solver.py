@@ -114,12 +114,23 @@ class Solver:
         self.prev_pn = np.empty(0)
         self.prev_pt = np.empty(0)
         self.stats = StepStats()
+        # fraction of an overlap removed per step (settling only; 0 = plain NSCD)
+        self.restore = 0.0
+        self.restore_free = 0.005 * 2.0 * float(state.radius.mean())  # overlaps below 0.5% d are left alone
         # time = t0 + step * h: no accumulated round-off in the frame times
         self.t0 = state.time - state.step * self.h
         if s.threads:
             import numba
 
             numba.set_num_threads(s.threads)
+
+    def _splits(self) -> np.ndarray:
+        """x positions cutting the beads into ``solver.domains`` groups of equal count."""
+        n_dom = self.config.solver.domains
+        if n_dom <= 1:
+            return np.empty(0)
+        q = np.arange(1, n_dom) / n_dom
+        return np.ascontiguousarray(np.quantile(self.state.position[:, 0], q))
 
     def _alert(self) -> float:
         # the alert distance must exceed the relative motion over a step
@@ -151,7 +162,7 @@ class Solver:
                 self.gravity[0], self.gravity[1], self.center[0], self.center[1], self.R, self.omega,
                 self.h, self.theta, m.restitution_bead, m.restitution_wall,
                 m.friction_bead, m.friction_wall, alert, d_max + alert,
-                self.tol, self.max_it, self.relax,
+                self.tol, self.max_it, self.relax, self.restore, self.restore_free, self._splits(),
                 self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, rows,
             )
             self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = ci, cj, pn, pt
