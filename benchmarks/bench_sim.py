@@ -37,6 +37,15 @@ def machine() -> dict:
             "python": platform.python_version()}
 
 
+def _layer() -> str:
+    import numba
+
+    try:
+        return numba.threading_layer()
+    except ValueError:
+        return "none used"
+
+
 def settled(cfg, state_path: Path | None):
     from drumflow.sim import Simulation
 
@@ -63,6 +72,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tolerance", type=float, default=None)
     ap.add_argument("--relaxation", type=float, default=None)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--domains", type=int, default=None, help="NLGS domains (default: the config's)")
     ap.add_argument("--warmup", type=int, default=200, help="rotation steps before timing")
     ap.add_argument("--steps", type=int, default=300, help="timed steps")
     ap.add_argument("--state", type=Path, default=None, help="cache of the settled packing (.npz)")
@@ -77,7 +87,8 @@ def main(argv=None) -> int:
     cfg = with_overrides(preset(args.preset), **{"drum.rpm": args.rpm, "solver.dt": args.dt,
                                                  "solver.tolerance": args.tolerance,
                                                  "solver.relaxation": args.relaxation,
-                                                 "solver.threads": args.threads})
+                                                 "solver.threads": args.threads,
+                                                 "solver.domains": args.domains})
     sim = settled(cfg, args.state)
     # the cached packing may come from another dt/tolerance: rebuild the solver on this config
     from drumflow.sim import Solver
@@ -104,6 +115,8 @@ def main(argv=None) -> int:
         "tolerance": cfg.solver.tolerance,
         "relaxation": cfg.solver.relaxation,
         "threads": numba.get_num_threads(),
+        "domains": cfg.solver.domains,
+        "threading_layer": _layer(),
         "timed_steps": steps,
         "warmup_steps": args.warmup,
         "ms_per_step": 1e3 * wall / steps,

@@ -154,7 +154,7 @@ def _dispatch(args) -> int:
         return 0
     if args.verb == "report":
         written = tasks.report_files(args.fields, args.out, force=args.force)
-        print(f"wrote {len(written)} files into {args.out}", file=sys.stderr)
+        print(f"wrote {len(written['files'])} files into {args.out} (open {written['html']})", file=sys.stderr)
         return 0
     if args.verb in ("sweep", "reproduce"):
         from .sweep import run_sweep

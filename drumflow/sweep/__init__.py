@@ -22,7 +22,7 @@ from typing import Sequence
 from ..types import DrumflowError
 from . import tasks
 
-__all__ = ["Member", "plan_sweep", "run_sweep"]
+__all__ = ["Member", "plan_sweep", "run_sweep", "coarse_grain_members"]
 
 
 @dataclass(frozen=True)
@@ -69,62 +69,119 @@ def _run_member(config, member: Member, force: bool, progress: bool) -> dict:
     return {"path": str(member.path), "status": "simulated", "summary": summary}
 
 
+def _member_density(path, d_mean):
+    from ..coarse import surface_density
+    from ..io import read_trajectory
+
+    return surface_density(read_trajectory(path), d_mean)
+
+
+def _member_accumulate(path, grid, snapshot: bool):
+    from ..coarse import accumulate_run
+    from ..io import read_trajectory
+
+    return accumulate_run(read_trajectory(path), grid, snapshot_frame=-1 if snapshot else None)
+
+
+def coarse_grain_members(paths: Sequence, executor, *, theta_deg=None, threshold: float = 0.2,
+                         cell: float = 1.0):
+    """Coarse-grain the members of one speed, each on a worker, merging exactly.
+
+    Pass 1 (free surface) and pass 2 (fields) run per member; their
+    accumulators are merged (Chan et al.), so the result equals
+    ``coarse_grain`` over all files at once.  ``temperature="paper"``.
+    """
+    from functools import reduce
+
+    from ..coarse import fields_from_accumulators, grid_from_density, mean_diameter
+    from ..io import read_trajectory
+
+    paths = [str(p) for p in paths]
+    d_mean = mean_diameter([read_trajectory(p) for p in paths])
+    density = reduce(lambda a, b: a.merge(b), executor.map(_member_density, paths, [d_mean] * len(paths)))
+    grid = grid_from_density(density, theta_deg=theta_deg, cell=cell)
+    accs = executor.map(_member_accumulate, paths, [grid] * len(paths), [k == 0 for k in range(len(paths))])
+    return fields_from_accumulators(reduce(lambda a, b: a.merge(b), accs), grid, threshold=threshold)
+
+
+class _Executor:
+    """map() in order, serially or on a dask.distributed client."""
+
+    def __init__(self, workers: int | None, scheduler: str | None, progress: bool):
+        self.progress = progress
+        self.client = self.cluster = None
+        if workers is None and scheduler is None:
+            return
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:  # pragma: no cover - optional dependency
+            raise DrumflowError("sweep: --workers/--scheduler need dask.distributed "
+                                "(pip install 'drumflow[sweep]')") from None
+        if scheduler is None:
+            if workers < 1:
+                raise DrumflowError(f"sweep: workers = {workers} is out of range: allowed [1, inf)")
+            self.cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                        dashboard_address=None)
+            self.client = Client(self.cluster)
+        else:
+            self.client = Client(scheduler)
+
+    def map(self, fn, *iterables, desc: str | None = None) -> list:
+        from tqdm.auto import tqdm
+
+        args = list(zip(*iterables))
+        show = self.progress and desc is not None and len(args) > 1
+        if self.client is None:
+            return [fn(*a) for a in tqdm(args, desc=desc, unit="task", disable=not show)]
+        from dask.distributed import as_completed
+
+        futures = self.client.map(fn, *map(list, zip(*args)), pure=False)
+        index = {f.key: k for k, f in enumerate(futures)}
+        out: list = [None] * len(futures)
+        with tqdm(total=len(futures), desc=desc, unit="task", disable=not show) as bar:
+            for fut in as_completed(futures):
+                out[index[fut.key]] = fut.result()
+                bar.update(1)
+        return out
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
 def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int | None = None,
               scheduler: str | None = None, force: bool = False, analyze: bool = True,
               report: bool = True, progress: bool = True) -> dict:
-    """Simulate every member (in parallel on dask when asked), then analyse per speed and report."""
+    """Simulate and coarse-grain every member (on dask when asked), analyse per speed, report."""
+    from ..closure import closure
+    from ..io import write_fields
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     members = plan_sweep(speeds, runs, out, base_seed=config.seed)
-    results = _map_members(config, members, workers, scheduler, force, progress)
-    manifest = {"config": json.loads(config.to_json()), "speeds": list(map(float, speeds)), "runs": runs,
-                "members": results}
-    fields_files = []
-    if analyze:
-        for rpm in speeds:
-            files = [m.path for m in members if m.rpm == float(rpm)]
-            nc = out / f"fields_{_rpm_tag(rpm)}.nc"
-            _, res = tasks.analyze_files(files, nc, force=True, progress=progress)
-            fields_files.append(str(nc))
-        manifest["fields"] = fields_files
+    ex = _Executor(workers, scheduler, progress)
+    try:
+        serial_progress = progress and ex.client is None and len(members) == 1
+        results = ex.map(_run_member, [config] * len(members), members, [force] * len(members),
+                         [serial_progress] * len(members), desc="simulate")
+        manifest = {"config": json.loads(config.to_json()), "speeds": list(map(float, speeds)),
+                    "runs": runs, "members": results}
+        fields_files = []
+        if analyze:
+            for rpm in speeds:
+                files = [m.path for m in members if m.rpm == float(rpm)]
+                fields = coarse_grain_members(files, ex)
+                nc = out / f"fields_{_rpm_tag(rpm)}.nc"
+                write_fields(nc, fields, closure(fields), force=True)
+                fields_files.append(str(nc))
+            manifest["fields"] = fields_files
+    finally:
+        ex.close()
     if report and fields_files:
         written = tasks.report_files(fields_files, out / "report", force=True, progress=progress)
         manifest["report"] = str(out / "report")
-        manifest["report_files"] = len(written)
+        manifest["report_files"] = len(written["files"])
     (out / "sweep.json").write_text(json.dumps(manifest, indent=1, default=str))
     return manifest
-
-
-def _map_members(config, members, workers, scheduler, force, progress) -> list[dict]:
-    if workers is None and scheduler is None:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(members, desc="sweep", unit="run", disable=not progress or len(members) < 2)
-        return [_run_member(config, m, force, progress) for m in bar]
-    try:
-        from dask.distributed import Client, LocalCluster, as_completed
-    except ImportError:  # pragma: no cover - optional dependency
-        raise DrumflowError("sweep: --workers/--scheduler need dask.distributed (pip install 'drumflow[sweep]')") from None
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
-    try:
-        futures = client.map(_run_member, [config] * len(members), members, [force] * len(members),
-                             [False] * len(members), pure=False)
-        index = {f.key: k for k, f in enumerate(futures)}
-        results: list[dict | None] = [None] * len(members)
-        from tqdm.auto import tqdm
-
-        with tqdm(total=len(members), desc="sweep", unit="run", disable=not progress) as bar:
-            for fut in as_completed(futures):
-                results[index[fut.key]] = fut.result()
-                bar.update(1)
-        return results  # type: ignore[return-value]
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()

@@ -1,0 +1,144 @@
+"""Convergence of the drum in time step and NLGS tolerance (issues 2 and 5).
+
+For each (dt, tolerance, seed) it simulates the drum (settle, transient, record),
+coarse-grains the recorded frames and reports the observables the paper's
+results rest on, with the solver's cost:
+
+    free-surface slope theta (deg), flowing-layer thickness at x = 0 (d),
+    maximum surface speed in the drum frame (sqrt(g d)), mean T in the flowing
+    layer (g d), NLGS sweeps per step, steps that hit the cap, max and mean
+    overlap / d, wall time per simulated second.
+
+Settings are "dt,tolerance,seed"; the rows sharing the first row's (dt,
+tolerance) give the seed-to-seed noise to judge the differences against.
+Results go to OUT/study.json and a table on stdout; trajectories are kept in
+OUT (reruns reuse finished ones).
+
+    python scripts/convergence_study.py --preset quick --out study_quick \
+        --settings 1e-3,1e-3,0 1e-3,1e-3,1 1e-3,1e-3,2 5e-4,1e-4,0 1e-3,1.666e-4,0 2e-3,1e-3,0
+    python scripts/convergence_study.py --preset paper --out study_paper --settings 1e-3,1e-3,0 2e-3,1e-3,0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def observables(fields) -> dict:
+    """Scalars of one coarse-grained run (paper units)."""
+    x, z, vx, T, count = fields.x, fields.z, fields.vx, fields.T, fields.count
+    ok = count >= 20
+    col = int(np.argmin(np.abs(x)))
+    prof = np.where(ok[:, col], vx[:, col], np.nan)
+    order = np.argsort(z)[::-1]  # from the top down
+    zs, vs = z[order], prof[order]
+    thickness = np.nan
+    seen = False
+    for k in range(len(zs) - 1):
+        if not np.isfinite(vs[k]):
+            continue
+        if vs[k] > fields.threshold:
+            seen = True
+        if seen and np.isfinite(vs[k + 1]) and vs[k] > fields.threshold >= vs[k + 1]:
+            zc = zs[k] + (fields.threshold - vs[k]) * (zs[k + 1] - zs[k]) / (vs[k + 1] - vs[k])
+            thickness = -zc
+            break
+    central = ok & (np.abs(x)[None, :] <= 0.5 * fields.drum_radius_d)
+    flowing = ok & (fields.phase == 1)
+    w = np.where(flowing, count, 0)
+    return {
+        "theta_deg": float(fields.theta_deg),
+        "flowing_thickness_d": float(thickness),
+        "max_surface_speed": float(np.nanmax(np.where(central, vx, np.nan))),
+        "mean_T_flowing": float(np.nansum(np.where(flowing, T, 0) * w) / max(w.sum(), 1)),
+        "n_frames": int(fields.n_frames),
+    }
+
+
+def run_one(cfg, path: Path) -> dict:
+    from drumflow.coarse import coarse_grain
+    from drumflow.io import read_checkpoint, read_trajectory
+    from drumflow.sweep import tasks
+
+    t0 = time.perf_counter()
+    if tasks.run_is_complete(path):
+        ck = read_checkpoint(path)
+        s = ck.attrs.get("summary")
+        summary = json.loads(s) if isinstance(s, str) else dict(s)
+    else:
+        summary = tasks.simulate_to_file(cfg, path, resume=path.exists(), progress=True)
+    wall = time.perf_counter() - t0
+    fields = coarse_grain([read_trajectory(path)])
+    out = observables(fields)
+    sim_time = summary["steps"] * summary["dt"]
+    out.update({
+        "dt": cfg.solver.dt, "tolerance": cfg.solver.tolerance, "seed": cfg.seed,
+        "mean_sweeps": summary["mean_iterations"], "capped_steps": summary["capped_steps"],
+        "max_overlap_over_d": summary["max_overlap_over_d"],
+        "mean_overlap_over_d": summary.get("mean_overlap_over_d"),
+        "mean_contacts": summary["mean_contacts"],
+        "wall_s_per_simulated_s": summary["wall_time_s"] / sim_time if sim_time else None,
+        "this_call_wall_s": wall,
+    })
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="quick", choices=["quick", "paper"])
+    ap.add_argument("--rpm", type=float, default=6.0)
+    ap.add_argument("--settings", nargs="+", required=True,
+                    help='"dt,tolerance,seed" per run; the first (dt, tolerance) is the reference')
+    ap.add_argument("--domains", type=int, default=None)
+    ap.add_argument("--transient-turns", type=float, default=None)
+    ap.add_argument("--record-turns", type=float, default=None)
+    ap.add_argument("--frames", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args(argv)
+
+    from drumflow.sim import preset, with_overrides
+
+    base = with_overrides(preset(args.preset), **{
+        "drum.rpm": args.rpm, "protocol.transient_turns": args.transient_turns,
+        "protocol.record_turns": args.record_turns, "protocol.frames": args.frames,
+        "solver.threads": args.threads, "solver.domains": args.domains})
+    try:
+        settings = [(float(a), float(b), int(c)) for a, b, c in (x.split(",") for x in args.settings)]
+    except ValueError:
+        ap.error('--settings entries must read "dt,tolerance,seed", e.g. 1e-3,1e-3,0')
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for dt, tol, seed in settings:
+        cfg = with_overrides(base, **{"solver.dt": dt, "solver.tolerance": tol, "seed": seed})
+        path = args.out / f"{args.preset}_rpm{args.rpm:g}_dt{dt:g}_tol{tol:g}_seed{seed}.h5"
+        print(f"== dt {dt:g} s, tolerance {tol:g}, seed {seed}: {path}", file=sys.stderr, flush=True)
+        rows.append(run_one(cfg, path))
+        (args.out / "study.json").write_text(json.dumps({"preset": args.preset, "rpm": args.rpm,
+                                                          "rows": rows}, indent=1))
+    ref = [r for r in rows if (r["dt"], r["tolerance"]) == settings[0][:2]]
+    keys = ["theta_deg", "flowing_thickness_d", "max_surface_speed", "mean_T_flowing"]
+    noise = {k: float(np.std([r[k] for r in ref], ddof=1)) if len(ref) > 1 else float("nan") for k in keys}
+    print("\n| dt (s) | tol | seed | theta (deg) | flowing layer (d) | max surface speed | mean T flowing "
+          "| sweeps/step | capped | max ovl/d | mean ovl/d | wall s / sim s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['dt']:g} | {r['tolerance']:g} | {r['seed']} | {r['theta_deg']:.2f} | "
+              f"{r['flowing_thickness_d']:.2f} | {r['max_surface_speed']:.3f} | {r['mean_T_flowing']:.4f} | "
+              f"{r['mean_sweeps']:.0f} | {r['capped_steps']} | {r['max_overlap_over_d']:.4f} | "
+              f"{(r['mean_overlap_over_d'] or 0):.5f} | {r['wall_s_per_simulated_s']:.1f} |")
+    print("\nseed-to-seed standard deviation of the reference setting (the noise):",
+          ", ".join(f"{k} {v:.4g}" for k, v in noise.items()))
+    (args.out / "study.json").write_text(json.dumps({"preset": args.preset, "rpm": args.rpm, "rows": rows,
+                                                      "noise": noise}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
