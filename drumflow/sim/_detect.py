@@ -45,7 +45,7 @@ def detect_contacts(x, r, cx, cz, R, alert, cell):
         order[fill[c]] = i
         fill[c] += 1
 
-    cap = 4 * n + 16
+    cap = 4 * n + 16  # grown by _push when a dense packing needs more
     ci = np.empty(cap, np.int64)
     cj = np.empty(cap, np.int64)
     nx = np.empty(cap)
@@ -112,18 +112,7 @@ def detect_contacts(x, r, cx, cz, R, alert, cell):
             buf_nx[b + 1] = xx
             buf_nz[b + 1] = zz
         for a in range(k):
-            if m >= cap:
-                cap = 2 * cap
-                ci = _grow_i(ci, cap)
-                cj = _grow_i(cj, cap)
-                nx = _grow_f(nx, cap)
-                nz = _grow_f(nz, cap)
-                gap = _grow_f(gap, cap)
-            ci[m] = i
-            cj[m] = buf_j[a]
-            nx[m] = buf_nx[a]
-            nz[m] = buf_nz[a]
-            gap[m] = buf_g[a]
+            ci, cj, nx, nz, gap = _push(ci, cj, nx, nz, gap, m, i, buf_j[a], buf_nx[a], buf_nz[a], buf_g[a])
             m += 1
         # wall
         dx = xi - cx
@@ -131,24 +120,30 @@ def detect_contacts(x, r, cx, cz, R, alert, cell):
         dist = np.sqrt(dx * dx + dz * dz)
         gw = R - dist - ri
         if gw < alert:
-            if m >= cap:
-                cap = 2 * cap
-                ci = _grow_i(ci, cap)
-                cj = _grow_i(cj, cap)
-                nx = _grow_f(nx, cap)
-                nz = _grow_f(nz, cap)
-                gap = _grow_f(gap, cap)
-            ci[m] = i
-            cj[m] = n
             if dist > 0.0:
-                nx[m] = -dx / dist
-                nz[m] = -dz / dist
+                ci, cj, nx, nz, gap = _push(ci, cj, nx, nz, gap, m, i, n, -dx / dist, -dz / dist, gw)
             else:
-                nx[m] = 0.0
-                nz[m] = 1.0
-            gap[m] = gw
+                ci, cj, nx, nz, gap = _push(ci, cj, nx, nz, gap, m, i, n, 0.0, 1.0, gw)
             m += 1
     return ci[:m].copy(), cj[:m].copy(), nx[:m].copy(), nz[:m].copy(), gap[:m].copy()
+
+
+@njit(cache=True)
+def _push(ci, cj, nx, nz, gap, m, i, j, nxv, nzv, g):
+    """Write contact m (doubling the arrays when full); returns the arrays."""
+    if m >= ci.shape[0]:
+        cap = 2 * ci.shape[0]
+        ci = _grow_i(ci, cap)
+        cj = _grow_i(cj, cap)
+        nx = _grow_f(nx, cap)
+        nz = _grow_f(nz, cap)
+        gap = _grow_f(gap, cap)
+    ci[m] = i
+    cj[m] = j
+    nx[m] = nxv
+    nz[m] = nzv
+    gap[m] = g
+    return ci, cj, nx, nz, gap
 
 
 @njit(cache=True)

@@ -105,50 +105,14 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
 
 
 @njit(cache=True, fastmath=True)
-def nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax):
-    """Nonlinear Gauss-Seidel sweeps over the contacts, in list order.
+def _sweep(lo, hi, ci, cj, C, V, rb, im, iI, relax):
+    """One Gauss-Seidel pass over contacts lo..hi-1; returns (sum |dP|^2, sum |P|^2).
 
     Each contact's 2x2 problem is solved exactly (diagonal Delassus block):
     Pn = max(0, Pn - (u_n - target)/W_nn), then Pt = Pt - u_t/W_tt clamped to
-    [-mu Pn, mu Pn] (times ``relax``, 1 = plain Gauss-Seidel); both bodies'
-    velocities are updated at once.  The impulses already in C (warm start)
-    must already be in V.  Convergence: sqrt(sum |dP|^2 / sum |P|^2) < tol.
-    Returns (sweeps, final norm).
+    [-mu Pn, mu Pn] (steps times ``relax``; 1 = plain Gauss-Seidel); both
+    bodies' velocities are updated at once.
     """
-    nc = ci.shape[0]
-    err = 0.0
-    it = 0
-    for it in range(1, max_it + 1):
-        num = 0.0
-        den = 0.0
-        for c in range(nc):
-            i = ci[c]
-            j = cj[c]
-            un, ut = _relative_velocity(C, c, i, j, V, rb)
-            pn_old = C[c, PN]
-            pt_old = C[c, PT]
-            pn_new = pn_old - relax * (un - C[c, TARGET]) * C[c, WNN_INV]
-            if pn_new < 0.0:
-                pn_new = 0.0
-            pt_new = pt_old - relax * ut * C[c, WTT_INV]
-            lim = C[c, MU] * pn_new
-            pt_new = min(max(pt_new, -lim), lim)
-            dpn = pn_new - pn_old
-            dpt = pt_new - pt_old
-            _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
-            C[c, PN] = pn_new
-            C[c, PT] = pt_new
-            num += dpn * dpn + dpt * dpt
-            den += pn_new * pn_new + pt_new * pt_new
-        err = np.sqrt(num / den) if den > 0.0 else 0.0
-        if err < tol:
-            break
-    return it, err
-
-
-@njit(cache=True, fastmath=True)
-def _sweep(lo, hi, ci, cj, C, V, rb, im, iI, relax):
-    """One Gauss-Seidel pass over contacts lo..hi-1; returns (sum |dP|^2, sum |P|^2)."""
     num = 0.0
     den = 0.0
     for c in range(lo, hi):
@@ -171,6 +135,24 @@ def _sweep(lo, hi, ci, cj, C, V, rb, im, iI, relax):
         num += dpn * dpn + dpt * dpt
         den += pn_new * pn_new + pt_new * pt_new
     return num, den
+
+
+@njit(cache=True, fastmath=True)
+def nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax):
+    """Nonlinear Gauss-Seidel sweeps over all contacts, in list order (see :func:`_sweep`).
+
+    The impulses already in C (warm start) must already be in V.
+    Convergence: sqrt(sum |dP|^2 / sum |P|^2) < tol.  Returns (sweeps, final norm).
+    """
+    nc = ci.shape[0]
+    err = 0.0
+    it = 0
+    for it in range(1, max_it + 1):
+        num, den = _sweep(0, nc, ci, cj, C, V, rb, im, iI, relax)
+        err = np.sqrt(num / den) if den > 0.0 else 0.0
+        if err < tol:
+            break
+    return it, err
 
 
 @njit(cache=True, parallel=True)

@@ -1,0 +1,64 @@
+"""Contact detection against brute force (hypothesis): every pair/wall gap below the alert
+distance is found once, sorted by (i, j), with unit normals from j to i."""
+
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from drumflow.sim._detect import detect_contacts, warm_start
+
+
+def brute(x, r, R, alert):
+    n = len(r)
+    out = {}
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = np.hypot(*(x[i] - x[j]))
+            if d - r[i] - r[j] < alert:
+                out[(i, j)] = d - r[i] - r[j]
+        g = R - np.hypot(*x[i]) - r[i]
+        if g < alert:
+            out[(i, n)] = g
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 60), seed=st.integers(0, 2**31 - 1), alert=st.floats(1e-4, 2e-3))
+def test_detection_matches_brute_force(n, seed, alert):
+    rng = np.random.default_rng(seed)
+    R = 0.03
+    r = rng.uniform(1.5e-3, 1.8e-3, n)
+    rad = np.sqrt(rng.uniform(0, 1, n)) * (R - r)
+    ang = rng.uniform(0, 2 * np.pi, n)
+    x = np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+    ci, cj, nx, nz, gap = detect_contacts(x, r, 0.0, 0.0, R, alert, 2 * r.max() + alert)
+    expect = brute(x, r, R, alert)
+    keys = list(zip(ci.tolist(), cj.tolist()))
+    assert keys == sorted(expect)
+    np.testing.assert_allclose(gap, [expect[k] for k in keys], atol=1e-15)
+    np.testing.assert_allclose(np.hypot(nx, nz), 1.0, atol=1e-12)
+    for c, (i, j) in enumerate(keys):
+        if j < n:  # from j to i
+            np.testing.assert_allclose([nx[c], nz[c]], (x[i] - x[j]) / np.hypot(*(x[i] - x[j])), atol=1e-12)
+        else:  # towards the drum centre
+            np.testing.assert_allclose([nx[c], nz[c]], -x[i] / np.hypot(*x[i]), atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.sets(st.tuples(st.integers(0, 20), st.integers(0, 21)), max_size=40),
+       st.sets(st.tuples(st.integers(0, 20), st.integers(0, 21)), max_size=40))
+def test_warm_start_copies_exactly_the_persisting_contacts(prev, new):
+    prev, new = sorted(prev), sorted(new)
+    pi = np.array([p[0] for p in prev], np.int64)
+    pj = np.array([p[1] for p in prev], np.int64)
+    ppn = np.arange(len(prev), dtype=float) + 1.0
+    ppt = -ppn
+    ci = np.array([p[0] for p in new], np.int64)
+    cj = np.array([p[1] for p in new], np.int64)
+    pn = np.full(len(new), np.nan)
+    pt = np.full(len(new), np.nan)
+    hits = warm_start(ci, cj, pi, pj, ppn, ppt, pn, pt)
+    lookup = {k: v for k, v in zip(prev, ppn)}
+    assert hits == len(set(prev) & set(new))
+    for k, key in enumerate(new):
+        assert pn[k] == lookup.get(key, 0.0)
+        assert pt[k] == -lookup.get(key, 0.0)
