@@ -16,10 +16,14 @@ from .types import DrumflowError
 __all__ = ["main"]
 
 
-def _add_sim_options(p: argparse.ArgumentParser) -> None:
+def _add_sim_options(p: argparse.ArgumentParser, *, speeds: bool = False) -> None:
     p.add_argument("--preset", choices=["quick", "paper"], default=None, help="base configuration (default: paper)")
     p.add_argument("--config", type=Path, help="TOML file on top of the preset")
-    p.add_argument("--rpm", type=float, help="drum speed (rpm, + counter-clockwise)")
+    if speeds:
+        p.add_argument("--rpm", "--speeds", dest="speeds", type=float, nargs="+", default=None,
+                       help="drum speeds (rpm, + counter-clockwise)")
+    else:
+        p.add_argument("--rpm", type=float, help="drum speed (rpm, + counter-clockwise)")
     p.add_argument("--seed", type=int, help="random seed of the packing")
     p.add_argument("--dt", type=float, help="time step (s)")
     p.add_argument("--tolerance", type=float, help="NLGS tolerance")
@@ -36,7 +40,7 @@ def _config(args):
     return with_overrides(
         cfg,
         **{
-            "drum.rpm": args.rpm,
+            "drum.rpm": getattr(args, "rpm", None),
             "seed": args.seed,
             "solver.dt": args.dt,
             "solver.tolerance": args.tolerance,
@@ -75,19 +79,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true")
 
     p = sub.add_parser("sweep", help="speeds x packings, simulated and coarse-grained (dask)")
-    _add_sim_options(p)
-    p.add_argument("--runs", type=int, default=1, help="independent packings per speed")
-    p.add_argument("--speeds", "--rpm-list", dest="speeds", type=float, nargs="+", default=None,
-                   help="speeds (rpm); also accepted as --rpm X Y ...")
+    _add_sim_options(p, speeds=True)
+    p.add_argument("--runs", type=int, default=None, help="independent packings per speed")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--workers", type=int, default=None, help="local dask workers")
     p.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
     p.add_argument("--force", action="store_true")
 
     p = sub.add_parser("reproduce", help="sweep + analyze + report: the paper's results")
-    _add_sim_options(p)
+    _add_sim_options(p, speeds=True)
     p.add_argument("--runs", type=int, default=None)
-    p.add_argument("--speeds", type=float, nargs="+", default=None)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--scheduler", default=None)
@@ -113,11 +114,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _speeds(args, default):
-    if args.speeds:
-        return list(args.speeds)
-    if args.rpm is not None:
-        return [args.rpm]
-    return list(default)
+    return list(args.speeds) if args.speeds else list(default)
 
 
 def main(argv=None) -> int:
@@ -165,7 +162,7 @@ def _dispatch(args) -> int:
         runs = args.runs if args.runs is not None else (1 if preset == "quick" else 20)
         result = run_sweep(cfg, _speeds(args, default_speeds), runs, args.out, workers=args.workers,
                            scheduler=args.scheduler, force=args.force,
-                           analyze=args.verb == "reproduce", report=args.verb == "reproduce")
+                           analyze=True, report=args.verb == "reproduce")
         print(json.dumps(result, indent=1, default=str))
         return 0
     if args.verb == "import":
