@@ -37,6 +37,85 @@ def machine() -> dict:
             "python": platform.python_version()}
 
 
+def profile(solver, cfg, steps: int) -> dict:
+    """Mean ms per step spent in each part, the kernels called one by one as run_steps does."""
+    import tempfile
+
+    from drumflow.io import TrajectoryWriter
+    from drumflow.sim import _nlgs
+    from drumflow.sim._detect import detect_contacts, warm_start
+    from drumflow.types import Drum, Frame
+
+    st = solver.state
+    n = st.position.shape[0]
+    m = cfg.materials
+    h, th = solver.h, solver.theta
+    V = np.zeros((n + 1, 3))
+    V[:n, :2] = st.velocity
+    V[:n, 2] = st.spin
+    rb, im, iI = np.append(st.radius, 0.0), np.append(solver.inv_m, 0.0), np.append(solver.inv_I, 0.0)
+    x = st.position.copy()
+    prev = solver.contacts()
+    splits = solver._splits()
+    alert = solver._alert()
+    cell = 2.0 * float(st.radius.max()) + alert
+    t = dict(predict=0.0, detection=0.0, warm_start_and_assembly=0.0, domain_reorder=0.0, nlgs=0.0, update=0.0)
+    clock = time.perf_counter
+    for _ in range(steps + 1):  # the first step compiles nothing new but warms caches; not counted
+        t0 = clock()
+        V0 = V.copy()
+        x_m = x + h * (1 - th) * V[:n, :2]
+        V[:n, 0] += h * solver.gravity[0]
+        V[:n, 1] += h * solver.gravity[1]
+        t1 = clock()
+        ci, cj, nx, nz, gap = detect_contacts(x_m, rb, 0.0, 0.0, solver.R, alert, cell)
+        t2 = clock()
+        nc = ci.size
+        C = np.empty((nc, 9))
+        pn, pt = np.empty(nc), np.empty(nc)
+        warm_start(ci, cj, prev[0], prev[1], prev[2], prev[3], pn, pt)
+        _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, 0.0, 0.0, solver.omega, h, th,
+                       m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
+        C[:, 7], C[:, 8] = pn, pt
+        t3 = clock()
+        # the warm-start impulses enter the velocities (one pass over the contacts, as in run_steps)
+        px = pn * nx - pt * nz
+        pz = pn * nz + pt * nx
+        for body, sign in ((ci, 1.0), (cj, -1.0)):
+            np.add.at(V[:, 0], body, sign * im[body] * px)
+            np.add.at(V[:, 1], body, sign * im[body] * pz)
+            np.add.at(V[:, 2], body, -rb[body] * iI[body] * pt)
+        ta = clock()  # the numpy pass above stands for one numba pass in run_steps: not counted
+        if splits.size:
+            perm, starts = _nlgs.domain_order(ci, cj, x_m, splits, n)
+            Cp, cip, cjp = C[perm], ci[perm], cj[perm]
+            t4 = clock()
+            _nlgs.nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, solver.tol, solver.max_it, solver.relax)
+            C[perm] = Cp
+        else:
+            t4 = ta
+            _nlgs.nlgs(ci, cj, C, V, rb, im, iI, solver.tol, solver.max_it, solver.relax)
+        t5 = clock()
+        x = x_m + h * th * V[:n, :2]
+        prev = (ci, cj, C[:, 7].copy(), C[:, 8].copy())
+        t6 = clock()
+        if _ == 0:
+            continue
+        for key, dt in zip(t, (t1 - t0, t2 - t1, t3 - t2, t4 - ta, t5 - t4, t6 - t5)):
+            t[key] += dt
+    res = {k: 1e3 * v / steps for k, v in t.items()}
+    with tempfile.TemporaryDirectory() as tmp:
+        drum = Drum(radius=solver.R, omega=solver.omega)
+        with TrajectoryWriter(Path(tmp) / "p.h5", drum, 2 * st.radius) as w:
+            frame = Frame(step=0, time=0.0, position=x, velocity=V[:n, :2].copy(), angular_velocity=V[:n, 2].copy())
+            t0 = clock()
+            for k in range(20):
+                w.write(Frame(step=k, time=k * h, position=frame.position, velocity=frame.velocity,
+                              angular_velocity=frame.angular_velocity))
+            res["output_ms_per_frame"] = 1e3 * (clock() - t0) / 20
+    return res
+
+
 def _layer() -> str:
     import numba
 
@@ -77,6 +156,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=300, help="timed steps")
     ap.add_argument("--state", type=Path, default=None, help="cache of the settled packing (.npz)")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--profile", action="store_true",
+                    help="also time the parts of a step (detection, assembly, NLGS, update, output)")
     args = ap.parse_args(argv)
 
     import numba
@@ -128,6 +209,8 @@ def main(argv=None) -> int:
         "max_overlap_over_d": st.max_overlap / d,
         "machine": machine(),
     }
+    if args.profile:
+        out["profile_ms_per_step"] = profile(solver, cfg, steps=min(args.steps, 50))
     for k, v in out.items():
         print(f"{k:>30}: {v:.4g}" if isinstance(v, float) else f"{k:>30}: {v}")
     if args.json:
