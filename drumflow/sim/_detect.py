@@ -182,3 +182,69 @@ def warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt):
             hits += 1
         a += 1
     return hits
+
+
+@njit(cache=True)
+def filter_candidates(x, r, cx, cz, R, alert, cand_i, cand_j):
+    """The contacts (gap < alert) among candidate pairs kept from a wider search.
+
+    Same output and order as :func:`detect_contacts` (candidates are sorted by
+    (i, j)), at the cost of one gap per candidate instead of a cell-list search.
+    """
+    n = x.shape[0]
+    m_all = cand_i.shape[0]
+    ci = np.empty(m_all, np.int64)
+    cj = np.empty(m_all, np.int64)
+    nx = np.empty(m_all)
+    nz = np.empty(m_all)
+    gap = np.empty(m_all)
+    m = 0
+    for a in range(m_all):
+        i = cand_i[a]
+        j = cand_j[a]
+        if j == n:
+            dx = x[i, 0] - cx
+            dz = x[i, 1] - cz
+            dist = np.sqrt(dx * dx + dz * dz)
+            g = R - dist - r[i]
+            if g < alert:
+                ci[m] = i
+                cj[m] = j
+                if dist > 0.0:
+                    nx[m] = -dx / dist
+                    nz[m] = -dz / dist
+                else:
+                    nx[m] = 0.0
+                    nz[m] = 1.0
+                gap[m] = g
+                m += 1
+        else:
+            dx = x[i, 0] - x[j, 0]
+            dz = x[i, 1] - x[j, 1]
+            d = np.sqrt(dx * dx + dz * dz)
+            g = d - r[i] - r[j]
+            if g < alert:
+                ci[m] = i
+                cj[m] = j
+                if d > 0.0:
+                    nx[m] = dx / d
+                    nz[m] = dz / d
+                else:
+                    nx[m] = 0.0
+                    nz[m] = 1.0
+                gap[m] = g
+                m += 1
+    return ci[:m], cj[:m], nx[:m], nz[:m], gap[:m]
+
+
+@njit(cache=True)
+def max_displacement(x, x_ref):
+    """Largest distance (m) between matching rows of x and x_ref."""
+    dmax = 0.0
+    for i in range(x.shape[0]):
+        dx = x[i, 0] - x_ref[i, 0]
+        dz = x[i, 1] - x_ref[i, 1]
+        d = dx * dx + dz * dz
+        if d > dmax:
+            dmax = d
+    return np.sqrt(dmax)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._detect import detect_contacts, warm_start
+from ._detect import detect_contacts, filter_candidates, max_displacement, warm_start
 
 NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
 N_COLS = 9
@@ -223,15 +223,21 @@ def domain_order(ci, cj, x_m, splits, wall):
 @njit(cache=True)
 def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
               h, theta, e_bead, e_wall, mu_bead, mu_wall, alert, cell,
-              tol, max_it, relax, restore, restore_free, splits, prev_i, prev_j, prev_pn, prev_pt, stats):
+              tol, max_it, relax, restore, restore_free, splits, prev_i, prev_j, prev_pn, prev_pt, stats,
+              skin, cand_i, cand_j, x_build, cand_state):
     """Advance positions x (N, 2) and bodies V (N + 1, 3) in place by n_steps steps.
 
     prev_* are the contacts (sorted by (i, j)) and impulses of the step before,
     for the warm start.  splits (D - 1,) cut the beads into D domains along x
-    for the parallel sweep (:func:`nlgs_domains`); empty: one serial sweep.  Returns the last step's (ci, cj, pn, pt).  Row k of
-    stats (n_steps, 8) receives [sweeps, final norm, contacts, contacts
-    predicted closed, contacts persisted, max overlap at the end of the step (m),
-    sum of the overlaps (m), number of overlapping contacts].
+    for the parallel sweep (:func:`nlgs_domains`); empty: one serial sweep.
+    Contacts come from a Verlet list: the candidate pairs (cand_i, cand_j)
+    within alert + skin (m) of each other at the positions x_build, rebuilt
+    (cell list) when cand_state[0] != 0 or a bead has moved by more than
+    skin / 2 since; cand_state[1] counts the rebuilds.  Returns the last
+    step's (ci, cj, pn, pt) and the candidates.  Row k of stats (n_steps, 8)
+    receives [sweeps, final norm, contacts, contacts predicted closed,
+    contacts persisted, max overlap at the end of the step (m), sum of the
+    overlaps (m), number of overlapping contacts].
     """
     n = x.shape[0]
     x_m = np.empty_like(x)
@@ -247,7 +253,14 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
             x_m[i, 1] = x[i, 1] + h * (1.0 - theta) * V[i, 1]
             V[i, 0] += h * gx
             V[i, 1] += h * gz
-        ci, cj, nx, nz, gap = detect_contacts(x_m, rb, cx, cz, R, alert, cell)
+        # Verlet list: candidates within alert + skin of each other at x_build stay valid
+        # while every bead has moved less than skin / 2 from x_build
+        if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * skin:
+            cand_i, cand_j, _nx, _nz, _g = detect_contacts(x_m, rb, cx, cz, R, alert + skin, cell + skin)
+            x_build[:, :] = x_m
+            cand_state[0] = 0
+            cand_state[1] += 1
+        ci, cj, nx, nz, gap = filter_candidates(x_m, rb, cx, cz, R, alert, cand_i, cand_j)
         nc = ci.shape[0]
         C = np.empty((nc, 9))
         pn = np.empty(nc)
@@ -304,4 +317,4 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
         prev_pt = pt
         pn_out = pn
         pt_out = pt
-    return ci, cj, pn_out, pt_out
+    return ci, cj, pn_out, pt_out, cand_i, cand_j

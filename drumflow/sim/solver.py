@@ -114,6 +114,13 @@ class Solver:
         self.prev_pn = np.empty(0)
         self.prev_pt = np.empty(0)
         self.stats = StepStats()
+        # Verlet list of candidate contacts (skin: extra search distance, m)
+        self.skin = 0.5 * float(2.0 * state.radius.mean())
+        self._cand_i = np.empty(0, np.int64)
+        self._cand_j = np.empty(0, np.int64)
+        self._x_build = np.zeros_like(state.position)
+        self._cand_state = np.array([1, 0], np.int64)  # [rebuild now, rebuilds so far]
+        self._cand_alert = 0.0
         # fraction of an overlap removed per step (settling only; 0 = plain NSCD)
         self.restore = 0.0
         self.restore_free = 0.005 * 2.0 * float(state.radius.mean())  # overlaps below 0.5% d are left alone
@@ -137,7 +144,10 @@ class Solver:
         v = self.state.velocity
         vmax = float(np.sqrt((v**2).sum(axis=1).max())) if v.size else 0.0
         vmax += abs(self.omega) * self.R
-        return max(self.alert_base, 2.0 * self.h * vmax)
+        # rounded up to steps of alert_base / 4, so that it seldom changes (each change
+        # rebuilds the Verlet list)
+        q = 0.25 * self.alert_base
+        return max(self.alert_base, q * np.ceil(2.0 * self.h * vmax / q))
 
     def advance(self, n_steps: int = 1) -> None:
         """Run n Moreau-Jean steps (in numba calls of at most ``CHUNK`` steps)."""
@@ -157,13 +167,17 @@ class Solver:
             k = min(left, self.CHUNK)
             alert = self._alert()
             rows = np.zeros((k, 8))
-            ci, cj, pn, pt = _nlgs.run_steps(
+            if alert != self._cand_alert:  # the Verlet list holds for one alert distance
+                self._cand_state[0] = 1
+                self._cand_alert = alert
+            ci, cj, pn, pt, self._cand_i, self._cand_j = _nlgs.run_steps(
                 k, st.position, V, rb, im, iI,
                 self.gravity[0], self.gravity[1], self.center[0], self.center[1], self.R, self.omega,
                 self.h, self.theta, m.restitution_bead, m.restitution_wall,
                 m.friction_bead, m.friction_wall, alert, d_max + alert,
                 self.tol, self.max_it, self.relax, self.restore, self.restore_free, self._splits(),
                 self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, rows,
+                self.skin, self._cand_i, self._cand_j, self._x_build, self._cand_state,
             )
             self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = ci, cj, pn, pt
             st.velocity[:] = V[:n, :2]
@@ -196,8 +210,14 @@ class Solver:
         """The last step's contact list: (i, j, Pn, Pt), j = N (the bead count) for the wall."""
         return self.prev_i.copy(), self.prev_j.copy(), self.prev_pn.copy(), self.prev_pt.copy()
 
+    @property
+    def list_rebuilds(self) -> int:
+        """Cell-list searches so far (the Verlet list is rebuilt only when beads have moved)."""
+        return int(self._cand_state[1])
+
     def set_contacts(self, ci, cj, pn, pt) -> None:
         """Restore a contact list (resuming from a checkpoint)."""
+        self._cand_state[0] = 1
         self.prev_i = np.ascontiguousarray(ci, np.int64)
         self.prev_j = np.ascontiguousarray(cj, np.int64)
         self.prev_pn = np.ascontiguousarray(pn, np.float64)
