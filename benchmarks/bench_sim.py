@@ -46,20 +46,30 @@ def profile(solver, cfg, steps: int) -> dict:
     from drumflow.sim._detect import detect_contacts, warm_start
     from drumflow.types import Drum, Frame
 
+    from drumflow.sim._detect import filter_candidates
+
     st = solver.state
     n = st.position.shape[0]
     m = cfg.materials
     h, th = solver.h, solver.theta
+    perm = solver._ordering()  # the solver's internal bead order
+    inv = np.empty(n, np.int64)
+    inv[perm] = np.arange(n)
     V = np.zeros((n + 1, 3))
-    V[:n, :2] = st.velocity
-    V[:n, 2] = st.spin
-    rb, im, iI = np.append(st.radius, 0.0), np.append(solver.inv_m, 0.0), np.append(solver.inv_I, 0.0)
-    x = st.position.copy()
-    prev = solver.contacts()
+    V[:n, :2] = st.velocity[perm]
+    V[:n, 2] = st.spin[perm]
+    rb = np.append(st.radius[perm], 0.0)
+    im, iI = np.append(solver.inv_m[perm], 0.0), np.append(solver.inv_I[perm], 0.0)
+    x = st.position[perm].copy()
+    prev = solver._relabel(*solver.contacts(), inv, n, n)
     splits = solver._splits()
     alert = solver._alert()
     cell = 2.0 * float(st.radius.max()) + alert
-    t = dict(predict=0.0, detection=0.0, warm_start_and_assembly=0.0, domain_reorder=0.0, nlgs=0.0, update=0.0)
+    t = dict(predict=0.0, detection_verlet_filter=0.0, warm_start_and_assembly=0.0, domain_reorder=0.0,
+             nlgs=0.0, update=0.0)
+    t_build = time.perf_counter()
+    cand = detect_contacts(x, rb, 0.0, 0.0, solver.R, alert + solver.skin, cell + solver.skin)
+    t_build = time.perf_counter() - t_build
     clock = time.perf_counter
     for _ in range(steps + 1):  # the first step compiles nothing new but warms caches; not counted
         t0 = clock()
@@ -68,7 +78,7 @@ def profile(solver, cfg, steps: int) -> dict:
         V[:n, 0] += h * solver.gravity[0]
         V[:n, 1] += h * solver.gravity[1]
         t1 = clock()
-        ci, cj, nx, nz, gap = detect_contacts(x_m, rb, 0.0, 0.0, solver.R, alert, cell)
+        ci, cj, nx, nz, gap = filter_candidates(x_m, rb, 0.0, 0.0, solver.R, alert, cand[0], cand[1])
         t2 = clock()
         nc = ci.size
         C = np.empty((nc, 9))
@@ -104,6 +114,7 @@ def profile(solver, cfg, steps: int) -> dict:
         for key, dt in zip(t, (t1 - t0, t2 - t1, t3 - t2, t4 - ta, t5 - t4, t6 - t5)):
             t[key] += dt
     res = {k: 1e3 * v / steps for k, v in t.items()}
+    res["cell_list_rebuild_ms_per_chunk_of_50_steps"] = 1e3 * t_build
     with tempfile.TemporaryDirectory() as tmp:
         drum = Drum(radius=solver.R, omega=solver.omega)
         with TrajectoryWriter(Path(tmp) / "p.h5", drum, 2 * st.radius) as w:

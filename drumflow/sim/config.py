@@ -128,10 +128,13 @@ class MaterialConfig:
 class SolverConfig:
     """Moreau-Jean time stepping and the nonlinear Gauss-Seidel contact solver.
 
-    dt          : time step (s); the default comes from the convergence study (docs/method.md)
+    dt          : time step (s); 1e-3 s from the convergence study (docs/results.md):
+                  2e-3 s lowers the surface speed beyond the seed-to-seed noise
     theta       : theta-method parameter, in (0, 1]
     tolerance   : NLGS stops when the quadratic mean of the impulse change between sweeps,
-                  relative to the quadratic mean of the impulses, falls below it
+                  relative to the quadratic mean of the impulses, falls below it; 1e-3 from
+                  the convergence study (LMGC90's 1.666e-4 costs 7x the sweeps and changes
+                  slope, surface speed and T by less than their noise)
     max_iterations : iteration cap per step (steps that hit it are counted)
     alert       : alert distance for contact detection, as a fraction of d_min
     relaxation  : over-relaxation factor of the local update, in (0, 2)
@@ -144,7 +147,7 @@ class SolverConfig:
 
     dt: float = 1.0e-3
     theta: float = 0.5
-    tolerance: float = 1.666e-4
+    tolerance: float = 1.0e-3
     max_iterations: int = 1000
     alert: float = 0.2
     relaxation: float = 1.0

@@ -121,6 +121,7 @@ class Solver:
         self._x_build = np.zeros_like(state.position)
         self._cand_state = np.array([1, 0], np.int64)  # [rebuild now, rebuilds so far]
         self._cand_alert = 0.0
+        self._cand_perm = np.empty(0, np.int64)
         # fraction of an overlap removed per step (settling only; 0 = plain NSCD)
         self.restore = 0.0
         self.restore_free = 0.005 * 2.0 * float(state.radius.mean())  # overlaps below 0.5% d are left alone
@@ -149,39 +150,76 @@ class Solver:
         q = 0.25 * self.alert_base
         return max(self.alert_base, q * np.ceil(2.0 * self.h * vmax / q))
 
+    def _ordering(self) -> np.ndarray:
+        """Internal bead order: serpentine strips of width 4 d along x (a space-filling walk).
+
+        Neighbours then sit close in memory, and each x-domain of the parallel sweep owns a
+        contiguous block of bodies (no two threads write the same cache line).
+        """
+        x = self.state.position
+        width = 4.0 * 2.0 * float(self.state.radius.mean())
+        strip = np.floor((x[:, 0] + self.R) / width).astype(np.int64)
+        z = np.where(strip % 2 == 0, x[:, 1], -x[:, 1])
+        return np.lexsort((z, strip))
+
+    @staticmethod
+    def _relabel(ci, cj, pn, pt, new_of_old, wall_old, wall_new):
+        """Contacts under a new bead numbering, pairs as (min, max), sorted by (i, j).
+
+        Swapping i and j flips n and t, so (Pn, Pt) keep their values."""
+        a = new_of_old[ci]
+        b = np.where(cj == wall_old, wall_new, new_of_old[np.minimum(cj, wall_old - 1)])
+        i = np.minimum(a, b)
+        j = np.maximum(a, b)
+        order = np.lexsort((j, i))
+        return (np.ascontiguousarray(i[order]), np.ascontiguousarray(j[order]),
+                np.ascontiguousarray(pn[order]), np.ascontiguousarray(pt[order]))
+
     def advance(self, n_steps: int = 1) -> None:
-        """Run n Moreau-Jean steps (in numba calls of at most ``CHUNK`` steps)."""
+        """Run n Moreau-Jean steps (in numba calls of at most ``CHUNK`` steps).
+
+        Inside a call the beads are renumbered (:meth:`_ordering`) at the start of each
+        chunk; the state, frames and contact lists outside always use the caller's order.
+        """
         st = self.state
         m = self.config.materials
         n = st.position.shape[0]
         d_max = 2.0 * float(st.radius.max())
-        # packed bodies: (v_x, v_z, w) per bead, and the wall as body N (infinite mass)
-        V = np.zeros((n + 1, 3))
-        V[:n, :2] = st.velocity
-        V[:n, 2] = st.spin
-        rb = np.append(st.radius, 0.0)
-        im = np.append(self.inv_m, 0.0)
-        iI = np.append(self.inv_I, 0.0)
         left = int(n_steps)
         while left > 0:
             k = min(left, self.CHUNK)
             alert = self._alert()
-            rows = np.zeros((k, 8))
-            if alert != self._cand_alert:  # the Verlet list holds for one alert distance
-                self._cand_state[0] = 1
+            splits = self._splits()
+            perm = self._ordering()                 # internal index -> caller's index
+            inv = np.empty(n, np.int64)
+            inv[perm] = np.arange(n)               # caller's index -> internal index
+            x = np.ascontiguousarray(st.position[perm])
+            # packed bodies: (v_x, v_z, w) per bead, and the wall as body N (infinite mass)
+            V = np.zeros((n + 1, 3))
+            V[:n, :2] = st.velocity[perm]
+            V[:n, 2] = st.spin[perm]
+            rb = np.append(st.radius[perm], 0.0)
+            im = np.append(self.inv_m[perm], 0.0)
+            iI = np.append(self.inv_I[perm], 0.0)
+            pi, pj, ppn, ppt = self._relabel(self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, inv, n, n)
+            if alert != self._cand_alert or not np.array_equal(perm, self._cand_perm):
+                self._cand_state[0] = 1  # the Verlet list holds for one alert distance and numbering
                 self._cand_alert = alert
+                self._cand_perm = perm
+            rows = np.zeros((k, 8))
             ci, cj, pn, pt, self._cand_i, self._cand_j = _nlgs.run_steps(
-                k, st.position, V, rb, im, iI,
+                k, x, V, rb, im, iI,
                 self.gravity[0], self.gravity[1], self.center[0], self.center[1], self.R, self.omega,
                 self.h, self.theta, m.restitution_bead, m.restitution_wall,
                 m.friction_bead, m.friction_wall, alert, d_max + alert,
-                self.tol, self.max_it, self.relax, self.restore, self.restore_free, self._splits(),
-                self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, rows,
+                self.tol, self.max_it, self.relax, self.restore, self.restore_free, splits,
+                pi, pj, ppn, ppt, rows,
                 self.skin, self._cand_i, self._cand_j, self._x_build, self._cand_state,
             )
-            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = ci, cj, pn, pt
-            st.velocity[:] = V[:n, :2]
-            st.spin[:] = V[:n, 2]
+            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = self._relabel(ci, cj, pn, pt, perm, n, n)
+            st.position[perm] = x
+            st.velocity[perm] = V[:n, :2]
+            st.spin[perm] = V[:n, 2]
             for row in rows:
                 st.step += 1
                 self._record(row)
