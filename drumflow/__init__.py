@@ -14,6 +14,10 @@ from __future__ import annotations
 
 from .types import ClosureResult, Drum, DrumflowError, Fields, Frame, Run, Snapshot
 
+# ``closure`` is both a subpackage and its entry point: bind the function now, so that a later
+# ``import drumflow.closure`` elsewhere cannot shadow it with the module (scipy only, no numba).
+from .closure import closure  # noqa: E402
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -45,10 +49,6 @@ def __getattr__(name):  # lazy: importing drumflow does not compile numba kernel
         from .coarse import coarse_grain
 
         return coarse_grain
-    if name == "closure":
-        from .closure import closure
-
-        return closure
     if name == "report":
         from .plots import report
 

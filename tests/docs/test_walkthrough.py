@@ -14,3 +14,12 @@ def test_walkthrough_runs_as_written(tmp_path, monkeypatch):
     for k, code in enumerate(blocks):
         exec(compile(code, f"{DOC.name}[block {k}]", "exec"), namespace)
     assert (tmp_path / "report" / "report.html").exists()
+
+
+def test_public_entry_points_are_functions_even_after_submodule_imports():
+    import drumflow
+    import drumflow.closure  # noqa: F401  (the subpackage of the same name)
+    import drumflow.coarse  # noqa: F401
+
+    for name in ("simulate", "coarse_grain", "closure", "report", "load_config"):
+        assert callable(getattr(drumflow, name)), name
