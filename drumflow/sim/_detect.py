@@ -12,13 +12,12 @@ from numba import njit
 
 
 @njit(cache=True)
-def detect_contacts(x, r, cx, cz, R, alert, cell):
-    """Bead-bead and bead-wall pairs whose gap is below ``alert`` (m).
+def candidate_pairs(x, r, cx, cz, R, alert, cell):
+    """Bead-bead and bead-wall pairs whose gap is below ``alert`` (m), by a cell list.
 
     x: (N, 2) centres, r: (N,) radii, (cx, cz): drum centre, R: drum radius,
-    cell: cell-list spacing (>= max diameter + alert).
-    Returns (ci, cj, nx, nz, gap) with n along the line of centres from j to i
-    (towards the drum centre for the wall).
+    cell: cell-list spacing (>= max diameter + alert).  Returns (ci, cj), sorted
+    by (i, j), the wall as j = N.
     """
     n = x.shape[0]
     x0 = cx - R - cell
@@ -28,136 +27,76 @@ def detect_contacts(x, r, cx, cz, R, alert, cell):
     cell_of = np.empty(n, np.int64)
     counts = np.zeros(ncx * ncz + 1, np.int64)
     for i in range(n):
-        ix = int((x[i, 0] - x0) / cell)
-        iz = int((x[i, 1] - z0) / cell)
-        ix = min(max(ix, 0), ncx - 1)
-        iz = min(max(iz, 0), ncz - 1)
+        ix = min(max(int((x[i, 0] - x0) / cell), 0), ncx - 1)
+        iz = min(max(int((x[i, 1] - z0) / cell), 0), ncz - 1)
         c = iz * ncx + ix
         cell_of[i] = c
         counts[c + 1] += 1
     for c in range(ncx * ncz):
         counts[c + 1] += counts[c]
-    start = counts.copy()
     order = np.empty(n, np.int64)
     fill = counts[:-1].copy()
     for i in range(n):
-        c = cell_of[i]
-        order[fill[c]] = i
-        fill[c] += 1
+        order[fill[cell_of[i]]] = i
+        fill[cell_of[i]] += 1
 
-    cap = 4 * n + 16  # grown by _push when a dense packing needs more
+    cap = 4 * n + 16
     ci = np.empty(cap, np.int64)
     cj = np.empty(cap, np.int64)
-    nx = np.empty(cap)
-    nz = np.empty(cap)
-    gap = np.empty(cap)
     m = 0
-    buf_j = np.empty(64, np.int64)
-    buf_g = np.empty(64)
-    buf_nx = np.empty(64)
-    buf_nz = np.empty(64)
+    buf = np.empty(64, np.int64)
     for i in range(n):
-        xi = x[i, 0]
-        zi = x[i, 1]
-        ri = r[i]
-        # neighbours j > i in the 3x3 block of cells
         k = 0
-        c = cell_of[i]
-        icx = c % ncx
-        icz = c // ncx
-        for oz in range(-1, 2):
-            jz = icz + oz
-            if jz < 0 or jz >= ncz:
-                continue
-            for ox in range(-1, 2):
-                jx = icx + ox
-                if jx < 0 or jx >= ncx:
-                    continue
+        icx = cell_of[i] % ncx
+        icz = cell_of[i] // ncx
+        for jz in range(max(icz - 1, 0), min(icz + 2, ncz)):
+            for jx in range(max(icx - 1, 0), min(icx + 2, ncx)):
                 cc = jz * ncx + jx
-                for p in range(start[cc], start[cc + 1]):
+                for p in range(counts[cc], counts[cc + 1]):
                     j = order[p]
                     if j <= i:
                         continue
-                    ddx = xi - x[j, 0]
-                    ddz = zi - x[j, 1]
-                    d2 = ddx * ddx + ddz * ddz
-                    lim = ri + r[j] + alert
-                    if d2 < lim * lim:
-                        d = np.sqrt(d2)
-                        if k < 64:
-                            buf_j[k] = j
-                            buf_g[k] = d - ri - r[j]
-                            if d > 0.0:
-                                buf_nx[k] = ddx / d
-                                buf_nz[k] = ddz / d
-                            else:
-                                buf_nx[k] = 0.0
-                                buf_nz[k] = 1.0
-                            k += 1
-        # insertion sort of this bead's neighbours by j
-        for a in range(1, k):
-            jj = buf_j[a]
-            gg = buf_g[a]
-            xx = buf_nx[a]
-            zz = buf_nz[a]
-            b = a - 1
-            while b >= 0 and buf_j[b] > jj:
-                buf_j[b + 1] = buf_j[b]
-                buf_g[b + 1] = buf_g[b]
-                buf_nx[b + 1] = buf_nx[b]
-                buf_nz[b + 1] = buf_nz[b]
-                b -= 1
-            buf_j[b + 1] = jj
-            buf_g[b + 1] = gg
-            buf_nx[b + 1] = xx
-            buf_nz[b + 1] = zz
+                    dx = x[i, 0] - x[j, 0]
+                    dz = x[i, 1] - x[j, 1]
+                    lim = r[i] + r[j] + alert
+                    if dx * dx + dz * dz < lim * lim:
+                        if k == buf.shape[0]:
+                            buf = _grow(buf, 2 * k)
+                        buf[k] = j
+                        k += 1
+        buf[:k].sort()
+        dist = np.sqrt((x[i, 0] - cx) ** 2 + (x[i, 1] - cz) ** 2)
+        if m + k + 1 > cap:
+            cap = 2 * cap + k + 1
+            ci = _grow(ci, cap)
+            cj = _grow(cj, cap)
         for a in range(k):
-            ci, cj, nx, nz, gap = _push(ci, cj, nx, nz, gap, m, i, buf_j[a], buf_nx[a], buf_nz[a], buf_g[a])
+            ci[m] = i
+            cj[m] = buf[a]
             m += 1
-        # wall
-        dx = xi - cx
-        dz = zi - cz
-        dist = np.sqrt(dx * dx + dz * dz)
-        gw = R - dist - ri
-        if gw < alert:
-            if dist > 0.0:
-                ci, cj, nx, nz, gap = _push(ci, cj, nx, nz, gap, m, i, n, -dx / dist, -dz / dist, gw)
-            else:
-                ci, cj, nx, nz, gap = _push(ci, cj, nx, nz, gap, m, i, n, 0.0, 1.0, gw)
+        if R - dist - r[i] < alert:
+            ci[m] = i
+            cj[m] = n
             m += 1
-    return ci[:m].copy(), cj[:m].copy(), nx[:m].copy(), nz[:m].copy(), gap[:m].copy()
+    return ci[:m].copy(), cj[:m].copy()
 
 
 @njit(cache=True)
-def _push(ci, cj, nx, nz, gap, m, i, j, nxv, nzv, g):
-    """Write contact m (doubling the arrays when full); returns the arrays."""
-    if m >= ci.shape[0]:
-        cap = 2 * ci.shape[0]
-        ci = _grow_i(ci, cap)
-        cj = _grow_i(cj, cap)
-        nx = _grow_f(nx, cap)
-        nz = _grow_f(nz, cap)
-        gap = _grow_f(gap, cap)
-    ci[m] = i
-    cj[m] = j
-    nx[m] = nxv
-    nz[m] = nzv
-    gap[m] = g
-    return ci, cj, nx, nz, gap
-
-
-@njit(cache=True)
-def _grow_i(a, cap):
+def _grow(a, cap):
     out = np.empty(cap, np.int64)
     out[: a.shape[0]] = a
     return out
 
 
 @njit(cache=True)
-def _grow_f(a, cap):
-    out = np.empty(cap)
-    out[: a.shape[0]] = a
-    return out
+def detect_contacts(x, r, cx, cz, R, alert, cell):
+    """Bead-bead and bead-wall contacts whose gap is below ``alert`` (m).
+
+    Returns (ci, cj, nx, nz, gap), sorted by (i, j), the wall as j = N, with n
+    along the line of centres from j to i (towards the drum centre for the wall).
+    """
+    ci, cj = candidate_pairs(x, r, cx, cz, R, alert, cell)
+    return filter_candidates(x, r, cx, cz, R, alert, ci, cj)
 
 
 @njit(cache=True)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._detect import detect_contacts, filter_candidates, max_displacement, warm_start
+from ._detect import candidate_pairs, filter_candidates, max_displacement, warm_start
 
 NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
 N_COLS = 9
@@ -256,7 +256,7 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
         # Verlet list: candidates within alert + skin of each other at x_build stay valid
         # while every bead has moved less than skin / 2 from x_build
         if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * skin:
-            cand_i, cand_j, _nx, _nz, _g = detect_contacts(x_m, rb, cx, cz, R, alert + skin, cell + skin)
+            cand_i, cand_j = candidate_pairs(x_m, rb, cx, cz, R, alert + skin, cell + skin)
             x_build[:, :] = x_m
             cand_state[0] = 0
             cand_state[1] += 1

@@ -62,3 +62,19 @@ def test_warm_start_copies_exactly_the_persisting_contacts(prev, new):
     for k, key in enumerate(new):
         assert pn[k] == lookup.get(key, 0.0)
         assert pt[k] == -lookup.get(key, 0.0)
+
+
+def test_detection_with_a_wide_alert_keeps_every_neighbour():
+    """A dense packing searched with an alert of several diameters (more than 64 neighbours per
+    bead) still matches brute force."""
+    rng = np.random.default_rng(1)
+    R = 0.04
+    k = np.arange(-12, 13) * 3.1e-3
+    x = np.array([(a, b) for a in k for b in k if np.hypot(a, b) < R - 2e-3])
+    x += rng.uniform(-1e-4, 1e-4, x.shape)
+    r = np.full(len(x), 1.5e-3)
+    alert = 20e-3
+    ci, cj, nx, nz, gap = detect_contacts(x, r, 0.0, 0.0, R, alert, 2 * r.max() + alert)
+    expect = brute(x, r, R, alert)
+    assert max(np.bincount(ci)) > 64
+    assert list(zip(ci.tolist(), cj.tolist())) == sorted(expect)
