@@ -8,7 +8,9 @@ Layout of a sweep directory::
     DIR/sweep.json               what was run, with each member's summary
 
 A finished member is never recomputed or overwritten (``force`` restarts
-everything); an interrupted one resumes from its checkpoint.
+everything); an interrupted one resumes from its checkpoint.  A speed's
+fields file is kept when none of its members changed, and recomputed from
+them otherwise; the report is always redrawn from the fields files.
 """
 
 from __future__ import annotations
@@ -171,9 +173,14 @@ def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int |
         fields_files = []
         if analyze:
             for rpm in speeds:
-                files = [m.path for m in members if m.rpm == float(rpm)]
-                fields = coarse_grain_members(files, ex)
+                idx = [k for k, m in enumerate(members) if m.rpm == float(rpm)]
                 nc = out / f"fields_{_rpm_tag(rpm)}.nc"
+                fresh = any(results[k]["status"] == "simulated" for k in idx)
+                if nc.exists() and not fresh and not force:
+                    fields_files.append(str(nc))  # up to date with its members: kept
+                    continue
+                fields = coarse_grain_members([members[k].path for k in idx], ex)
+                # replaced only when its members changed (or with force): derived from them
                 write_fields(nc, fields, closure(fields), force=True)
                 fields_files.append(str(nc))
             manifest["fields"] = fields_files
