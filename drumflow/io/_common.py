@@ -76,6 +76,30 @@ def unit_factor(unit, kind: str, where) -> float:
     raise fail(where, f"unsupported {kind} unit {unit!r}")
 
 
+def require_file(path, what: str) -> Path:
+    """``path`` must be an existing file, not a directory (one-line DrumflowError otherwise)."""
+    p = Path(path)
+    if not p.exists():
+        raise fail(p, "no such file")
+    if p.is_dir():
+        raise fail(p, f"is a directory, expected {what}")
+    return p
+
+
+def require_hdf5(path, expected: str, kind: str = "an HDF5/NetCDF-4") -> Path:
+    """``path`` must be an existing HDF5 (or NetCDF-4) file; ``expected`` names what it should be."""
+    import h5py
+
+    p = require_file(path, expected)
+    try:
+        ok = h5py.is_hdf5(p)
+    except OSError:
+        ok = False
+    if not ok:
+        raise fail(p, f"not {kind} file (expected {expected})")
+    return p
+
+
 def prepare_output(path, force: bool, what: str = "file") -> Path:
     """Check that ``path`` may be written: parent exists, no silent overwrite."""
     p = Path(path)

@@ -43,7 +43,7 @@ import h5py
 import numpy as np
 
 from ..types import ClosureResult, Fields, Snapshot
-from ._common import fail, h5file, prepare_output, temp_sibling
+from ._common import fail, h5file, prepare_output, require_hdf5, temp_sibling
 
 __all__ = ["write_fields", "read_fields", "is_fields_file", "GRID_VARIABLES", "UNITS"]
 
@@ -394,16 +394,7 @@ def is_fields_file(path) -> bool:
 def _open(path: Path):
     import xarray as xr
 
-    if not path.exists():
-        raise fail(path, "no such file")
-    if path.is_dir():
-        raise fail(path, "is a directory, not a fields file")
-    try:
-        ok = h5py.is_hdf5(path)
-    except OSError:
-        ok = False
-    if not ok:
-        raise fail(path, "not a NetCDF-4/HDF5 file (expected a drumflow fields .nc file)")
+    require_hdf5(path, "a drumflow fields .nc file", "a NetCDF-4/HDF5")
     try:
         ds = xr.open_dataset(path, engine="h5netcdf")
         ds.load()

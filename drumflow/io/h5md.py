@@ -37,7 +37,7 @@ import h5py
 import numpy as np
 
 from ..types import Drum, DrumflowError, Frame, Run
-from ._common import fail, h5file, plane_axes, prepare_output, unit_factor
+from ._common import fail, h5file, plane_axes, prepare_output, require_hdf5, unit_factor
 
 __all__ = [
     "TrajectoryWriter",
@@ -524,17 +524,7 @@ class _open_h5:
         self.f = None
 
     def __enter__(self) -> h5py.File:
-        p = self.path
-        if not p.exists():
-            raise fail(p, "no such file")
-        if p.is_dir():
-            raise fail(p, "is a directory, not a trajectory file")
-        try:
-            ok = h5py.is_hdf5(p)
-        except OSError:
-            ok = False
-        if not ok:
-            raise fail(p, "not an HDF5 file (expected an H5MD trajectory)")
+        p = require_hdf5(self.path, "an H5MD trajectory", "an HDF5")
         try:
             self.f = h5file(p, "r")
         except OSError as exc:

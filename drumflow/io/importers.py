@@ -22,7 +22,7 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from ..types import Drum, DrumflowError, Frame
-from ._common import fail, plane_axes, prepare_output, unit_system
+from ._common import fail, plane_axes, prepare_output, require_file, unit_system
 from .h5md import H5MDRun, TrajectoryWriter, copy_trajectory, read_trajectory
 
 __all__ = ["import_lammps", "import_csv", "import_h5md", "import_trajectory", "IMPORT_FORMATS"]
@@ -31,10 +31,7 @@ IMPORT_FORMATS = ("lammps", "csv", "h5md")
 
 
 def _open_text(path: Path):
-    if not path.exists():
-        raise fail(path, "no such file")
-    if path.is_dir():
-        raise fail(path, "is a directory, expected a text file")
+    require_file(path, "a text file")
     try:
         if path.suffix == ".gz":
             return io.TextIOWrapper(gzip.open(path, "rb"), encoding="utf-8", errors="replace")

@@ -33,7 +33,7 @@ from xml.sax.saxutils import escape, quoteattr
 import numpy as np
 
 from ..types import DrumflowError
-from ._common import fail
+from ._common import fail, require_hdf5
 from .fields import GRID_VARIABLES, is_fields_file, read_fields
 from .h5md import is_h5md, read_trajectory
 
@@ -173,15 +173,7 @@ def export_vtk(src_path, out_dir, *, force: bool = False, stride: int = 1) -> li
         return _export_trajectory(src, out, force, max(1, int(stride)))
     if is_fields_file(src):
         return _export_fields(src, out, force)
-    # neither: let the readers produce their precise message
-    try:
-        import h5py
-
-        ok = h5py.is_hdf5(src)
-    except OSError:
-        ok = False
-    if not ok:
-        raise fail(src, "not an HDF5/NetCDF-4 file (expected an H5MD trajectory or a fields .nc file)")
+    require_hdf5(src, "an H5MD trajectory or a fields .nc file")
     raise fail(src, "neither an H5MD trajectory (no /h5md group) nor a drumflow fields file (no x, z, vx variables)")
 
 
