@@ -46,7 +46,8 @@ class Drum:
 
     @property
     def omega_rpm(self) -> float:
-        return float(self.omega * 60.0 / (2.0 * np.pi))
+        """Rotation speed (rpm), rounded to 1e-9 rpm so that 10 rpm reads 10, not 9.999999999999998."""
+        return round(float(self.omega * 60.0 / (2.0 * np.pi)), 9)
 
 
 @dataclass(frozen=True)
