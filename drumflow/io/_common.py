@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +75,19 @@ def unit_factor(unit, kind: str, where) -> float:
         if num in ("rad", "1") and den in TIME_UNITS:
             return 1.0 / TIME_UNITS[den]
     raise fail(where, f"unsupported {kind} unit {unit!r}")
+
+
+def jsonable(value):
+    """``value`` with numpy arrays, numpy scalars, mappings and tuples made JSON-serialisable."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    return value
 
 
 def require_file(path, what: str) -> Path:

@@ -43,7 +43,7 @@ import h5py
 import numpy as np
 
 from ..types import ClosureResult, Fields, Snapshot
-from ._common import fail, h5file, prepare_output, require_hdf5, temp_sibling
+from ._common import fail, h5file, jsonable as _jsonable, prepare_output, require_hdf5, temp_sibling
 
 __all__ = ["write_fields", "read_fields", "is_fields_file", "GRID_VARIABLES", "UNITS"]
 
@@ -150,18 +150,6 @@ def _unique(name: str, prefix: str, used: set[str]) -> str:
         i += 1
     used.add(cand)
     return cand
-
-
-def _jsonable(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    return value
 
 
 def _encode(value, where) -> tuple[Any, bool]:

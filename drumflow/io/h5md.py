@@ -37,7 +37,7 @@ import h5py
 import numpy as np
 
 from ..types import Drum, DrumflowError, Frame, Run
-from ._common import fail, h5file, plane_axes, prepare_output, require_hdf5, unit_factor
+from ._common import fail, h5file, jsonable as _jsonable, plane_axes, prepare_output, require_hdf5, unit_factor
 
 __all__ = [
     "TrajectoryWriter",
@@ -435,18 +435,6 @@ class TrajectoryWriter:
             self.close()
         except Exception:
             pass
-
-
-def _jsonable(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    return value
 
 
 def _attr_value(value):
