@@ -37,9 +37,8 @@ import math
 import os
 import re
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
-import h5py
 import numpy as np
 
 from ..types import ClosureResult, Fields, Snapshot

@@ -7,7 +7,7 @@ vorticity sqrt(g/d), stream function d sqrt(g d)); colourbars also carry SI.
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.colors import LogNorm, TwoSlopeNorm
+from matplotlib.colors import TwoSlopeNorm
 
 from .style import FIT_COLOR, PHASE_COLORS, colorbar, new_figure
 

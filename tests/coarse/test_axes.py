@@ -94,7 +94,6 @@ def test_pile_lies_below_the_surface_and_flow_runs_downhill():
     """Convention check on the fields: in a rotating drum (Omega > 0, pile raised on the
     right) beads sliding down the surface in the lab (towards -x, down) have vx > 0 in
     the drum frame and psi >= 0; the pile's cells have z < 0."""
-    d = 1e-3
     omega = 0.5
     run = _pile(24.0, 0.0, omega=omega, seed=9)
     pos = run.frame_list[0].position
