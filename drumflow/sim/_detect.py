@@ -8,7 +8,7 @@ order makes the warm start a linear merge with the previous step's list.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -123,7 +123,7 @@ def warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt):
     return hits
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def filter_candidates(x, r, cx, cz, R, alert, cand_i, cand_j):
     """The contacts (gap < alert) among candidate pairs kept from a wider search.
 
@@ -132,48 +132,47 @@ def filter_candidates(x, r, cx, cz, R, alert, cand_i, cand_j):
     """
     n = x.shape[0]
     m_all = cand_i.shape[0]
-    ci = np.empty(m_all, np.int64)
-    cj = np.empty(m_all, np.int64)
-    nx = np.empty(m_all)
-    nz = np.empty(m_all)
-    gap = np.empty(m_all)
-    m = 0
-    for a in range(m_all):
+    g_all = np.empty(m_all)
+    nx_all = np.empty(m_all)
+    nz_all = np.empty(m_all)
+    for a in prange(m_all):
         i = cand_i[a]
         j = cand_j[a]
-        if j == n:
-            dx = x[i, 0] - cx
-            dz = x[i, 1] - cz
+        if j == n:  # the wall: normal towards the drum centre
+            dx = cx - x[i, 0]
+            dz = cz - x[i, 1]
             dist = np.sqrt(dx * dx + dz * dz)
-            g = R - dist - r[i]
-            if g < alert:
-                ci[m] = i
-                cj[m] = j
-                if dist > 0.0:
-                    nx[m] = -dx / dist
-                    nz[m] = -dz / dist
-                else:
-                    nx[m] = 0.0
-                    nz[m] = 1.0
-                gap[m] = g
-                m += 1
-        else:
+            g_all[a] = R - dist - r[i]
+        else:  # a bead pair: normal from j to i
             dx = x[i, 0] - x[j, 0]
             dz = x[i, 1] - x[j, 1]
-            d = np.sqrt(dx * dx + dz * dz)
-            g = d - r[i] - r[j]
-            if g < alert:
-                ci[m] = i
-                cj[m] = j
-                if d > 0.0:
-                    nx[m] = dx / d
-                    nz[m] = dz / d
-                else:
-                    nx[m] = 0.0
-                    nz[m] = 1.0
-                gap[m] = g
-                m += 1
-    return ci[:m], cj[:m], nx[:m], nz[:m], gap[:m]
+            dist = np.sqrt(dx * dx + dz * dz)
+            g_all[a] = dist - r[i] - r[j]
+        if dist > 0.0:
+            nx_all[a] = dx / dist
+            nz_all[a] = dz / dist
+        else:
+            nx_all[a] = 0.0
+            nz_all[a] = 1.0
+    m = 0
+    for a in range(m_all):
+        if g_all[a] < alert:
+            m += 1
+    ci = np.empty(m, np.int64)
+    cj = np.empty(m, np.int64)
+    nx = np.empty(m)
+    nz = np.empty(m)
+    gap = np.empty(m)
+    m = 0
+    for a in range(m_all):
+        if g_all[a] < alert:
+            ci[m] = cand_i[a]
+            cj[m] = cand_j[a]
+            nx[m] = nx_all[a]
+            nz[m] = nz_all[a]
+            gap[m] = g_all[a]
+            m += 1
+    return ci, cj, nx, nz, gap
 
 
 @njit(cache=True)

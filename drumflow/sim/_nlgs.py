@@ -55,7 +55,7 @@ def _apply(C, c, i, j, dpn, dpt, V, rb, im, iI):
     V[j, 2] -= rb[j] * iI[j] * dpt
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, theta,
              e_bead, e_wall, mu_bead, mu_wall, restore, restore_free, C):
     """Fill the contact table C for one step; returns the number predicted closed.
@@ -72,7 +72,7 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
     nc = ci.shape[0]
     wall = V0.shape[0] - 1
     n_closed = 0
-    for c in range(nc):
+    for c in prange(nc):
         i = ci[c]
         j = cj[c]
         C[c, NX] = nx[c]
@@ -220,7 +220,7 @@ def domain_order(ci, cj, x_m, splits, wall):
     return perm, starts
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
               h, theta, e_bead, e_wall, mu_bead, mu_wall, alert, cell,
               tol, max_it, relax, restore, restore_free, splits, prev_i, prev_j, prev_pn, prev_pt, stats,
@@ -248,7 +248,7 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
     pt_out = prev_pt
     for k in range(n_steps):
         V0[:, :] = V
-        for i in range(n):
+        for i in prange(n):
             x_m[i, 0] = x[i, 0] + h * (1.0 - theta) * V[i, 0]
             x_m[i, 1] = x[i, 1] + h * (1.0 - theta) * V[i, 1]
             V[i, 0] += h * gx
@@ -280,27 +280,30 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
             Cp = np.empty_like(C)
             cip = np.empty_like(ci)
             cjp = np.empty_like(cj)
-            for a in range(nc):
+            for a in prange(nc):
                 Cp[a, :] = C[perm[a], :]
                 cip[a] = ci[perm[a]]
                 cjp[a] = cj[perm[a]]
             it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, tol, max_it, relax)
-            for a in range(nc):
+            for a in prange(nc):
                 C[perm[a], :] = Cp[a, :]
+        overlap = np.empty(nc)
+        for c in prange(nc):
+            un, _ = _relative_velocity(C, c, ci[c], cj[c], V, rb)
+            overlap[c] = max(0.0, -(gap[c] + h * theta * un))
+            pn[c] = C[c, PN]
+            pt[c] = C[c, PT]
+        # reductions in a fixed order: the statistics do not depend on the thread count
         max_overlap = 0.0
         sum_overlap = 0.0
         n_overlap = 0
         for c in range(nc):
-            un, _ = _relative_velocity(C, c, ci[c], cj[c], V, rb)
-            g_end = gap[c] + h * theta * un
-            if g_end < 0.0:
-                sum_overlap -= g_end
+            if overlap[c] > 0.0:
+                sum_overlap += overlap[c]
                 n_overlap += 1
-                if -g_end > max_overlap:
-                    max_overlap = -g_end
-            pn[c] = C[c, PN]
-            pt[c] = C[c, PT]
-        for i in range(n):
+                if overlap[c] > max_overlap:
+                    max_overlap = overlap[c]
+        for i in prange(n):
             x[i, 0] = x_m[i, 0] + h * theta * V[i, 0]
             x[i, 1] = x_m[i, 1] + h * theta * V[i, 1]
         stats[k, 0] = it
