@@ -1,6 +1,7 @@
 """A settled pile in a drum at rest stays at rest; the same config and seed give the same run."""
 
 import numpy as np
+import pytest
 
 from drumflow.sim import preset, simulate, with_overrides
 
@@ -70,3 +71,22 @@ def test_same_seed_same_run_other_seed_other_run():
     for fa, fb in zip(a, b):
         np.testing.assert_array_equal(fa, fb)
     assert not np.array_equal(a[-1], c[-1])
+
+
+def test_results_do_not_depend_on_the_thread_count():
+    """The domain-parallel sweep is one Gauss-Seidel order whatever the threads: identical arrays."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 numba threads")
+    out = []
+    before = numba.get_num_threads()
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            sim = simulate(small_pile(**{"drum.rpm": 10.0, "protocol.settle_time": 0.2, "solver.domains": 2}))
+            out.append([f.position for f in sim])
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(*out):
+        np.testing.assert_array_equal(a, b)
