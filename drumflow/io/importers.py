@@ -30,6 +30,15 @@ __all__ = ["import_lammps", "import_csv", "import_h5md", "import_trajectory", "I
 IMPORT_FORMATS = ("lammps", "csv", "h5md")
 
 
+def _id_change(ref_ids: np.ndarray, ids: np.ndarray) -> str | None:
+    """None if a frame holds exactly the first frame's (sorted) ids, else what changed."""
+    if ids.shape == ref_ids.shape and not np.any(ids != ref_ids):
+        return None
+    missing = np.setdiff1d(ref_ids, ids)
+    extra = np.setdiff1d(ids, ref_ids)
+    return f"id {missing[0]} missing" if missing.size else f"new id {extra[0]}"
+
+
 def _open_text(path: Path):
     require_file(path, "a text file")
     try:
@@ -308,10 +317,8 @@ def import_lammps(
                     writer = TrajectoryWriter(out, drum, d, config_json=cfg, force=force,
                                               with_angular_velocity=spin is not None, ids=ids_sorted)
                 else:
-                    if ids_sorted.shape != ref_ids.shape or np.any(ids_sorted != ref_ids):
-                        missing = np.setdiff1d(ref_ids, ids_sorted)
-                        extra = np.setdiff1d(ids_sorted, ref_ids)
-                        what = f"id {missing[0]} missing" if missing.size else f"new id {extra[0]}"
+                    what = _id_change(ref_ids, ids_sorted)
+                    if what:
                         raise fail(where, f"step {fr.step} has {ids.size} atoms, the first frame {ref_ids.size} ({what}); atoms must not be inserted or deleted")
                     if not np.allclose(d, ref_d, rtol=1e-9, atol=0.0):
                         j = int(np.flatnonzero(~np.isclose(d, ref_d, rtol=1e-9, atol=0.0))[0])
@@ -504,10 +511,8 @@ def import_csv(
                     writer = TrajectoryWriter(out, drum, d, config_json=cfg, force=force,
                                               with_angular_velocity=spin is not None, ids=ids_sorted)
                 else:
-                    if ids_sorted.shape != ref_ids.shape or np.any(ids_sorted != ref_ids):
-                        missing = np.setdiff1d(ref_ids, ids_sorted)
-                        extra = np.setdiff1d(ids_sorted, ref_ids)
-                        what = f"id {missing[0]} missing" if missing.size else f"new id {extra[0]}"
+                    what = _id_change(ref_ids, ids_sorted)
+                    if what:
                         raise fail(where, f"frame {fkey} has {ids.size} beads, the first frame {ref_ids.size} ({what})")
                     if not np.allclose(d, ref_d, rtol=1e-9, atol=0.0):
                         j = int(np.flatnonzero(~np.isclose(d, ref_d, rtol=1e-9, atol=0.0))[0])

@@ -125,10 +125,9 @@ def warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt):
 
 @njit(cache=True, parallel=True)
 def filter_candidates(x, r, cx, cz, R, alert, cand_i, cand_j):
-    """The contacts (gap < alert) among candidate pairs kept from a wider search.
-
-    Same output and order as :func:`detect_contacts` (candidates are sorted by
-    (i, j)), at the cost of one gap per candidate instead of a cell-list search.
+    """The contacts (gap < alert) among candidate pairs (sorted by (i, j), e.g. from
+    :func:`candidate_pairs` with a wider alert): (ci, cj, nx, nz, gap) in the same order,
+    n from j to i, towards the drum centre for the wall (j = N).
     """
     n = x.shape[0]
     m_all = cand_i.shape[0]
