@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -100,8 +101,46 @@ def require_file(path, what: str) -> Path:
     return p
 
 
+# Fragments of HDF5 error messages (lower case) that mean the bytes of the file
+# are damaged, as opposed to a permission, lock or resource problem.
+_CORRUPT_MARKERS = (
+    "signature", "bad ", "truncated", "decod", "ran off end", "exceeds eoa", "addr overflow",
+    "checksum", "unknown symbol table", "inflate", "filter returned failure", "unable to load",
+    "wrong b-tree",
+)
+
+
+def hdf5_error(path, exc: BaseException, doing: str = "open the HDF5 file") -> DrumflowError:
+    """A one-line DrumflowError for an exception raised by h5py on ``path``.
+
+    A file another process holds for writing (HDF5's file lock), a truncated
+    file (shorter than the end-of-file address its superblock records) and a
+    file whose metadata or data cannot be decoded are told apart; anything else
+    is "cannot <doing> (<h5py's message>)".
+    """
+    text = " ".join(str(exc).split())
+    low = text.lower()
+    if "unable to lock file" in low:
+        return fail(path, "is open for writing by another process (a running simulation?); "
+                          "read it when the writer has finished")
+    if "truncated file" in low:
+        m = re.search(r"eof\s*=\s*(\d+).*stored_eof\s*=\s*(\d+)", low)
+        size = f": {m.group(1)} of the {m.group(2)} bytes its header records" if m else ""
+        return fail(path, f"is corrupt: the file is truncated{size} (an interrupted copy, download or "
+                          "write); copy it again or regenerate it")
+    if any(k in low for k in _CORRUPT_MARKERS):
+        detail = re.sub(r"^unable to (synchronously )?\w+ \w+ \((.*)\)$", r"\2", text, flags=re.I)
+        return fail(path, f"is corrupt: HDF5 cannot decode it ({detail}); copy it again or regenerate it")
+    return fail(path, f"cannot {doing} ({text})")
+
+
 def require_hdf5(path, expected: str, kind: str = "an HDF5/NetCDF-4") -> Path:
-    """``path`` must be an existing HDF5 (or NetCDF-4) file; ``expected`` names what it should be."""
+    """``path`` must be an existing, readable HDF5 (or NetCDF-4) file; ``expected`` names what it should be.
+
+    The file is opened once read-only, so that a truncated or damaged file is
+    reported as corrupt (and a file being written by another process as such)
+    before any reader looks inside.
+    """
     import h5py
 
     p = require_file(path, expected)
@@ -111,6 +150,10 @@ def require_hdf5(path, expected: str, kind: str = "an HDF5/NetCDF-4") -> Path:
         ok = False
     if not ok:
         raise fail(p, f"not {kind} file (expected {expected})")
+    try:
+        h5file(p, "r").close()
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise hdf5_error(p, exc) from None
     return p
 
 

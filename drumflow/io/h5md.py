@@ -37,7 +37,8 @@ import h5py
 import numpy as np
 
 from ..types import Drum, DrumflowError, Frame, Run
-from ._common import fail, h5file, jsonable as _jsonable, plane_axes, prepare_output, require_hdf5, unit_factor
+from ._common import (fail, h5file, hdf5_error, jsonable as _jsonable, plane_axes, prepare_output, require_hdf5,
+                      unit_factor)
 
 __all__ = [
     "TrajectoryWriter",
@@ -515,16 +516,16 @@ class _open_h5:
         p = require_hdf5(self.path, "an H5MD trajectory", "an HDF5")
         try:
             self.f = h5file(p, "r")
-        except OSError as exc:
-            if "lock" in str(exc).lower():
-                raise fail(p, "is open for writing by another process (a running simulation?); "
-                              "read it when the writer has finished") from None
-            raise fail(p, f"cannot open the HDF5 file ({exc})") from None
+        except (OSError, RuntimeError) as exc:
+            raise hdf5_error(p, exc) from None
         return self.f
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
         if self.f is not None:
             self.f.close()
+        if exc_type is not None and issubclass(exc_type, (OSError, RuntimeError)):
+            # h5py's errors on damaged metadata or chunks, raised while reading
+            raise hdf5_error(self.path, exc, "read the HDF5 file") from None
 
 
 def is_h5md(path) -> bool:
