@@ -94,17 +94,34 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None)
     p.add_argument("--force", action="store_true")
 
-    p = sub.add_parser("import", help="convert a LAMMPS/LIGGGHTS dump or CSV into an H5MD trajectory")
-    p.add_argument("source", type=Path)
-    p.add_argument("--format", choices=["lammps", "csv", "h5md"], required=True)
+    p = sub.add_parser("import", help="convert LAMMPS/LIGGGHTS dumps, a CSV or another tool's H5MD into an H5MD trajectory",
+                       description="Convert another code's trajectory into drumflow's H5MD layout (docs/formats.md).")
+    p.add_argument("source", type=Path, nargs="+", help="the file(s), .gz allowed; several dump or CSV files are "
+                                                        "read in the order given")
+    p.add_argument("--format", choices=["lammps", "liggghts", "csv", "h5md"], required=True)
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--drum-radius", type=float, help="drum radius (m)")
-    p.add_argument("--drum-center", type=float, nargs=2, default=(0.0, 0.0), help="drum centre x z (m)")
-    p.add_argument("--omega", type=float, help="drum angular velocity (rad/s, + CCW)")
-    p.add_argument("--rpm", type=float, help="drum speed (rpm, + CCW), instead of --omega")
-    p.add_argument("--gravity", type=float, default=9.81, help="|g| (m/s^2), along -z")
-    p.add_argument("--plane", choices=["xz", "xy"], default="xz", help="plane of the 2D drum in the dump")
-    p.add_argument("--force", action="store_true")
+    g = p.add_argument_group("the drum (lab frame of the drum plane, x right, z up)")
+    g.add_argument("--drum-radius", type=float, metavar="R", help="drum inner radius (m); needed but for h5md files "
+                                                                  "that carry /parameters/drum")
+    g.add_argument("--drum-center", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Z"),
+                   help="drum centre in the drum plane (m; default 0 0)")
+    g.add_argument("--omega", type=float, metavar="W", help="drum angular velocity (rad/s, + counter-clockwise)")
+    g.add_argument("--rpm", type=float, metavar="X", help="drum speed (rpm, + counter-clockwise), instead of --omega")
+    g.add_argument("--gravity", type=float, default=9.81, metavar="G", help="|g| (m/s^2), along -z (default 9.81)")
+    g = p.add_argument_group("reading the source")
+    g.add_argument("--timestep", type=float, metavar="S", help="lammps/liggghts: the LAMMPS timestep, in the dump's "
+                   "time units; time = step x S for frames without ITEM: TIME (LAMMPS's default)")
+    g.add_argument("--units", metavar="NAME", help="lammps/liggghts: the dump's unit style si|cgs|micro|nano "
+                   "(default: its ITEM: UNITS, else si); csv: si|mm|cgs|micro|nano (default si)")
+    g.add_argument("--first-step", type=int, metavar="N", help="skip the frames before step N (e.g. the filling phase)")
+    g.add_argument("--plane", metavar="AB", help="lammps/liggghts/h5md: the two source axes of the drum plane, "
+                   "xz|xy|yz (default for dumps: the two that vary when the third is constant, as in a 2D LAMMPS "
+                   "run, else xz; 3D h5md files need it)")
+    g.add_argument("--columns", metavar="FIELD=NAME,...", help="csv: the file's column names for drumflow's fields "
+                   "frame,time,id,x,z,vx,vz,diameter|radius,omega,step (default: those names)")
+    g.add_argument("--group", metavar="NAME", help="h5md: the /particles group (default: beads, or the only one)")
+    g.add_argument("--diameter", type=float, metavar="D", help="h5md: bead diameter (m) when the file has none")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
 
     p = sub.add_parser("export-vtk", help="ParaView time series from a trajectory or fields file")
     p.add_argument("source", type=Path)
@@ -166,24 +183,18 @@ def _dispatch(args) -> int:
         print(json.dumps(result, indent=1, default=str))
         return 0
     if args.verb == "import":
-        import math
+        from .io.importers import cli_drum, cli_options, import_trajectory
 
-        from .io import import_trajectory
-        from .types import Drum
-
-        drum = None
-        if args.drum_radius is not None:
-            omega = args.omega if args.omega is not None else (
-                args.rpm * 2 * math.pi / 60 if args.rpm is not None else 0.0)
-            drum = Drum(radius=args.drum_radius, center=tuple(args.drum_center), omega=omega,
-                        gravity=(0.0, -args.gravity))
-        elif args.format != "h5md":
-            raise DrumflowError("import: --drum-radius is required (and --omega or --rpm) for "
-                                f"--format {args.format}")
-        options = {"force": args.force}
-        if args.format == "lammps":
-            options["plane"] = args.plane
-        run = import_trajectory(args.source, args.out, args.format, drum, **options)
+        drum = cli_drum(args.format, radius=args.drum_radius, center=args.drum_center, omega=args.omega,
+                        rpm=args.rpm, gravity=args.gravity)
+        options = cli_options(args.format, timestep=args.timestep, units=args.units, first_step=args.first_step,
+                              plane=args.plane, columns=args.columns, group=args.group, diameter=args.diameter)
+        run = import_trajectory(args.source, args.out, args.format, drum, force=args.force, **options)
+        print(json.dumps({"out": str(args.out), "beads": run.n_beads, "frames": run.n_frames,
+                          "steps": [int(run.steps[0]), int(run.steps[-1])],
+                          "time_s": [float(run.times[0]), float(run.times[-1])],
+                          "drum": {"radius_m": run.drum.radius, "center_m": list(run.drum.center),
+                                   "omega_rad_s": run.drum.omega, "gravity_m_s2": list(run.drum.gravity)}}, indent=1))
         print(f"wrote {args.out}: {run.n_frames} frames of {run.n_beads} beads", file=sys.stderr)
         return 0
     if args.verb == "export-vtk":

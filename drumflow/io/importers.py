@@ -1,10 +1,14 @@
-"""Import trajectories from other tools into drumflow's H5MD layout (SPEC section 8, ``import``).
+"""Import trajectories from other tools into drumflow's H5MD layout (``drumflow import``, docs/formats.md).
 
 Every importer streams frame by frame into :class:`~drumflow.io.h5md.TrajectoryWriter`
 (one frame in memory at a time) and returns the written file opened with
 :func:`~drumflow.io.h5md.read_trajectory`.  Errors are one-line
 :class:`~drumflow.types.DrumflowError` messages naming the file, the line
-number and, where it applies, the column.
+number and, where it applies, the column.  An option at fault is named by its
+``drumflow import`` flag (``--timestep``, ``--units``, ``--first-step``,
+``--plane``, ``--columns``, ...); the Python keyword is the same word with
+underscores (``timestep=``, ``units=``, ``first_step=``, ``plane=``,
+``columns=``).
 
 Beads are stored sorted by id, so bead order is fixed across frames, and the
 source ids are kept in ``/particles/beads/id``.
@@ -19,15 +23,32 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
 
+import h5py
 import numpy as np
 
 from ..types import Drum, DrumflowError, Frame
 from ._common import fail, plane_axes, prepare_output, require_file, unit_system
 from .h5md import H5MDRun, TrajectoryWriter, copy_trajectory, read_trajectory
 
-__all__ = ["import_lammps", "import_csv", "import_h5md", "import_trajectory", "IMPORT_FORMATS"]
+__all__ = ["import_lammps", "import_csv", "import_h5md", "import_trajectory", "parse_columns", "cli_options",
+           "cli_drum", "IMPORT_FORMATS", "CSV_FIELDS"]
 
-IMPORT_FORMATS = ("lammps", "csv", "h5md")
+IMPORT_FORMATS = ("lammps", "liggghts", "csv", "h5md")
+
+
+def _check_first_step(first_step) -> None:
+    if first_step is None:
+        return
+    if isinstance(first_step, bool) or not isinstance(first_step, (int, np.integer)) or first_step < 0:
+        raise DrumflowError(f"--first-step {first_step!r} is out of range: allowed an integer step in [0, inf)")
+
+
+def _check_timestep(timestep) -> None:
+    if timestep is None:
+        return
+    ok = isinstance(timestep, (int, float, np.floating, np.integer)) and not isinstance(timestep, bool)
+    if not ok or not np.isfinite(timestep) or timestep <= 0:
+        raise DrumflowError(f"--timestep {timestep!r} is out of range: allowed (0, inf) in the dump's time units")
 
 
 def _id_change(ref_ids: np.ndarray, ids: np.ndarray) -> str | None:
@@ -154,8 +175,6 @@ def _iter_dump(path: Path, min_step: int | None) -> Iterator[_DumpFrame]:
                     columns = item.split()[1:]
                     if not columns:
                         raise fail(f"{path}:{ln}", "ITEM: ATOMS lists no columns")
-                    if len(set(columns)) != len(columns):
-                        raise fail(f"{path}:{ln}", f"ITEM: ATOMS lists a column twice ({' '.join(columns)})")
                     break
                 else:
                     raise fail(f"{path}:{ln}", f"unsupported item 'ITEM: {item[:40]}'")
@@ -186,8 +205,12 @@ def _iter_dump(path: Path, min_step: int | None) -> Iterator[_DumpFrame]:
 
 
 def _col(fr: _DumpFrame, names: Sequence[str], what: str, required: bool = True) -> int | None:
+    """Index of the first of ``names`` in ITEM: ATOMS; a column that is read must appear once."""
     for n in names:
         if n in fr.columns:
+            if fr.columns.count(n) > 1:
+                raise fail(f"{fr.path}:{fr.atoms_line - 1}",
+                           f"ITEM: ATOMS lists column {n!r} twice ({' '.join(fr.columns)})")
             return fr.columns.index(n)
     if required:
         raise fail(
@@ -203,10 +226,10 @@ def import_lammps(
     drum: Drum,
     *,
     force: bool = False,
-    plane: str = "xz",
+    plane: str | None = None,
     units: str | None = None,
-    dt: float | None = None,
-    min_step: int | None = None,
+    timestep: float | None = None,
+    first_step: int | None = None,
     config_json: str | None = None,
     check_drum: bool = True,
 ) -> H5MDRun:
@@ -217,29 +240,37 @@ def import_lammps(
              decreasing step is an error)
     out    : the H5MD file to write (refused if it exists, unless ``force``)
     drum   : the drum in the 2D lab frame of the chosen plane (SI)
-    plane  : the two dump axes forming the 2D (x right, z up): 'xz' (default),
-             'xy' or 'yz'.  The CCW spin of the 2D convention is ``-omegay`` for
+    plane  : the two dump axes forming the 2D (x right, z up): 'xz', 'xy' or
+             'yz'; default: the two axes that vary when the first frame's
+             third coordinate is constant (a LAMMPS ``dimension 2`` run: 'xy'),
+             else 'xz'.  The CCW spin of the 2D convention is ``-omegay`` for
              'xz' (+y points into the page when x is right and z up, so a
              positive omegay is clockwise), ``+omegaz`` for 'xy', ``+omegax``
              for 'yz'
     units  : the dump's LAMMPS unit style: 'si' (m, s), 'cgs' (cm, s),
              'micro', 'nano' ('lammps-si' = 'si'); default: the dump's
              ``ITEM: UNITS`` if present, else 'si'
-    dt     : timestep size (dump time units) to compute time = step * dt when
-             the dump has no ``ITEM: TIME``
-    min_step : skip frames before this step (e.g. the filling phase)
+    timestep : the LAMMPS timestep (dump time units), to compute
+             time = step * timestep for frames without ``ITEM: TIME`` (LAMMPS
+             writes that item only with ``dump_modify ... time yes``)
+    first_step : skip frames before this step (e.g. the filling phase)
     check_drum : refuse when first-frame beads lie outside the drum (catches a
              wrong plane, unit or drum)
 
     Columns are found by header name, in any order: ``id``; positions ``x``/``xu``
     (or scaled ``xs``/``xsu``, orthogonal boxes) for the plane's axes; velocities
     ``vx vy vz``; ``radius`` (diameter = 2 radius) or ``diameter``; optional
-    ``omegax omegay omegaz`` (angular velocity, rad per time unit).  Atoms are
-    sorted by id; every frame must hold the same ids and diameters.
+    ``omegax omegay omegaz`` (angular velocity, rad per time unit).  Other
+    columns (forces, image flags, LIGGGHTS's repeated ``type``) are ignored.
+    Atoms are sorted by id; every frame must hold the same ids and diameters.
     """
     sources = _sources(src)
+    _check_first_step(first_step)
+    _check_timestep(timestep)
+    axes = None if plane is None else plane_axes(plane, sources[0])
+    if units is not None:
+        unit_system(units, sources[0])
     out = prepare_output(out, force, "trajectory file")
-    a, b, c, sign = plane_axes(plane, sources[0])
     ax = "xyz"
     writer = None
     ref_ids = ref_d = None
@@ -248,7 +279,7 @@ def import_lammps(
     n_written = 0
     try:
         for path in sources:
-            for fr in _iter_dump(path, min_step):
+            for fr in _iter_dump(path, first_step):
                 if fr.data is None:
                     continue
                 where = f"{path}:{fr.line}"
@@ -259,8 +290,12 @@ def import_lammps(
                 if length is None:
                     style = units if units is not None else (fr.units or "si")
                     if units is not None and fr.units and fr.units.lower() != str(units).lower().replace("lammps-", ""):
-                        raise fail(where, f"dump says ITEM: UNITS {fr.units} but units={units!r} was given")
+                        raise fail(where, f"dump says ITEM: UNITS {fr.units} but --units {units} was given")
                     length, tscale = unit_system(style, where)
+                if axes is None:
+                    plane = _auto_plane(fr)
+                    axes = plane_axes(plane, where)
+                a, b, c, sign = axes
                 i_id = _col(fr, ["id"], "the atom ids")
                 pos_cols = []
                 for k in (a, b):
@@ -299,21 +334,27 @@ def import_lammps(
                 spin = None if i_w is None else sign * data[order, i_w] / tscale
                 if fr.time is not None:
                     t = fr.time * tscale
-                elif dt is not None:
-                    t = fr.step * float(dt) * tscale
+                elif timestep is not None:
+                    t = fr.step * float(timestep) * tscale
                 else:
-                    raise fail(where, "the dump has no 'ITEM: TIME'; pass dt= (the LAMMPS timestep, dump time units) to compute the time")
+                    raise fail(where, "the dump has no 'ITEM: TIME' (LAMMPS's default); pass --timestep S, the LAMMPS "
+                                      "timestep in the dump's time units, to compute time = step x S")
                 if writer is None:
                     if ids.size == 0:
                         raise fail(where, f"step {fr.step} holds no atoms")
                     bad = ~(np.isfinite(d) & (d > 0))
                     if bad.any():
                         raise fail(f"{path}:{fr.atoms_line + int(order[np.flatnonzero(bad)[0]])}", "bead size is not positive")
+                    flat = [ax[k] for col, (_, _, k) in enumerate(pos_cols) if ids.size > 1 and np.ptp(pos[:, col]) == 0.0]
+                    if flat:
+                        raise fail(where, f"every atom has the same {flat[0]} in step {fr.step}: {flat[0]} is not an "
+                                          f"axis of the drum plane; check --plane (now {plane}; a LAMMPS 2D run is xy)")
                     if check_drum:
-                        _check_inside(where, pos, d, drum, f"plane={plane!r}, units")
+                        _check_inside(where, pos, d, drum, f"--plane (now {plane}), --units")
                     ref_ids, ref_d = ids_sorted, d
                     cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "lammps",
-                                                     "plane": plane, "units": units or fr.units or "si"})
+                                                     "plane": plane, "units": units or fr.units or "si",
+                                                     "timestep": timestep, "first_step": first_step})
                     writer = TrajectoryWriter(out, drum, d, config_json=cfg, force=force,
                                               with_angular_velocity=spin is not None, ids=ids_sorted)
                 else:
@@ -334,9 +375,21 @@ def import_lammps(
             _remove(out)
         raise
     if writer is None:
-        raise fail(sources[0], "no frames found" + (f" at or after step {min_step}" if min_step is not None else ""))
+        raise fail(sources[0], "no frames found" + (f" at or after step {first_step} (--first-step)" if first_step is not None else ""))
     writer.close()
     return read_trajectory(out)
+
+
+def _auto_plane(fr: _DumpFrame) -> str:
+    """The drum plane of a dump: the two axes left when one coordinate is constant (or absent), else 'xz'."""
+    flat = []
+    for k, nm in enumerate("xyz"):
+        j = next((fr.columns.index(n) for n in (nm, nm + "u", nm + "s", nm + "su") if n in fr.columns), None)
+        if j is None or fr.data.shape[0] == 0 or np.ptp(fr.data[:, j]) == 0.0:
+            flat.append(k)
+    if len(flat) == 1:
+        return "".join(nm for k, nm in enumerate("xyz") if k != flat[0])
+    return "xz"
 
 
 def _remove(path: Path) -> None:
@@ -354,18 +407,59 @@ def _check_inside(where, pos, d, drum: Drum, hint: str) -> None:
         raise fail(
             where,
             f"{k} of {pos.shape[0]} beads lie outside the drum (radius {drum.radius} m, centre {tuple(drum.center)} m; "
-            f"farthest edge at {r.max():.4g} m from the centre); check {hint} and the drum options",
+            f"farthest edge at {r.max():.4g} m from the centre); check {hint} and --drum-radius/--drum-center",
         )
 
 
 # --------------------------------------------------------------------------- CSV
 
-_CSV_REQUIRED = ("frame", "time", "id", "x", "z", "vx", "vz", "diameter")
+_CSV_REQUIRED = ("frame", "time", "id", "x", "z", "vx", "vz")
+_CSV_SIZE = ("diameter", "radius")  # one of them
 _CSV_OPTIONAL = ("omega", "step")
+CSV_FIELDS = _CSV_REQUIRED + _CSV_SIZE + _CSV_OPTIONAL
 
 
-def _iter_csv(path: Path) -> Iterator[tuple[int, list[int], list[list[str]], dict[str, int]]]:
-    """(frame number, line numbers, rows, column index) per frame of a CSV file."""
+def parse_columns(spec) -> dict[str, str]:
+    """``--columns`` mapping: 'x=px,z=py' or a mapping -> {drumflow field: the file's column name}.
+
+    Fields: frame, time, id, x, z, vx, vz, diameter or radius, omega, step
+    (see :func:`import_csv`); names are matched case-insensitively.
+    """
+    if spec is None:
+        return {}
+    if isinstance(spec, str):
+        items = []
+        for part in spec.split(","):
+            if not part.strip():
+                continue
+            if "=" not in part:
+                raise DrumflowError(f"--columns: {part.strip()!r} is not FIELD=NAME "
+                                    f"(fields: {', '.join(CSV_FIELDS)})")
+            k, v = part.split("=", 1)
+            items.append((k.strip(), v.strip()))
+    else:
+        items = list(dict(spec).items())
+    out: dict[str, str] = {}
+    for k, v in items:
+        key = str(k).lower()
+        if key not in CSV_FIELDS:
+            raise DrumflowError(f"--columns: unknown field {k!r}: allowed {', '.join(CSV_FIELDS)}")
+        if not str(v):
+            raise DrumflowError(f"--columns: field {k!r} maps to an empty column name")
+        if key in out:
+            raise DrumflowError(f"--columns: field {k!r} is mapped twice")
+        out[key] = str(v).lower()
+    if "diameter" in out and "radius" in out:
+        raise DrumflowError("--columns: map diameter or radius, not both")
+    names = list(out.values())
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise DrumflowError(f"--columns: column {sorted(dup)[0]!r} is mapped to two fields")
+    return out
+
+
+def _iter_csv(path: Path, mapping: dict[str, str]) -> Iterator[tuple[int, list[int], list[list[str]], dict[str, int]]]:
+    """(frame number, line numbers, rows, field -> column index) per frame of a CSV file."""
     with _open_text(path) as fh:
         header = None
         cols: dict[str, int] = {}
@@ -382,10 +476,22 @@ def _iter_csv(path: Path) -> Iterator[tuple[int, list[int], list[list[str]], dic
                 header = [t.lower() for t in toks]
                 if len(set(header)) != len(header):
                     raise fail(f"{path}:{ln}", f"header names a column twice ({s})")
-                missing = [c for c in _CSV_REQUIRED if c not in header]
+                name = {c: mapping.get(c, c) for c in CSV_FIELDS}
+                mapped = [c for c in mapping if mapping[c] not in header]
+                if mapped:
+                    c = mapped[0]
+                    raise fail(f"{path}:{ln}", f"--columns {c}={mapping[c]}: the header has no column "
+                                               f"{mapping[c]!r} (columns: {','.join(header)})")
+                missing = [c for c in _CSV_REQUIRED if name[c] not in header]
+                if name["diameter"] not in header and name["radius"] not in header:
+                    missing.append("diameter (or radius)")
                 if missing:
-                    raise fail(f"{path}:{ln}", f"header lacks column(s) {', '.join(missing)} (need {','.join(_CSV_REQUIRED)}[,omega])")
-                cols = {c: header.index(c) for c in _CSV_REQUIRED + _CSV_OPTIONAL if c in header}
+                    raise fail(f"{path}:{ln}", f"header lacks column(s) {', '.join(missing)} (need "
+                                               f"{','.join(_CSV_REQUIRED)},diameter[,omega][,step], or map the "
+                                               "file's names with --columns FIELD=NAME,...)")
+                cols = {c: header.index(name[c]) for c in CSV_FIELDS if name[c] in header}
+                if "diameter" in cols:
+                    cols.pop("radius", None)
                 continue
             if len(toks) != len(header):
                 raise fail(f"{path}:{ln}", f"row has {len(toks)} values but the header has {len(header)} columns")
@@ -432,7 +538,9 @@ def import_csv(
     drum: Drum,
     *,
     force: bool = False,
-    units: str = "si",
+    units: str | None = None,
+    columns=None,
+    first_step: int | None = None,
     config_json: str | None = None,
     check_drum: bool = True,
 ) -> H5MDRun:
@@ -450,20 +558,29 @@ def import_csv(
     recording order); time (s); id: integer bead id (beads are sorted by id,
     every frame holds the same ids); x, z: bead centre in the drum plane (m,
     x right, z up, gravity -z); vx, vz: lab velocity (m/s); diameter (m,
-    constant per bead); omega: spin (rad/s, positive counter-clockwise),
-    optional; step: integer time-step index, optional (default: the frame
-    number).  ``units`` scales lengths and times: 'si' (m, s), 'mm' (mm, s),
-    'cgs' (cm, s), 'micro', 'nano'.
+    constant per bead), or radius instead; omega: spin (rad/s, positive
+    counter-clockwise), optional; step: integer time-step index, optional
+    (default: the frame number).
+
+    units      : scales lengths and times: 'si' (m, s; the default), 'mm' (mm, s),
+                 'cgs' (cm, s), 'micro', 'nano'
+    columns    : the file's own column names, {field: name} or 'x=px,z=py,...'
+                 (``--columns``; see :func:`parse_columns`); unmapped fields keep
+                 their names above
+    first_step : skip frames whose step (the step column, else the frame
+                 number) is below it
     """
     sources = _sources(src)
-    out = prepare_output(out, force, "trajectory file")
+    mapping = parse_columns(columns)
+    _check_first_step(first_step)
     length, tscale = unit_system(units, sources[0])
+    out = prepare_output(out, force, "trajectory file")
     writer = None
     ref_ids = ref_d = None
     last = None
     try:
         for path in sources:
-            for fkey, lines, rows, cols in _iter_csv(path):
+            for fkey, lines, rows, cols in _iter_csv(path, mapping):
                 where = f"{path}:{lines[0]}"
                 frame_no = int(_csv_block(path, lines[:1], rows[:1], cols["frame"], "frame", int)[0])
                 ids = _csv_block(path, lines, rows, cols["id"], "id", int)
@@ -488,11 +605,15 @@ def import_csv(
                     step = frame_no
                 if last is not None and frame_no <= last:
                     raise fail(where, f"column {cols['frame'] + 1} ('frame'): frame {frame_no} comes after frame {last}")
+                if first_step is not None and step < first_step:
+                    last = frame_no
+                    continue
                 pos = np.stack([get("x"), get("z")], axis=1) * length
                 vel = np.stack([get("vx"), get("vz")], axis=1) * (length / tscale)
-                d = get("diameter") * length
+                d = get("diameter") * length if "diameter" in cols else 2.0 * get("radius") * length
                 spin = get("omega") / tscale if "omega" in cols else None
-                for name, arr in (("x", pos[:, 0]), ("z", pos[:, 1]), ("vx", vel[:, 0]), ("vz", vel[:, 1]), ("diameter", d)) + (
+                size = "diameter" if "diameter" in cols else "radius"
+                for name, arr in (("x", pos[:, 0]), ("z", pos[:, 1]), ("vx", vel[:, 0]), ("vz", vel[:, 1]), (size, d)) + (
                     (("omega", spin),) if spin is not None else ()
                 ):
                     bad = ~np.isfinite(arr)
@@ -503,11 +624,13 @@ def import_csv(
                     bad = d <= 0
                     if bad.any():
                         j = int(order[np.flatnonzero(bad)[0]])
-                        raise fail(f"{path}:{lines[j]}", f"column {cols['diameter'] + 1} ('diameter'): must be positive")
+                        raise fail(f"{path}:{lines[j]}", f"column {cols[size] + 1} ({size!r}): must be positive")
                     if check_drum:
-                        _check_inside(where, pos, d, drum, "units")
+                        _check_inside(where, pos, d, drum, "--units")
                     ref_ids, ref_d = ids_sorted, d
-                    cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "csv", "units": units})
+                    cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "csv",
+                                                     "units": units or "si", "columns": mapping,
+                                                     "first_step": first_step})
                     writer = TrajectoryWriter(out, drum, d, config_json=cfg, force=force,
                                               with_angular_velocity=spin is not None, ids=ids_sorted)
                 else:
@@ -517,7 +640,7 @@ def import_csv(
                     if not np.allclose(d, ref_d, rtol=1e-9, atol=0.0):
                         j = int(np.flatnonzero(~np.isclose(d, ref_d, rtol=1e-9, atol=0.0))[0])
                         row = int(order[j])
-                        raise fail(f"{path}:{lines[row]}", f"column {cols['diameter'] + 1} ('diameter'): bead id {ref_ids[j]} changes diameter")
+                        raise fail(f"{path}:{lines[row]}", f"column {cols[size] + 1} ({size!r}): bead id {ref_ids[j]} changes diameter")
                 writer.write(Frame(step=step, time=float(times[0]) * tscale, position=pos, velocity=vel, angular_velocity=spin))
                 last = frame_no
     except BaseException:
@@ -526,6 +649,8 @@ def import_csv(
             _remove(out)
         raise
     if writer is None:
+        if first_step is not None and last is not None:
+            raise fail(sources[0], f"no frames at or after step {first_step} (--first-step)")
         raise fail(sources[0], "no data rows after the header")
     writer.close()
     return read_trajectory(out)
@@ -534,41 +659,188 @@ def import_csv(
 # --------------------------------------------------------------------------- H5MD from other tools
 
 
+class _FromStep:
+    """A trajectory reader seen from its first frame at or after a step (for ``first_step``)."""
+
+    def __init__(self, run: H5MDRun, first_step: int):
+        later = np.flatnonzero(np.asarray(run.steps) >= first_step)
+        if later.size == 0:
+            raise fail(run.path, f"no frames at or after step {first_step} (--first-step; the last step is "
+                                 f"{int(run.steps[-1])})")
+        self._run, self._start = run, int(later[0])
+        self.drum, self.diameter, self.ids, self.config_json = run.drum, run.diameter, run.ids, run.config_json
+
+    def frames(self):
+        return self._run.frames(self._start)
+
+
+def _h5md_flags(src: Path, drum: Drum | None, group: str | None, plane: str | None, diameter) -> int | None:
+    """Name the ``drumflow import`` flag that a foreign H5MD file needs, before the reader is asked.
+
+    Returns the bead count of the particle group (None when the reader will report the layout).
+    """
+    from ._common import h5file, hdf5_error, require_hdf5
+    from .h5md import DRUM_GROUP, _DRUM_KEYS
+
+    require_hdf5(src, "an H5MD trajectory", "an HDF5")
+    try:
+        with h5file(src, "r") as f:
+            if "h5md" not in f or not isinstance(f.get("particles"), h5py.Group):
+                return None  # the reader names what is missing
+            parts = f["particles"]
+            names = [k for k, v in parts.items() if isinstance(v, h5py.Group)]
+            if group is not None:
+                if group not in names:
+                    raise fail(src, f"--group {group}: no /particles/{group} (particle groups: {', '.join(names) or 'none'})")
+                g = group
+            elif "beads" in names or len(names) == 1:
+                g = "beads" if "beads" in names else names[0]
+            else:
+                raise fail(src, f"no /particles/beads and {len(names)} particle groups ({', '.join(names) or 'none'}); "
+                                "pick one with --group NAME")
+            grp = parts[g]
+            pos = grp.get("position/value")
+            av = grp.get("angular_velocity/value")
+            three_d = (isinstance(pos, h5py.Dataset) and pos.ndim == 3 and pos.shape[2] == 3) or (
+                isinstance(av, h5py.Dataset) and av.ndim == 3 and av.shape[2] == 3)
+            if three_d and plane is None:
+                raise fail(src, "3D data; pass --plane xz, xy or yz: the two axes of the drum plane (x right, z up)")
+            if diameter is None and "diameter" not in grp:
+                raise fail(src, f"/particles/{g} has no diameter dataset; pass --diameter D (m, the same for every bead)")
+            if drum is None:
+                dg = f.get(DRUM_GROUP)
+                missing = list(_DRUM_KEYS) if dg is None else [k for k in _DRUM_KEYS if k not in dg.attrs]
+                if missing:
+                    raise fail(src, f"no {DRUM_GROUP} attribute(s) {', '.join(missing)} (a file from another tool); "
+                                    "pass --drum-radius R with --drum-center X Z, --omega W or --rpm X, --gravity G")
+            return int(pos.shape[1]) if isinstance(pos, h5py.Dataset) and pos.ndim >= 2 else None
+    except (OSError, RuntimeError) as exc:
+        raise hdf5_error(src, exc) from None
+
+
 def import_h5md(src, out, drum: Drum | None = None, *, force: bool = False, group: str | None = None,
-                plane: str | None = None, diameter=None, config_json: str | None = None) -> H5MDRun:
+                plane: str | None = None, diameter=None, first_step: int | None = None,
+                config_json: str | None = None) -> H5MDRun:
     """Re-write an H5MD file of another tool in drumflow's layout.
 
     ``drum`` is needed when the source has no /parameters/drum; ``plane`` for
-    3D data (as in :func:`import_lammps`); ``diameter`` (m) when it has no
-    diameter dataset.  See :func:`~drumflow.io.h5md.read_trajectory`.
+    3D data (as in :func:`import_lammps`); ``diameter`` (m, one value for every
+    bead, or one per bead) when it has no diameter dataset; ``group`` picks the
+    particle group when there are several; ``first_step`` drops the frames
+    before that step.  See :func:`~drumflow.io.h5md.read_trajectory`.
     """
-    src = Path(src)
+    srcs = _sources(src)
+    if len(srcs) != 1:
+        raise DrumflowError(f"--format h5md reads one source file, got {len(srcs)}")
+    src = srcs[0]
+    _check_first_step(first_step)
+    if plane is not None:
+        plane_axes(plane, src)
+    n_beads = _h5md_flags(src, drum, group, plane, diameter)
     out = prepare_output(out, force, "trajectory file")
     if out.exists() and out.resolve() == src.resolve():
         raise fail(out, "source and output are the same file")
-    run = read_trajectory(src, drum, diameter=diameter, group=group, plane=plane)
+    run = read_trajectory(src, drum, diameter=_diameters(diameter, n_beads), group=group, plane=plane)
     cfg = config_json if config_json is not None else (
         run.config_json if run.config_json not in ("", "{}") else json.dumps({"source": str(src), "format": "h5md"})
     )
+    view = run if first_step is None else _FromStep(run, first_step)
     try:
-        copy_trajectory(run, out, force=force, config_json=cfg)
+        copy_trajectory(view, out, force=force, config_json=cfg)
     except BaseException:
         _remove(out)
         raise
     return read_trajectory(out)
 
 
+def _diameters(diameter, n_beads: int | None):
+    """``diameter``: None, one value for every bead, or one value per bead (m)."""
+    if diameter is None:
+        return None
+    d = np.asarray(diameter, dtype=np.float64).reshape(-1)
+    if d.size == 0 or not (np.isfinite(d).all() and (d > 0).all()):
+        raise DrumflowError(f"--diameter {diameter!r} is out of range: allowed (0, inf) m")
+    if d.size == 1 and n_beads is not None:
+        return np.full(n_beads, float(d[0]))
+    return d
+
+
 def import_trajectory(src, out, fmt: str, drum: Drum | None, **options) -> H5MDRun:
-    """Dispatch on ``fmt`` ('lammps', 'csv' or 'h5md') for ``drumflow import``."""
+    """Dispatch on ``fmt`` ('lammps', 'liggghts', 'csv' or 'h5md') for ``drumflow import``."""
     key = str(fmt).lower()
     if key in ("lammps", "liggghts", "dump"):
         if drum is None:
-            raise DrumflowError("import --format lammps needs the drum (radius, centre, omega)")
+            raise DrumflowError(f"--format {key} needs the drum: --drum-radius R (with --drum-center X Z, "
+                                "--omega W or --rpm X, --gravity G)")
         return import_lammps(src, out, drum, **options)
     if key == "csv":
         if drum is None:
-            raise DrumflowError("import --format csv needs the drum (radius, centre, omega)")
+            raise DrumflowError("--format csv needs the drum: --drum-radius R (with --drum-center X Z, "
+                                "--omega W or --rpm X, --gravity G)")
         return import_csv(src, out, drum, **options)
     if key == "h5md":
         return import_h5md(src, out, drum, **options)
-    raise DrumflowError(f"unknown import format {fmt!r} (known: {', '.join(IMPORT_FORMATS)})")
+    raise DrumflowError(f"--format {fmt!r} is unknown: allowed {', '.join(IMPORT_FORMATS)}")
+
+
+# --------------------------------------------------------------------------- the command line's options
+
+# Which ``drumflow import`` options each format takes (the rest are refused, naming the flag).
+_FORMAT_OPTIONS = {
+    "lammps": ("timestep", "units", "first_step", "plane"),
+    "liggghts": ("timestep", "units", "first_step", "plane"),
+    "csv": ("units", "first_step", "columns"),
+    "h5md": ("first_step", "plane", "group", "diameter"),
+}
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def cli_options(fmt: str, **given) -> dict:
+    """The importer keywords for ``drumflow import --format fmt`` from its flags (None = not given).
+
+    A flag that the format does not take is refused with a one-line error
+    naming the flag and the formats that take it.
+    """
+    key = str(fmt).lower()
+    if key not in _FORMAT_OPTIONS:
+        raise DrumflowError(f"--format {fmt!r} is unknown: allowed {', '.join(IMPORT_FORMATS)}")
+    options = {}
+    for name, value in given.items():
+        if value is None:
+            continue
+        if name not in _FORMAT_OPTIONS[key]:
+            takers = [f for f, names in _FORMAT_OPTIONS.items() if name in names]
+            raise DrumflowError(f"{_flag(name)} does not apply to --format {key} (it is for --format {'|'.join(takers)})")
+        options[name] = value
+    return options
+
+
+def cli_drum(fmt: str, *, radius, center, omega, rpm, gravity) -> Drum | None:
+    """The drum of ``drumflow import`` from --drum-radius, --drum-center, --omega/--rpm, --gravity."""
+    key = str(fmt).lower()
+    if omega is not None and rpm is not None:
+        raise DrumflowError("give the drum speed once: --omega W (rad/s) or --rpm X, not both")
+    if radius is None:
+        if key != "h5md":
+            raise DrumflowError(f"--format {key} needs the drum: --drum-radius R (m), with --omega W (rad/s) or "
+                                "--rpm X (+ counter-clockwise), and --drum-center X Z, --gravity G if not 0 0 and 9.81")
+        if omega is not None or rpm is not None:
+            raise DrumflowError("--omega/--rpm need --drum-radius (the drum replaces the file's /parameters/drum)")
+        return None
+    if not (np.isfinite(radius) and radius > 0):
+        raise DrumflowError(f"--drum-radius {radius!r} is out of range: allowed (0, inf) m")
+    if not np.isfinite(center).all():
+        raise DrumflowError(f"--drum-center {' '.join(map(str, center))} must be two finite numbers (m)")
+    if not (np.isfinite(gravity) and gravity > 0):
+        raise DrumflowError(f"--gravity {gravity!r} is out of range: allowed (0, inf) m/s^2")
+    if omega is None and rpm is None:
+        raise DrumflowError("the drum speed is missing: pass --omega W (rad/s) or --rpm X "
+                            "(+ counter-clockwise in the drum plane; 0 for a drum at rest)")
+    w = float(omega) if omega is not None else float(rpm) * 2.0 * np.pi / 60.0
+    if not np.isfinite(w):
+        raise DrumflowError(f"--{'omega' if omega is not None else 'rpm'} must be a finite number")
+    return Drum(radius=float(radius), center=(float(center[0]), float(center[1])), omega=w,
+                gravity=(0.0, -float(gravity)))
