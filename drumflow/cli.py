@@ -123,6 +123,11 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--diameter", type=float, metavar="D", help="h5md: bead diameter (m) when the file has none")
     p.add_argument("--force", action="store_true", help="replace an existing output")
 
+    p = sub.add_parser("config", help="print the full, commented simulation configuration (TOML) of a preset",
+                       description="Print every simulation key with its unit, meaning and allowed range, as TOML: "
+                                   "drumflow config --preset paper > my.toml, edit, then --config my.toml.")
+    _add_sim_options(p)
+
     p = sub.add_parser("export-vtk", help="ParaView time series from a trajectory or fields file")
     p.add_argument("source", type=Path)
     p.add_argument("--out", required=True, type=Path)
@@ -196,6 +201,17 @@ def _dispatch(args) -> int:
                           "drum": {"radius_m": run.drum.radius, "center_m": list(run.drum.center),
                                    "omega_rad_s": run.drum.omega, "gravity_m_s2": list(run.drum.gravity)}}, indent=1))
         print(f"wrote {args.out}: {run.n_frames} frames of {run.n_beads} beads", file=sys.stderr)
+        return 0
+    if args.verb == "config":
+        import tomllib
+
+        from .presets import render
+
+        cfg = _config(args)
+        name = args.preset
+        if name is None and args.config is not None:
+            name = tomllib.loads(args.config.read_text()).get("preset")
+        sys.stdout.write(render(cfg, name or "paper"))
         return 0
     if args.verb == "export-vtk":
         from .io import export_vtk
