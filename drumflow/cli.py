@@ -1,4 +1,4 @@
-"""The ``drumflow`` command line: a thin layer over the Python API (SPEC section 8).
+"""The ``drumflow`` command line: a thin layer over the Python API (docs/formats.md, section 8).
 
 Errors a user can fix (bad config, missing file, existing output) print one
 line naming the file, key or value at fault and exit with status 2.

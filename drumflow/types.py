@@ -2,7 +2,7 @@
 
 The stages (``sim``, ``coarse``, ``closure``, ``plots``) never import each
 other; they exchange these plain containers, and ``io`` turns them into the
-files of SPEC section 7.  Units are stated per field: SI for trajectories,
+files of docs/formats.md.  Units are stated per field: SI for trajectories,
 the paper's units (length ``d``, velocity ``sqrt(g d)``, temperature ``g d``,
 vorticity ``sqrt(g/d)``, stream function ``d sqrt(g d)``) for fields.
 """

@@ -1,4 +1,4 @@
-"""drumflow.closure: equation of state, F(psi), G(psi), collapse quality and consistency (SPEC section 6).
+"""drumflow.closure: equation of state, F(psi), G(psi), collapse quality and consistency (docs/method.md, "Closure and consistency").
 
 Public entry point :func:`closure` (Fields -> ClosureResult), plus the pieces it
 is built from, usable on their own: :func:`fit_eos`, :class:`PsiSpline` (the F'

@@ -1,4 +1,4 @@
-"""drumflow.coarse: trajectories -> coarse-grained fields on the analysis axes (SPEC section 5).
+"""drumflow.coarse: trajectories -> coarse-grained fields on the analysis axes (docs/method.md, "Coarse-graining").
 
 Entry point :func:`coarse_grain`.  For sweeps, the pieces: :func:`analysis_grid`
 (or :func:`surface_density` per member, merged, then :func:`grid_from_density`),

@@ -1,4 +1,4 @@
-"""Coarse-graining driver: trajectories -> Fields (SPEC section 5).
+"""Coarse-graining driver: trajectories -> Fields (docs/method.md, "Coarse-graining").
 
 Passes over the frames (``run.frames()`` is called afresh for each; memory does
 not grow with the number of frames):
@@ -246,7 +246,7 @@ def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, thresh
 
 def coarse_grain(runs, *, theta_deg=None, threshold=0.2, cell=1.0, temperature="paper",
                  progress=False, snapshot_frame=-1) -> Fields:
-    """Coarse-grain runs sharing one drum into Fields (SPEC section 5, paper units).
+    """Coarse-grain runs sharing one drum into Fields (docs/method.md, "Coarse-graining"; paper units).
 
     runs           : sequence of Run-like objects (drum, diameter (N,) m, frames())
     theta_deg      : free-surface slope (deg) to use instead of measuring it

@@ -1,4 +1,4 @@
-"""Per-bead Voronoi volume fraction and vorticity (SPEC section 5).
+"""Per-bead Voronoi volume fraction and vorticity (docs/method.md, "Coarse-graining").
 
 Cells: the Voronoi cell of each bead, intersected with the drum (the wall
 approximated by tangent lines, outward error below ``wall_tolerance``) and with

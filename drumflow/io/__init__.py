@@ -1,4 +1,4 @@
-"""drumflow.io: every file the package reads or writes (SPEC section 7).
+"""drumflow.io: every file the package reads or writes (docs/formats.md).
 
 - trajectories, H5MD 1.1: :class:`TrajectoryWriter`, :func:`read_trajectory`
   (returns an :class:`H5MDRun` that streams frames from disk),

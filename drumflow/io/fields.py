@@ -1,4 +1,4 @@
-"""Coarse-grained fields as NetCDF-4 files (SPEC section 7), CF-style attributes.
+"""Coarse-grained fields as NetCDF-4 files (docs/formats.md, section 4), CF-style attributes.
 
 Layout written by :func:`write_fields` (paper units: length d, velocity
 sqrt(g d), temperature g d, vorticity sqrt(g/d), stream function d sqrt(g d))::

@@ -1,4 +1,4 @@
-"""Trajectories as H5MD 1.1 files (SPEC section 7), written frame by frame.
+"""Trajectories as H5MD 1.1 files (docs/formats.md, section 3), written frame by frame.
 
 Layout written by :class:`TrajectoryWriter` (SI units, lab frame)::
 
@@ -737,7 +737,7 @@ def _scan_nonfinite(ds: h5py.Dataset, n: int) -> int:
 
 def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str | None = None,
                     plane: str | None = None, validate: bool = True) -> H5MDRun:
-    """Open an H5MD trajectory for streaming frame by frame (SPEC section 7).
+    """Open an H5MD trajectory for streaming frame by frame (docs/formats.md, section 3).
 
     path     : the .h5 file
     drum     : the drum, needed when the file has no /parameters/drum (files

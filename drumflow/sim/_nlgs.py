@@ -1,6 +1,6 @@
 """Numba kernels: Moreau-Jean steps with a nonlinear Gauss-Seidel contact solve.
 
-Conventions (SPEC section 4).  For a contact between bead i and body j (a
+Conventions (docs/method.md, "Simulation").  For a contact between bead i and body j (a
 bead, or the wall, body N), n points from j to i, t is n turned by +90
 degrees, and the impulse P = Pn n + Pt t acts on i (and -P on j).  The local
 relative velocity of the contact points is

@@ -1,6 +1,6 @@
 """Simulation configuration: typed, frozen, validated, loadable from TOML.
 
-Two presets: ``paper`` (the drum of Bonamy et al., SPEC section 3) and
+Two presets: ``paper`` (the drum of Bonamy et al.; every value in drumflow/presets/paper.toml) and
 ``quick`` (same beads and materials in a smaller drum, for demos and tests).
 All values are SI.  Every value is checked on construction and a bad one is
 refused with a :class:`~drumflow.types.DrumflowError` that names the key, the

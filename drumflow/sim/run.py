@@ -26,7 +26,7 @@ _SETTLE_CHECK = 50  # steps between settling checks
 
 
 class Simulation:
-    """One run of the drum protocol (SPEC section 3).
+    """One run of the drum protocol (docs/formats.md, section 2).
 
     Attributes available before iterating: ``drum`` (:class:`Drum`, omega of
     the rotation phase), ``diameter`` (N,) m, ``config``.  After settling:

@@ -80,7 +80,7 @@ class StepStats:
 
 
 class Solver:
-    """NSCD solver for disks in a rotating circular drum (SPEC section 4).
+    """NSCD solver for disks in a rotating circular drum (docs/method.md, "Simulation").
 
     omega (rad/s) can be changed between calls to :meth:`advance` (settling
     at rest, then rotation); ``gravity`` (m/s^2, a vector) overrides the

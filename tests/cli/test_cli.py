@@ -42,7 +42,7 @@ def test_existing_output_refused_without_force(tmp_path, capsys):
     assert out.read_bytes() == b"keep me"
 
 
-def test_sweep_takes_several_speeds_as_in_the_spec():
+def test_sweep_takes_several_speeds():
     args = _parser().parse_args(["sweep", "--preset", "paper", "--rpm", "2", "4", "5", "6", "10", "15",
                                  "--runs", "20", "--out", "d", "--workers", "2"])
     assert args.speeds == [2, 4, 5, 6, 10, 15] and args.runs == 20 and args.workers == 2

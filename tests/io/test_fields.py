@@ -1,4 +1,4 @@
-"""Fields NetCDF: SPEC layout, CF attributes, exact round trips, validation errors."""
+"""Fields NetCDF: the layout of docs/formats.md, CF attributes, exact round trips, validation errors."""
 
 from __future__ import annotations
 

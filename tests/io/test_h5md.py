@@ -52,7 +52,7 @@ def assert_frames_equal(got, want):
 # --------------------------------------------------------------------------- layout
 
 
-def test_layout_follows_spec_section_7(tmp_path):
+def test_layout_follows_docs_formats(tmp_path):
     frames = make_frames(6, 3)
     d = make_diameter(6)
     p = write_run(tmp_path / "run.h5", frames, d, config_json='{"rpm": 6}', author="tester")
