@@ -9,12 +9,33 @@ vorticity ``sqrt(g/d)``, stream function ``d sqrt(g d)``) for fields.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from dataclasses import fields as dc_fields
 from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["Drum", "Frame", "Run", "Snapshot", "Fields", "ClosureResult", "DrumflowError"]
+__all__ = ["Drum", "Frame", "Run", "Snapshot", "Fields", "ClosureResult", "DrumflowError", "StepStatus",
+           "EOSResult", "FResult", "GResult", "CollapseResult", "Forms1DResult", "Solve2DResult",
+           "Check2DResult", "STEP_NAMES", "rpm_to_rad_s", "rad_s_to_rpm", "speed_tag"]
+
+
+def rpm_to_rad_s(rpm: float) -> float:
+    """Angular velocity (rad/s, + counter-clockwise) of a drum speed in rpm."""
+    return float(rpm) * 2.0 * math.pi / 60.0
+
+
+def rad_s_to_rpm(omega: float) -> float:
+    """Drum speed (rpm) of an angular velocity (rad/s), rounded to 1e-9 rpm so that 10 rpm reads
+    10, not 9.999999999999998."""
+    return round(float(omega) * 60.0 / (2.0 * math.pi), 9)
+
+
+def speed_tag(rpm: float) -> str:
+    """The tag of a speed in file names: 6 -> "rpm6", 2.5 -> "rpm2p5", -6 -> "rpmm6"
+    (a sweep's rpm6/ and fields_rpm6.nc, a report's eos_rpm6.png)."""
+    return f"rpm{float(rpm):g}".replace("-", "m").replace(".", "p")
 
 
 class DrumflowError(ValueError):
@@ -47,7 +68,7 @@ class Drum:
     @property
     def omega_rpm(self) -> float:
         """Rotation speed (rpm), rounded to 1e-9 rpm so that 10 rpm reads 10, not 9.999999999999998."""
-        return round(float(self.omega * 60.0 / (2.0 * np.pi)), 9)
+        return rad_s_to_rpm(self.omega)
 
 
 @dataclass(frozen=True)
@@ -133,35 +154,532 @@ class Fields:
     attrs: Mapping[str, Any] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class ClosureResult:
-    """Outcome of the closure analysis (SPEC section 6), paper units.
+# --------------------------------------------------------------------------- closure results
+#
+# Each step of the closure (drumflow.closure) returns one of the frozen containers below; a
+# ClosureResult composes them.  Every field states its unit in the class docstring; its
+# metadata carry the same unit and the flat name under which drumflow.io writes it to the
+# fields file (the names of docs/formats.md: they are extended, never renamed).
+# ``ClosureResult.scalars`` / ``.arrays`` are those flat views, computed from the parts.
 
-    K, nu_star (+ standard errors) : equation of state nu = nu* + K nu* T/(z cos theta)
-    psi_bin   : centres of the logarithmic psi bins (d sqrt(g d))
-    psi_edges : bin edges, len(psi_bin) + 1
-    F, G      : count-weighted bin means of T and of q + K F'(psi) log T_ref
-    F_count   : number of cells (count-weighted samples) per bin
-    R2_F, R2_G: collapse quality (1 - weighted residual / weighted variance)
-    scalars   : every other scalar (per-phase R2, null model, 1D fit constants,
-                2D consistency errors, ...) -> NetCDF attributes and summary.json
-    arrays    : other arrays, name -> (dims, values) with dims drawn from
-                ("z", "x", "psi_bin", or a new dimension name)
+_NAN = float("nan")
+
+
+def _scalar(nc: str, units: str, default: Any = _NAN):
+    """A scalar field written as the global attribute ``nc`` (``{r}`` = representation)."""
+    return field(default=default, metadata={"nc": nc, "units": units})
+
+
+def _array(nc: str, units: str | None, dims: tuple[str, ...], *, top: bool = False):
+    """An array field written as the variable ``nc`` on ``dims``; ``top``: one of the file's
+    core closure variables (psi_bin, psi_edges, F, G, F_count), which io writes itself."""
+    return field(default=None, metadata={"nc": nc, "units": units, "dims": dims, "top": top})
+
+
+STEP_NAMES = ("eos", "F", "G", "collapse", "forms_1d", "consistency_2d")
+STEP_STATES = ("ok", "partial", "failed", "skipped")
+
+
+@dataclass(frozen=True)
+class StepStatus:
+    """What became of one closure step.
+
+    status : "ok"; "partial" (done, some outputs missing, see reason); "failed" (tried, could
+             not be done); "skipped" (not tried: a step it needs failed, or switched off)
+    reason : one line, empty when ok
     """
 
-    K: float
-    K_err: float
-    nu_star: float
-    nu_star_err: float
-    psi_bin: np.ndarray
-    psi_edges: np.ndarray
-    F: np.ndarray
-    G: np.ndarray
-    F_count: np.ndarray
-    R2_F: float
-    R2_G: float
-    scalars: Mapping[str, float] = field(default_factory=dict)
-    arrays: Mapping[str, tuple[tuple[str, ...], np.ndarray]] = field(default_factory=dict)
+    status: str
+    reason: str = ""
+
+    def __post_init__(self):
+        if self.status not in STEP_STATES:
+            raise DrumflowError(f"StepStatus.status: {self.status!r} is not one of {', '.join(STEP_STATES)}")
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+@dataclass(frozen=True, eq=False)
+class EOSResult:
+    """Equation of state nu = nu* + K nu* T/(z cos theta) (closure step "eos").
+
+    K, K_err (1)              : K and its standard error
+    nu_star, nu_star_err (1)  : nu* and its standard error
+    slope, slope_err (1)      : S = K nu* and its standard error
+    cov_nu_slope (1)          : covariance of (nu*, S)
+    n_cells (1)               : cells in the fit
+    chi2_red (1)              : weighted residual variance per degree of freedom
+    surface_exclusion_d (d), wall_exclusion_d (d), min_count (samples) : the cell selection
+    used (z, x) (1)           : 1 where the cell entered the fit
+    T_ref (z, x) (g d)        : T_ref = -z cos(theta)/K, NaN above the free surface
+    """
+
+    K: float = _scalar("K", "1")
+    K_err: float = _scalar("K_err", "1")
+    nu_star: float = _scalar("nu_star", "1")
+    nu_star_err: float = _scalar("nu_star_err", "1")
+    slope: float = _scalar("eos_slope", "1")
+    slope_err: float = _scalar("eos_slope_err", "1")
+    cov_nu_slope: float = _scalar("eos_cov_nu_slope", "1")
+    n_cells: float = _scalar("eos_n_cells", "1")
+    chi2_red: float = _scalar("eos_chi2_red", "1")
+    surface_exclusion_d: float = _scalar("eos_surface_exclusion_d", "d")
+    wall_exclusion_d: float = _scalar("eos_wall_exclusion_d", "d")
+    min_count: float = _scalar("eos_min_count", "1")
+    used: np.ndarray | None = _array("eos_used", "1", ("z", "x"))
+    T_ref: np.ndarray | None = _array("T_ref", "g d", ("z", "x"))
+
+
+@dataclass(frozen=True, eq=False)
+class FResult:
+    """F(psi): count-weighted bin means of T in logarithmic psi bins (closure step "F").
+
+    edges (d sqrt(g d))       : bin edges, len(centre) + 1
+    centre (d sqrt(g d))      : geometric bin centres (the file's coordinate psi_bin)
+    psi_mean (d sqrt(g d))    : count-weighted geometric-mean psi of the cells in each bin
+    mean, std (g d)           : bin mean (F) and standard deviation of T
+    samples (1)               : samples (bead-frames) per bin (F_count)
+    n_cells (1)               : cells per bin
+    smooth, slope (g d), (g d / (d sqrt(g d))) : the smoothing spline in psi and its F' at the
+                                bin centres (used for G)
+    n_bins, min_bin_cells, n_bins_in_smooth_fit, n_cells_below_bins (1) : binning tallies
+    lam (psi^3 units)         : penalty of the smoothing spline
+    """
+
+    edges: np.ndarray | None = _array("psi_edges", "d sqrt(g d)", ("psi_edge",), top=True)
+    centre: np.ndarray | None = _array("psi_bin", "d sqrt(g d)", ("psi_bin",), top=True)
+    mean: np.ndarray | None = _array("F", "g d", ("psi_bin",), top=True)
+    samples: np.ndarray | None = _array("F_count", "1", ("psi_bin",), top=True)
+    psi_mean: np.ndarray | None = _array("psi_bin_mean", "d sqrt(g d)", ("psi_bin",))
+    std: np.ndarray | None = _array("F_std", "g d", ("psi_bin",))
+    n_cells: np.ndarray | None = _array("F_ncells", "1", ("psi_bin",))
+    slope: np.ndarray | None = _array("dF", "g d / (d sqrt(g d))", ("psi_bin",))
+    smooth: np.ndarray | None = _array("F_smooth", "g d", ("psi_bin",))
+    n_bins: float = _scalar("n_bins", "1")
+    min_bin_cells: float = _scalar("min_bin_cells", "1")
+    n_bins_in_smooth_fit: float = _scalar("n_bins_in_smooth_fit", "1")
+    n_cells_below_bins: float = _scalar("n_cells_below_bins", "1")
+    lam: float = _scalar("F_spline_lambda", "(d sqrt(g d))^3")
+
+
+@dataclass(frozen=True, eq=False)
+class GResult:
+    """G(psi): bin means of q + K F'(psi) log T_ref in the psi bins of F (closure step "G").
+
+    mean, std (sqrt(g/d))     : bin mean (G) and standard deviation
+    samples (1)               : samples per bin (G_count)
+    smooth (sqrt(g/d))        : the smoothing spline at the bin centres
+    cell (z, x) (sqrt(g/d))   : q + K F'(psi) log T_ref per cell
+    lam                       : penalty of the smoothing spline
+    """
+
+    mean: np.ndarray | None = _array("G", "sqrt(g/d)", ("psi_bin",), top=True)
+    std: np.ndarray | None = _array("G_std", "sqrt(g/d)", ("psi_bin",))
+    samples: np.ndarray | None = _array("G_count", "1", ("psi_bin",))
+    smooth: np.ndarray | None = _array("G_smooth", "sqrt(g/d)", ("psi_bin",))
+    cell: np.ndarray | None = _array("G_cell", "sqrt(g/d)", ("z", "x"))
+    lam: float = _scalar("G_spline_lambda", "(d sqrt(g d))^3")
+
+
+@dataclass(frozen=True, eq=False)
+class CollapseResult:
+    """Collapse quality of the cells on F and G (closure step "collapse"), all dimensionless
+    except rms_F (g d) and rms_G (sqrt(g/d)).
+
+    R2_F, R2_G [_flowing, _static]  : 1 - sum w (y - model)^2 / sum w (y - <y>)^2 over the
+                                      binned cells (per phase with the phase's own mean)
+    R2_F_null_depth ... (1)         : the same with T (and G) binned on depth -z alone
+    rms_F [_flowing, _static] (g d), rms_G ... (sqrt(g/d)) : count-weighted residual RMS
+    n_cells_binned, n_cells_flowing, n_cells_static (1)    : cells in each average
+    F_at_cell (z, x) (g d)          : the bin means interpolated at each cell's psi
+    null_depth_edges (d), depth_bin_mean (d), T_null_depth (g d) : the null model's bins
+    """
+
+    R2_F: float = _scalar("R2_F", "1")
+    R2_G: float = _scalar("R2_G", "1")
+    R2_F_null_depth: float = _scalar("R2_F_null_depth", "1")
+    R2_G_null_depth: float = _scalar("R2_G_null_depth", "1")
+    R2_F_flowing: float = _scalar("R2_F_flowing", "1")
+    R2_G_flowing: float = _scalar("R2_G_flowing", "1")
+    R2_F_null_depth_flowing: float = _scalar("R2_F_null_depth_flowing", "1")
+    R2_G_null_depth_flowing: float = _scalar("R2_G_null_depth_flowing", "1")
+    R2_F_static: float = _scalar("R2_F_static", "1")
+    R2_G_static: float = _scalar("R2_G_static", "1")
+    R2_F_null_depth_static: float = _scalar("R2_F_null_depth_static", "1")
+    R2_G_null_depth_static: float = _scalar("R2_G_null_depth_static", "1")
+    rms_F: float = _scalar("rms_F", "g d")
+    rms_G: float = _scalar("rms_G", "sqrt(g/d)")
+    rms_F_flowing: float = _scalar("rms_F_flowing", "g d")
+    rms_G_flowing: float = _scalar("rms_G_flowing", "sqrt(g/d)")
+    rms_F_static: float = _scalar("rms_F_static", "g d")
+    rms_G_static: float = _scalar("rms_G_static", "sqrt(g/d)")
+    n_cells_binned: float = _scalar("n_cells_binned", "1")
+    n_cells_flowing: float = _scalar("n_cells_flowing", "1")
+    n_cells_static: float = _scalar("n_cells_static", "1")
+    F_at_cell: np.ndarray | None = _array("F_at_cell", "g d", ("z", "x"))
+    null_depth_edges: np.ndarray | None = _array("null_depth_edges", "d", ("depth_edge",))
+    T_null_depth: np.ndarray | None = _array("T_null_depth", "g d", ("depth_bin",))
+    depth_bin_mean: np.ndarray | None = _array("depth_bin_mean", "d", ("depth_bin",))
+
+
+@dataclass(frozen=True, eq=False)
+class Forms1DResult:
+    """The paper's 1D forms and the implied profiles at x = 0 (closure step "forms_1d").
+
+    a_flow (g d / (d sqrt(g d))), a0_flow (g d)   : flowing T = a0 + a psi
+    b_flow (sqrt(g/d))                            : flowing G = b
+    c_static (g d / (d sqrt(g d))^2), c0_static (g d) : static T = c0 + c psi^2
+    d_static (sqrt(g/d) / (d sqrt(g d)))          : static G = d psi
+    *_err                                         : standard errors (same units)
+    x0_column_x (d)                               : x of the column used for the profiles
+    z_interface_x0 (d), psi_interface_x0 (d sqrt(g d)), vx_interface_x0 (sqrt(g d)) : the
+                                                    flowing/static interface in that column
+    psi1d_flow_A (sqrt(g d)), psi1d_flow_B (d sqrt(g d)) : constants of the corrected eq. (integrgas)
+    psi1d_*_rms_error (d sqrt(g d))               : RMS of profile - measured psi
+    vx_interface_x0_bvp (sqrt(g d))               : psi' at the interface of the two-point static solution
+    psi_x0_measured (z) (d sqrt(g d)), vx_x0_measured (z) (sqrt(g d)) : measured profiles at x0
+    psi_1d_flow, psi_1d_flow_printed, psi_1d_static, psi_1d_static_bvp (z) (d sqrt(g d)) : the
+                                                    1D profiles (NaN outside their phase)
+    """
+
+    a_flow: float = _scalar("a_flow", "g d / (d sqrt(g d))")
+    a_flow_err: float = _scalar("a_flow_err", "g d / (d sqrt(g d))")
+    a0_flow: float = _scalar("a0_flow", "g d")
+    b_flow: float = _scalar("b_flow", "sqrt(g/d)")
+    b_flow_err: float = _scalar("b_flow_err", "sqrt(g/d)")
+    c_static: float = _scalar("c_static", "g d / (d sqrt(g d))^2")
+    c_static_err: float = _scalar("c_static_err", "g d / (d sqrt(g d))^2")
+    c0_static: float = _scalar("c0_static", "g d")
+    d_static: float = _scalar("d_static", "sqrt(g/d) / (d sqrt(g d))")
+    d_static_err: float = _scalar("d_static_err", "sqrt(g/d) / (d sqrt(g d))")
+    x0_column_x: float = _scalar("x0_column_x", "d")
+    z_interface_x0: float = _scalar("z_interface_x0", "d")
+    psi_interface_x0: float = _scalar("psi_interface_x0", "d sqrt(g d)")
+    vx_interface_x0: float = _scalar("vx_interface_x0", "sqrt(g d)")
+    psi1d_flow_A: float = _scalar("psi1d_flow_A", "sqrt(g d)")
+    psi1d_flow_B: float = _scalar("psi1d_flow_B", "d sqrt(g d)")
+    psi1d_flow_rms_error: float = _scalar("psi1d_flow_rms_error", "d sqrt(g d)")
+    psi1d_static_rms_error: float = _scalar("psi1d_static_rms_error", "d sqrt(g d)")
+    psi1d_static_bvp_rms_error: float = _scalar("psi1d_static_bvp_rms_error", "d sqrt(g d)")
+    vx_interface_x0_bvp: float = _scalar("vx_interface_x0_bvp", "sqrt(g d)")
+    psi_x0_measured: np.ndarray | None = _array("psi_x0_measured", "d sqrt(g d)", ("z",))
+    vx_x0_measured: np.ndarray | None = _array("vx_x0_measured", "sqrt(g d)", ("z",))
+    psi_1d_flow: np.ndarray | None = _array("psi_1d_flow", "d sqrt(g d)", ("z",))
+    psi_1d_flow_printed: np.ndarray | None = _array("psi_1d_flow_printed", "d sqrt(g d)", ("z",))
+    psi_1d_static: np.ndarray | None = _array("psi_1d_static", "d sqrt(g d)", ("z",))
+    psi_1d_static_bvp: np.ndarray | None = _array("psi_1d_static_bvp", "d sqrt(g d)", ("z",))
+
+
+@dataclass(frozen=True, eq=False)
+class Solve2DResult:
+    """One solve of Laplacian psi = -K F'(psi) log T_ref + G(psi) with one representation of
+    F and G (written with ``{r}`` = ``representation`` in the names).
+
+    representation            : which smooth F, G ("logspline", "forms", "spline")
+    converged                 : 1 when the convergence criterion was met, else 0
+    reason                    : one line: why it stopped
+    iterations (1)            : pseudo-time / Newton steps taken
+    residual_rms (sqrt(g/d))  : RMS of Laplacian psi - S(psi) over the unknowns
+    residual_rel (1)          : residual_rms / max(RMS Laplacian psi, RMS S)
+    meas_residual_rel (1)     : the same for the measured psi (how well it solves the problem)
+    psi_rel_L2[_flowing, _static] (1) : ||psi_pred - psi|| / ||psi|| over the unknown cells (of a phase)
+    T_rel_L2[_flowing, _static] (1)   : the same for T_pred = F(psi_pred) against the measured T
+    T_meas_rel_L2_flowing, _static (1): F(measured psi) against T (the collapse, for reference)
+    vx_rel_L2 (1)             : v_x = dz psi_pred (central differences) against the measured v_x
+    psi (z, x) (d sqrt(g d))  : the prediction (the last iterate when not converged), NaN off the pile
+    T (z, x) (g d)            : F(psi)
+    F_curve (g d), G_curve (sqrt(g/d)) : the representation's F and G at the psi bin centres
+                                (its G re-binned with its own F')
+    """
+
+    representation: str = _scalar("check2d_{r}_representation", "", "")
+    converged: float = _scalar("check2d_{r}_converged", "1")
+    reason: str = _scalar("check2d_{r}_reason", "", "")
+    iterations: float = _scalar("check2d_{r}_iterations", "1")
+    residual_rms: float = _scalar("check2d_{r}_residual", "sqrt(g/d)")
+    residual_rel: float = _scalar("check2d_{r}_residual_rel", "1")
+    meas_residual_rel: float = _scalar("check2d_{r}_meas_residual_rel", "1")
+    psi_rel_L2: float = _scalar("check2d_{r}_psi_rel_L2", "1")
+    psi_rel_L2_flowing: float = _scalar("check2d_{r}_psi_rel_L2_flowing", "1")
+    psi_rel_L2_static: float = _scalar("check2d_{r}_psi_rel_L2_static", "1")
+    T_rel_L2: float = _scalar("check2d_{r}_T_rel_L2", "1")
+    T_rel_L2_flowing: float = _scalar("check2d_{r}_T_rel_L2_flowing", "1")
+    T_rel_L2_static: float = _scalar("check2d_{r}_T_rel_L2_static", "1")
+    T_meas_rel_L2_flowing: float = _scalar("check2d_{r}_T_meas_rel_L2_flowing", "1")
+    T_meas_rel_L2_static: float = _scalar("check2d_{r}_T_meas_rel_L2_static", "1")
+    vx_rel_L2: float = _scalar("check2d_{r}_vx_rel_L2", "1")
+    psi: np.ndarray | None = _array("psi_pred_{r}", "d sqrt(g d)", ("z", "x"))
+    T: np.ndarray | None = _array("T_pred_{r}", "g d", ("z", "x"))
+    F_curve: np.ndarray | None = _array("F_smooth_{r}", "g d", ("psi_bin",))
+    G_curve: np.ndarray | None = _array("G_smooth_{r}", "sqrt(g/d)", ("psi_bin",))
+
+
+@dataclass(frozen=True, eq=False)
+class Check2DResult:
+    """The 2D consistency check (closure step "consistency_2d").
+
+    The pile cells below the free surface are solved for; the top pile cell of each column
+    keeps the measured psi (free surface), every other neighbour is wall (psi = 0). Each
+    representation of F and G is solved from the harmonic field of those boundary values.
+
+    chosen                    : the representation reported under the legacy names below
+    representations           : all representations solved, comma-separated
+    solves                    : one Solve2DResult per representation
+    n_unknowns (1)            : cells solved for
+    converged (1, NaN = not solved), iterations (1), residual (sqrt(g/d)), residual_rel (1) :
+                                the chosen solve (newton_* in the file)
+    meas_residual_rel (1)     : the measured psi in the chosen problem
+    psi_L2, psi_rel_L2 (d sqrt(g d), 1), vx_L2, vx_rel_L2 (sqrt(g d), 1) : errors of the chosen
+                                solve over the unknown cells (NaN when it did not converge)
+    psi_pred (z, x) (d sqrt(g d)), vx_pred (z, x) (sqrt(g d)) : the chosen prediction (NaN when
+                                not converged); psi_last_iterate: its last iterate then
+    """
+
+    chosen: str = _scalar("check2d_chosen", "", "")
+    representations: str = _scalar("check2d_representations", "", "")
+    solves: tuple = field(default=(), metadata={"nested": "representations"})
+    n_unknowns: float = _scalar("newton_n_unknowns", "1")
+    converged: float = _scalar("newton_converged", "1")
+    iterations: float = _scalar("newton_iterations", "1")
+    residual: float = _scalar("newton_residual", "sqrt(g/d)")
+    residual_rel: float = _scalar("newton_residual_rel", "1")
+    meas_residual_rel: float = _scalar("psi_meas_pde_residual_rel", "1")
+    psi_L2: float = _scalar("psi2d_L2_error", "d sqrt(g d)")
+    psi_rel_L2: float = _scalar("psi2d_rel_L2_error", "1")
+    vx_L2: float = _scalar("vx2d_L2_error", "sqrt(g d)")
+    vx_rel_L2: float = _scalar("vx2d_rel_L2_error", "1")
+    psi_pred: np.ndarray | None = _array("psi_pred", "d sqrt(g d)", ("z", "x"))
+    vx_pred: np.ndarray | None = _array("vx_pred", "sqrt(g d)", ("z", "x"))
+    psi_last_iterate: np.ndarray | None = _array("psi_last_iterate", "d sqrt(g d)", ("z", "x"))
+
+    def solve(self, representation: str) -> Solve2DResult | None:
+        """The solve of one representation, or None."""
+        return next((s for s in self.solves if s.representation == representation), None)
+
+
+_PARTS = (("eos", EOSResult), ("fpsi", FResult), ("gpsi", GResult), ("collapse", CollapseResult),
+          ("forms1d", Forms1DResult), ("check2d", Check2DResult))
+_TOP_SCALARS = ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G")
+
+
+def _flat_value(v):
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (bool, np.bool_)):
+        return float(v)
+    return float(v)
+
+
+def _typed_value(kind: str, v, where: str):
+    if kind == "str":
+        return str(v)
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise DrumflowError(f"closure scalar {where} = {v!r} is not a number") from None
+
+
+def _flatten_part(part, scalars: dict, arrays: dict, units: dict, r: str | None = None) -> None:
+    for f in dc_fields(part):
+        md = f.metadata
+        if "nested" in md:
+            for sub in getattr(part, f.name):
+                _flatten_part(sub, scalars, arrays, units, sub.representation)
+            continue
+        name = md["nc"].format(r=r) if r is not None else md["nc"]
+        v = getattr(part, f.name)
+        if "dims" in md:
+            if v is not None and not md["top"]:
+                arrays[name] = (md["dims"], np.asarray(v))
+                if md["units"]:
+                    units[name] = md["units"]
+        else:
+            scalars[name] = _flat_value(v)
+
+
+def _part_from_flat(cls, scalars: dict, arrays: dict, r: str | None = None):
+    """Build ``cls`` from the flat names it owns (removed from the dicts); None if none is there."""
+    kw = {}
+    for f in dc_fields(cls):
+        md = f.metadata
+        if "nested" in md:
+            names = kw.get(md["nested"], "")
+            subs = []
+            for rep in [s for s in str(names).split(",") if s]:
+                sub = _part_from_flat(Solve2DResult, scalars, arrays, rep)
+                if sub is not None:
+                    subs.append(sub)
+            if subs:
+                kw[f.name] = tuple(subs)
+            continue
+        name = md["nc"].format(r=r) if r is not None else md["nc"]
+        if "dims" in md:
+            if name in arrays:
+                kw[f.name] = np.asarray(arrays.pop(name)[1])
+        elif name in scalars:
+            kind = "str" if isinstance(f.default, str) else "float"
+            kw[f.name] = _typed_value(kind, scalars.pop(name), name)
+    return cls(**kw) if kw else None
+
+
+@dataclass(frozen=True, eq=False)
+class ClosureResult:
+    """Outcome of the closure analysis (docs/method.md, "Closure and consistency"), paper units.
+
+    steps    : step name ("eos", "F", "G", "collapse", "forms_1d", "consistency_2d") ->
+               StepStatus; a step that failed or was skipped has its part None (the 2D check
+               keeps its part when it did not converge: the last iterates)
+    eos      : EOSResult (K, nu*, T_ref)
+    fpsi     : FResult (F bins and its smoothing spline)
+    gpsi     : GResult (G bins)
+    collapse : CollapseResult (R2, RMS, null model)
+    forms1d  : Forms1DResult (the paper's 1D forms, profiles at x = 0)
+    check2d  : Check2DResult (the 2D problem for psi)
+    options  : the closure options used (name -> value), for the record
+    extra_scalars, extra_arrays : entries of a file that no part claims (foreign or older
+               files), kept so that a file round-trips
+
+    The properties K, K_err, nu_star, nu_star_err, psi_bin, psi_edges, F, G, F_count, R2_F,
+    R2_G give the core numbers (NaN or empty when their step failed); ``scalars`` and
+    ``arrays`` are the flat views under the fields file's names.
+    """
+
+    steps: Mapping[str, StepStatus] = field(default_factory=dict)
+    eos: EOSResult | None = None
+    fpsi: FResult | None = None
+    gpsi: GResult | None = None
+    collapse: CollapseResult | None = None
+    forms1d: Forms1DResult | None = None
+    check2d: Check2DResult | None = None
+    options: Mapping[str, Any] = field(default_factory=dict)
+    extra_scalars: Mapping[str, Any] = field(default_factory=dict)
+    extra_arrays: Mapping[str, tuple[tuple[str, ...], np.ndarray]] = field(default_factory=dict)
+
+    # -- core numbers
+    def _num(self, part, attr, key):
+        p = getattr(self, part)
+        if p is not None:
+            return float(getattr(p, attr))
+        return float(self.extra_scalars.get(key, _NAN))
+
+    def _vec(self, part, attr):
+        p = getattr(self, part)
+        v = getattr(p, attr) if p is not None else None
+        return np.asarray(v, float) if v is not None else np.zeros(0)
+
+    K = property(lambda self: self._num("eos", "K", "K"))
+    K_err = property(lambda self: self._num("eos", "K_err", "K_err"))
+    nu_star = property(lambda self: self._num("eos", "nu_star", "nu_star"))
+    nu_star_err = property(lambda self: self._num("eos", "nu_star_err", "nu_star_err"))
+    R2_F = property(lambda self: self._num("collapse", "R2_F", "R2_F"))
+    R2_G = property(lambda self: self._num("collapse", "R2_G", "R2_G"))
+    psi_bin = property(lambda self: self._vec("fpsi", "centre"))
+    psi_edges = property(lambda self: self._vec("fpsi", "edges"))
+    F = property(lambda self: self._vec("fpsi", "mean"))
+    F_count = property(lambda self: self._vec("fpsi", "samples"))
+
+    @property
+    def G(self) -> np.ndarray:
+        """G bin means; NaN on every bin when the G step failed but F has bins."""
+        if self.gpsi is not None and self.gpsi.mean is not None:
+            return np.asarray(self.gpsi.mean, float)
+        return np.full(self.psi_bin.shape, np.nan)
+
+    def status(self, step: str) -> StepStatus:
+        """The StepStatus of ``step``; "ok" for a part read from a file that records no status."""
+        if step in self.steps:
+            return self.steps[step]
+        part = {"eos": "eos", "F": "fpsi", "G": "gpsi", "collapse": "collapse", "forms_1d": "forms1d",
+                "consistency_2d": "check2d"}[step]
+        return StepStatus("ok") if getattr(self, part) is not None else StepStatus("skipped", "not recorded")
+
+    @property
+    def failed_steps(self) -> dict[str, StepStatus]:
+        """Steps that are not "ok" (failed, skipped or partial), in pipeline order."""
+        return {k: self.steps[k] for k in STEP_NAMES if k in self.steps and not self.steps[k].ok}
+
+    def problems(self) -> str:
+        """One line naming the steps that are not ok and why (steps with the same outcome grouped);
+        '' when every step is ok. A 2D check switched off by the user is not a problem."""
+        groups: dict[tuple[str, str], list[str]] = {}
+        for k, st in self.failed_steps.items():
+            if k == "consistency_2d" and st.status == "skipped" and st.reason.startswith("switched off"):
+                continue
+            groups.setdefault((st.status, st.reason), []).append(k)
+        return "; ".join(f"{', '.join(ks)} {status}" + (f" ({reason})" if reason else "")
+                         for (status, reason), ks in groups.items())
+
+    # -- flat views (the fields file's names)
+    def flatten(self) -> tuple[dict, dict, dict]:
+        """(scalars, arrays, units): every part under its file name; arrays as (dims, values);
+        units of the arrays. The core variables psi_bin, psi_edges, F, G, F_count are not in
+        ``arrays`` (io writes them itself, as the properties give them)."""
+        scalars: dict[str, Any] = {}
+        arrays: dict[str, tuple] = {}
+        units: dict[str, str] = {}
+        for attr, _cls in _PARTS:
+            part = getattr(self, attr)
+            if part is not None:
+                _flatten_part(part, scalars, arrays, units)
+        for name in STEP_NAMES:
+            if name in self.steps:
+                st = self.steps[name]
+                scalars[f"step_{name}"] = st.status
+                if st.reason:
+                    scalars[f"step_{name}_reason"] = st.reason
+        if self.options:
+            import json
+
+            scalars["closure_options"] = json.dumps(dict(self.options), sort_keys=True)
+        for k, v in self.extra_scalars.items():
+            scalars.setdefault(k, v)
+        for k, v in self.extra_arrays.items():
+            arrays.setdefault(k, (tuple(v[0]), np.asarray(v[1])))
+        return scalars, arrays, units
+
+    @property
+    def scalars(self) -> dict[str, Any]:
+        """Every scalar under its fields-file attribute name (numbers as float, a few strings)."""
+        return self.flatten()[0]
+
+    @property
+    def arrays(self) -> dict[str, tuple[tuple[str, ...], np.ndarray]]:
+        """Every array but the core ones, name -> (dims, values), as in the fields file."""
+        return self.flatten()[1]
+
+    @classmethod
+    def from_flat(cls, *, K=_NAN, K_err=_NAN, nu_star=_NAN, nu_star_err=_NAN, psi_bin=None, psi_edges=None,
+                  F=None, G=None, F_count=None, R2_F=_NAN, R2_G=_NAN, scalars=None, arrays=None) -> "ClosureResult":
+        """Rebuild a ClosureResult from the flat names of a fields file (the inverse of
+        :meth:`flatten`); names no part claims stay in extra_scalars / extra_arrays."""
+        import json
+
+        sc = dict(scalars or {})
+        ar = {k: (tuple(v[0]), np.asarray(v[1])) for k, v in dict(arrays or {}).items()}
+        steps = {}
+        for name in STEP_NAMES:
+            if f"step_{name}" in sc:
+                steps[name] = StepStatus(str(sc.pop(f"step_{name}")), str(sc.pop(f"step_{name}_reason", "")))
+        # the file's core attributes and variables; a file that records step statuses writes them
+        # (as NaN) even when their step failed, and those placeholders belong to no part
+        for k, v in (("K", K), ("K_err", K_err), ("nu_star", nu_star), ("nu_star_err", nu_star_err),
+                     ("R2_F", R2_F), ("R2_G", R2_G)):
+            if k not in sc and not (steps and isinstance(v, float) and np.isnan(v)):
+                sc[k] = v
+        for k, v, dims in (("psi_bin", psi_bin, ("psi_bin",)), ("psi_edges", psi_edges, ("psi_edge",)),
+                           ("F", F, ("psi_bin",)), ("G", G, ("psi_bin",)), ("F_count", F_count, ("psi_bin",))):
+            if v is not None:
+                ar[k] = (dims, np.asarray(v))
+        options = {}
+        if "closure_options" in sc:
+            try:
+                options = json.loads(sc.pop("closure_options"))
+            except (TypeError, ValueError):
+                raise DrumflowError("closure scalar closure_options is not valid JSON") from None
+        parts = {attr: _part_from_flat(pcls, sc, ar) for attr, pcls in _PARTS}
+        return cls(steps=steps, options=options, extra_scalars=sc, extra_arrays=ar, **parts)
 
 
 @dataclass(frozen=True)

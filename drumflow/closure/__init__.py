@@ -1,16 +1,26 @@
 """drumflow.closure: equation of state, F(psi), G(psi), collapse quality and consistency (docs/method.md, "Closure and consistency").
 
-Public entry point :func:`closure` (Fields -> ClosureResult), plus the pieces it
-is built from, usable on their own: :func:`fit_eos`, :class:`PsiSpline` (the F'
-smoother), :func:`solve_psi_newton` (the 2D Newton solver), the 1D profiles
-(:func:`psi_flowing_1d`, :func:`psi_static_1d_ivp`, :func:`psi_static_1d_bvp`)
-and :func:`collapse_scatter` (scatter against statistics).  The methods, and the
-correction of the paper's eq. (integrgas), are written out in METHODS.md beside this file.
+Public entry point :func:`closure` (Fields [+ ClosureOptions] -> ClosureResult), which runs
+the steps in order, each usable on its own: :func:`eos_step` (EOS), :func:`f_step` and
+:func:`g_step` (F and G), :func:`collapse_step`, :func:`forms_1d_step` (the paper's 1D forms)
+and :func:`check_2d_step` (the 2D consistency check, solved by pseudo-transient continuation,
+:func:`solve_psi_ptc`, with the smooth F and G of :mod:`.smooth`).  Also :func:`fit_eos`,
+:class:`PsiSpline`, :class:`LogSpline`, :class:`PhaseForms`, the plain Newton solver
+:func:`solve_psi_newton` of earlier versions, the 1D profiles and :func:`collapse_scatter`.
+The methods, and the correction of the paper's eq. (integrgas), are written out in METHODS.md
+beside this file.
 """
 
 from .binning import BinStats, PsiSpline, bin_stats, gcv_lambda, interp_bins, log_edges, weighted_r2
-from .core import ClosureWarning, closure
-from .eos import EOSExclusion, EOSFit, eos_mask, fit_eos, wall_distance
+from .check2d import check_2d_step, problem_2d, representation_curves
+from .collapse import collapse_step
+from .core import Cells, ClosureStepError, ClosureWarning, closure, prepare_cells, with_threshold
+from .fg import f_step, g_step
+from .forms1d import forms_1d_step
+from .options import REPRESENTATIONS, ClosureOptions
+from .smooth import LogSpline, PhaseForms, logistic_phase_fit
+from .solve2d import PTCSolution, harmonic_start, solve_psi_ptc
+from .eos import EOSExclusion, EOSFit, eos_mask, eos_step, fit_eos, wall_distance
 from .newton import NewtonConvergenceError, NewtonSolution, laplacian_system, solve_psi_newton
 from .profiles import (
     flowing_constants,
@@ -23,7 +33,27 @@ from .scatter import collapse_scatter
 
 __all__ = [
     "closure",
+    "ClosureOptions",
+    "REPRESENTATIONS",
     "ClosureWarning",
+    "ClosureStepError",
+    "Cells",
+    "prepare_cells",
+    "with_threshold",
+    "eos_step",
+    "f_step",
+    "g_step",
+    "collapse_step",
+    "forms_1d_step",
+    "check_2d_step",
+    "problem_2d",
+    "representation_curves",
+    "LogSpline",
+    "PhaseForms",
+    "logistic_phase_fit",
+    "PTCSolution",
+    "harmonic_start",
+    "solve_psi_ptc",
     "collapse_scatter",
     "EOSExclusion",
     "EOSFit",

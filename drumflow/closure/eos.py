@@ -14,7 +14,7 @@ import numpy as np
 
 from drumflow.types import DrumflowError
 
-__all__ = ["EOSExclusion", "EOSFit", "fit_eos", "eos_mask"]
+__all__ = ["EOSExclusion", "EOSFit", "fit_eos", "eos_mask", "eos_step"]
 
 
 @dataclass(frozen=True)
@@ -138,4 +138,31 @@ def eos_mask(fields, excl: EOSExclusion) -> np.ndarray:
         & (Z <= -excl.surface_d)
         & (wall_distance(fields) >= excl.wall_d)
         & (cnt >= excl.min_count)
+    )
+
+
+def eos_step(cells, fields, excl: EOSExclusion, weights: str = "count"):
+    """Closure step "eos": the fit over the pile cells that pass ``excl``; returns EOSResult.
+
+    weights : "count" (samples per cell) or "equal". Raises DrumflowError (one line) when the
+    fit cannot be done or gives K <= 0 (T_ref = -z cos(theta)/K would be undefined).
+    """
+    from drumflow.types import EOSResult
+
+    m = eos_mask(fields, excl) & cells.pile
+    if m.sum() < excl.min_cells:
+        raise DrumflowError(
+            f"EOS fit: {int(m.sum())} cells pass the exclusion (|z| >= {excl.surface_d:g} d, "
+            f"wall distance >= {excl.wall_d:g} d, count >= {excl.min_count}); need at least {excl.min_cells}"
+        )
+    w = cells.cnt[m] if weights == "count" else np.ones(int(m.sum()))
+    fit = fit_eos(cells.T[m], cells.Z[m], cells.nu[m], w, theta_deg=cells.theta_deg, min_cells=excl.min_cells)
+    if not fit.K > 0:
+        raise DrumflowError(f"EOS fit: K = {fit.K:.3g} <= 0, so T_ref = -z cos(theta)/K is undefined; check nu and T")
+    T_ref = np.where(cells.Z < 0, -cells.Z * cells.cos_t / fit.K, np.nan)
+    return EOSResult(
+        K=fit.K, K_err=fit.K_err, nu_star=fit.nu_star, nu_star_err=fit.nu_star_err, slope=fit.slope,
+        slope_err=fit.slope_err, cov_nu_slope=float(fit.cov[0, 1]), n_cells=float(fit.n_cells),
+        chi2_red=fit.chi2_red, surface_exclusion_d=float(excl.surface_d), wall_exclusion_d=float(excl.wall_d),
+        min_count=float(excl.min_count), used=m.astype(np.int8), T_ref=T_ref,
     )

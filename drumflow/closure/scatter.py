@@ -39,7 +39,7 @@ def collapse_scatter(fields_list: Sequence[Fields], **closure_kwargs) -> dict:
         out["n_frames"].append(int(f.n_frames))
         out["n_runs"].append(int(f.n_runs))
         out["n_samples"].append(int(f.n_frames) * int(f.n_runs))
-        sc = dict(res.scalars)
         for k in _KEYS:
-            out[k].append(float(sc.get(k, np.nan)))
+            part = res.eos if k in ("K", "K_err") else res.collapse
+            out[k].append(float(getattr(part, k)) if part is not None else np.nan)
     return out

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from ..types import ClosureResult, Fields, Snapshot
+from ..types import ClosureResult, DrumflowError, Fields, Snapshot
 from ._common import fail, h5file, jsonable as _jsonable, prepare_output, require_hdf5, temp_sibling
 
 __all__ = ["write_fields", "read_fields", "is_fields_file", "GRID_VARIABLES", "UNITS"]
@@ -100,26 +100,6 @@ _RESERVED_ATTRS = {
 }
 _FIELDS_REQUIRED_ATTRS = ("theta_deg", "omega_rpm", "d_mean_m", "g", "n_frames", "n_runs")
 _CLOSURE_REQUIRED_ATTRS = ("K", "nu_star", "R2_F", "R2_G")
-
-_SUFFIXES = ("_pred", "_predicted", "_fit", "_null", "_flowing", "_static", "_1d", "_2d", "_meas", "_measured", "_err", "_model")
-
-
-def _units_for(name: str) -> str | None:
-    """Units of a closure array, guessed from its base name (None when unknown)."""
-    if name in UNITS:
-        return UNITS[name]
-    base = name
-    changed = True
-    while changed:
-        changed = False
-        for s in _SUFFIXES:
-            if base.endswith(s) and len(base) > len(s):
-                base = base[: -len(s)]
-                changed = True
-        if base in UNITS:
-            return UNITS[base]
-    return None
-
 
 def _squared(unit: str | None) -> str | None:
     if unit is None:
@@ -259,22 +239,32 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
             used_vars.add(f"snapshot_{k}")
 
     if closure is not None:
-        pb = np.asarray(closure.psi_bin)
-        if pb.ndim != 1:
-            raise fail(where, f"closure psi_bin must be 1-D, got shape {pb.shape}")
-        coords["psi_bin"] = xr.Variable(("psi_bin",), pb, {"units": UNITS["psi_bin"], "long_name": LONG_NAMES["psi_bin"]})
-        pe = np.asarray(closure.psi_edges)
-        if pe.shape != (pb.size + 1,):
-            raise fail(where, f"closure psi_edges has shape {pe.shape}, expected ({pb.size + 1},)")
-        data["psi_edges"] = xr.Variable(("psi_edge",), pe, {"units": UNITS["psi_edges"], "long_name": LONG_NAMES["psi_edges"]})
-        for name in BIN_VARIABLES:
-            a = np.asarray(getattr(closure, name))
-            if a.shape != pb.shape:
-                raise fail(where, f"closure {name} has shape {a.shape}, expected {pb.shape} like psi_bin")
-            data[name] = xr.Variable(("psi_bin",), a, {"units": UNITS[name], "long_name": LONG_NAMES[name]})
-        used_vars |= {"psi_bin", "psi_edges", *BIN_VARIABLES}
-        sizes = {"z": shape[0], "x": shape[1], "psi_bin": pb.size, "psi_edge": pb.size + 1, "bead": None}
-        for name, item in dict(closure.arrays).items():
+        c_scalars, c_arrays, c_units = closure.flatten()
+        sizes: dict[str, int | None] = {"z": shape[0], "x": shape[1], "bead": None}
+        core = []
+        if closure.fpsi is not None:
+            core = ["F", "F_count"] + (["G"] if closure.gpsi is not None else [])
+        elif "psi_bin" in c_arrays:  # a foreign result that has bins but no F part
+            raise fail(where, "closure psi_bin is given without F")
+        if core:
+            pb = np.asarray(closure.psi_bin)
+            if pb.ndim != 1:
+                raise fail(where, f"closure psi_bin must be 1-D, got shape {pb.shape}")
+            coords["psi_bin"] = xr.Variable(("psi_bin",), pb, {"units": UNITS["psi_bin"],
+                                                               "long_name": LONG_NAMES["psi_bin"]})
+            pe = np.asarray(closure.psi_edges)
+            if pe.shape != (pb.size + 1,):
+                raise fail(where, f"closure psi_edges has shape {pe.shape}, expected ({pb.size + 1},)")
+            data["psi_edges"] = xr.Variable(("psi_edge",), pe, {"units": UNITS["psi_edges"],
+                                                                "long_name": LONG_NAMES["psi_edges"]})
+            for name in core:
+                a = np.asarray(getattr(closure, name))
+                if a.shape != pb.shape:
+                    raise fail(where, f"closure {name} has shape {a.shape}, expected {pb.shape} like psi_bin")
+                data[name] = xr.Variable(("psi_bin",), a, {"units": UNITS[name], "long_name": LONG_NAMES[name]})
+            used_vars |= {"psi_bin", "psi_edges", *core}
+            sizes.update(psi_bin=pb.size, psi_edge=pb.size + 1)
+        for name, item in c_arrays.items():
             try:
                 dims, values = item
             except (TypeError, ValueError):
@@ -290,7 +280,7 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
                     raise fail(where, f"closure array {name!r}: dimension {dd!r} has length {n}, elsewhere {sizes[dd]}")
             stored = _unique(name, "closure_", used_vars)
             attrs = {"long_name": f"closure result {name}"}
-            u = _units_for(str(name))
+            u = c_units.get(str(name), UNITS.get(str(name)))
             if u:
                 attrs["units"] = u
             data[stored] = xr.Variable(dims, values, attrs)
@@ -335,7 +325,7 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
             gattrs[k] = np.float64(getattr(closure, k))
     used = set(_RESERVED_ATTRS)
     if closure is not None:
-        for key, value in dict(closure.scalars).items():
+        for key, value in c_scalars.items():
             stored = _unique(str(key), "closure_", used)
             gattrs[stored], is_json = _encode(value, f"{where}: closure scalar {key!r}")
             layout["closure_scalars"][stored] = str(key)
@@ -507,36 +497,37 @@ def _from_dataset(ds, path: Path) -> tuple[Fields, ClosureResult | None]:
     has_closure = layout.get("has_closure", "F" in ds.variables)
     if not has_closure:
         return fields, None
-    missing = [n for n in ("psi_bin", *BIN_VARIABLES) if n not in ds.variables]
+    scalars = {}
+    for stored, key in layout.get("closure_scalars", {}).items():
+        if stored in attrs:
+            scalars[key] = _decode(attrs[stored], stored in json_attrs)
+    # a file that records the closure steps lacks the core variables of the steps that failed
+    steps = {name: str(scalars.get(f"step_{name}", "ok")) for name in ("F", "G")}
+    need = [n for n, step in (("psi_bin", "F"), ("F", "F"), ("F_count", "F"), ("G", "G"))
+            if steps[step] in ("ok", "partial")]
+    missing = [n for n in need if n not in ds.variables]
     if missing:
         raise fail(path, f"missing closure variable(s) {', '.join(missing)}")
     missing = [k for k in _CLOSURE_REQUIRED_ATTRS if k not in attrs]
     if missing:
         raise fail(path, f"missing closure attribute(s) {', '.join(missing)}")
-    psi_bin = arr("psi_bin")
-    psi_edges = arr("psi_edges") if "psi_edges" in ds.variables else _edges_from_bins(psi_bin)
-    scalars = {}
-    for stored, key in layout.get("closure_scalars", {}).items():
-        if stored in attrs:
-            scalars[key] = _decode(attrs[stored], stored in json_attrs)
+    core = {}
+    if "psi_bin" in ds.variables:
+        psi_bin = arr("psi_bin")
+        core = dict(psi_bin=psi_bin, F=arr("F") if "F" in ds.variables else None,
+                    F_count=arr("F_count") if "F_count" in ds.variables else None,
+                    G=arr("G") if "G" in ds.variables else None,
+                    psi_edges=arr("psi_edges") if "psi_edges" in ds.variables else _edges_from_bins(psi_bin))
     arrays = {}
     for stored, key in layout.get("closure_arrays", {}).items():
         if stored not in ds.variables:
             raise fail(path, f"missing variable {stored} (closure array {key})")
         arrays[key] = (tuple(str(dd) for dd in ds[stored].dims), arr(stored))
-    closure = ClosureResult(
-        K=num("K"),
-        K_err=num("K_err", float("nan")),
-        nu_star=num("nu_star"),
-        nu_star_err=num("nu_star_err", float("nan")),
-        psi_bin=psi_bin,
-        psi_edges=psi_edges,
-        F=arr("F"),
-        G=arr("G"),
-        F_count=arr("F_count"),
-        R2_F=num("R2_F"),
-        R2_G=num("R2_G"),
-        scalars=scalars,
-        arrays=arrays,
-    )
+    try:
+        closure = ClosureResult.from_flat(
+            K=num("K"), K_err=num("K_err", float("nan")), nu_star=num("nu_star"),
+            nu_star_err=num("nu_star_err", float("nan")), R2_F=num("R2_F"), R2_G=num("R2_G"),
+            scalars=scalars, arrays=arrays, **core)
+    except DrumflowError as exc:
+        raise fail(path, str(exc)) from None
     return fields, closure

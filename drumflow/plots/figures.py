@@ -1,35 +1,50 @@
 """One function per figure; each takes Fields (+ ClosureResult) and returns a matplotlib Figure.
 
 All quantities in the paper's units (length d, velocity sqrt(g d), temperature g d,
-vorticity sqrt(g/d), stream function d sqrt(g d)); colourbars also carry SI.
+vorticity sqrt(g/d), stream function d sqrt(g d)); colourbars also carry SI.  The figures read
+the typed parts of the ClosureResult (``res.eos``, ``res.fpsi``, ...); a part whose closure step
+failed or was skipped is drawn as a panel that says so and why (``res.steps``), never as an
+empty panel.
 """
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 
-from .style import FIT_COLOR, PHASE_COLORS, colorbar, new_figure
+from drumflow import paper
 
-PAPER_K = {2.0: 0.4, 4.0: 0.8, 5.0: 1.1, 6.0: 1.1, 10.0: 1.0, 15.0: 0.8}
-PAPER_NU_STAR = (0.824, 0.003)
+from .style import FIT_COLOR, PHASE_COLORS, REP_STYLES, colorbar, new_figure
 
-
-def arr(res, name):
-    """res.arrays[name] values as a float array, or None when absent."""
-    item = res.arrays.get(name) if res is not None and res.arrays else None
-    if item is None:
-        return None
-    vals = item[1] if isinstance(item, tuple) and len(item) == 2 else item
-    return np.asarray(vals, float)
+STEP_TITLES = {"eos": "equation of state", "F": "F(psi)", "G": "G(psi)", "collapse": "collapse quality",
+               "forms_1d": "1D forms", "consistency_2d": "2D consistency check"}
 
 
-def scalar(res, name, default=np.nan):
-    v = res.scalars.get(name, default) if res.scalars else default
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return default
+def step_note(res, step) -> str:
+    """'<step>: <status> -- <reason>' for a step that is not ok (empty when it is)."""
+    st = res.status(step)
+    if st.ok:
+        return ""
+    return f"{STEP_TITLES[step]}: {st.status}" + (f" — {st.reason}" if st.reason else "")
+
+
+def _legend(ax, **kw):
+    """A legend when the panel has labelled artists."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+
+
+def _note(ax, res, step, clear=True):
+    """Mark a panel whose data are missing because ``step`` was not done (the reason, wrapped);
+    clear: also remove the ticks (the panel has nothing else)."""
+    msg = step_note(res, step) or f"{STEP_TITLES[step]}: no result"
+    ax.text(0.5, 0.5, textwrap.fill(msg, 48), ha="center", va="center", transform=ax.transAxes,
+            fontsize=7, color="#b00000")
+    if clear:
+        ax.set_xticks([])
+        ax.set_yticks([])
 
 
 def _grid(fields, a):
@@ -164,21 +179,25 @@ def fig_eos(fields, res):
     with np.errstate(invalid="ignore", divide="ignore"):
         Xp = np.where(z < 0, -np.asarray(fields.T, float) / (z * cos_t), np.nan)
     nu = np.asarray(fields.nu, float)
-    used = arr(res, "eos_used")
-    used = (used > 0) if used is not None else np.isfinite(Xp)
+    eos = res.eos
+    used = (np.asarray(eos.used) > 0) if eos is not None and eos.used is not None else np.zeros(nu.shape, bool)
     other = ~used & np.isfinite(Xp) & np.isfinite(nu)
-    ax.plot(Xp[other], nu[other], ".", color="0.75", ms=2, label="excluded (surface, wall, few samples)")
-    ax.plot(Xp[used], nu[used], ".", color="k", ms=2.5, label="cells in the fit")
-    xs = np.linspace(0, np.nanmax(Xp[used]) if used.any() else 1.0, 50)
-    ax.plot(xs, res.nu_star - res.K * res.nu_star * xs, color=FIT_COLOR,
-            label=rf"$\nu_*={res.nu_star:.4f}\pm{res.nu_star_err:.4f}$, $K={res.K:.3f}\pm{res.K_err:.3f}$")
+    ax.plot(Xp[other], nu[other], ".", color="0.75", ms=2,
+            label="excluded (surface, wall, few samples)" if eos is not None else "cells below the surface")
+    if eos is None:
+        _note(ax, res, "eos", clear=False)
+    else:
+        ax.plot(Xp[used], nu[used], ".", color="k", ms=2.5, label="cells in the fit")
+        xs = np.linspace(0, np.nanmax(Xp[used]) if used.any() else 1.0, 50)
+        ax.plot(xs, eos.nu_star - eos.K * eos.nu_star * xs, color=FIT_COLOR,
+                label=rf"$\nu_*={eos.nu_star:.4f}\pm{eos.nu_star_err:.4f}$, $K={eos.K:.3f}\pm{eos.K_err:.3f}$")
+        if used.any():
+            ax.set_xlim(-0.03 * xs[-1], xs[-1] * 1.08)
+            lo, hi = _robust(nu[used], 0.5, 100)
+            ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.2 * (hi - lo))
     ax.set_xlabel(r"$-T/(z\cos\theta)$  ($T$ in $gd$, $z$ in $d$)")
     ax.set_ylabel(r"$\nu$")
-    if used.any():
-        ax.set_xlim(-0.03 * xs[-1], xs[-1] * 1.08)
-        lo, hi = _robust(nu[used], 0.5, 100)
-        ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.2 * (hi - lo))
-    ax.legend(loc="lower left", frameon=False)
+    _legend(ax, loc="lower left", frameon=False)
     ax.set_title(_title(fields, rf"equation of state, $\theta={fields.theta_deg:.1f}^\circ$"))
     return fig
 
@@ -190,6 +209,16 @@ def _phase_scatter(ax, fields, psi, y):
         ax.plot(psi[m], y[m], ".", ms=2.2, color=PHASE_COLORS[val], alpha=0.6, label=f"cells, {lab}")
 
 
+def _rep_curves(ax, res, attr, centre):
+    """The smooth F (attr "F_curve") or G ("G_curve") of every 2D-check representation."""
+    ch = res.check2d
+    for sv in (ch.solves if ch is not None else ()):
+        y = getattr(sv, attr)
+        if y is not None and np.isfinite(y).any():
+            ax.plot(centre, y, lw=0.9, **REP_STYLES.get(sv.representation, {}),
+                    label=f"{sv.representation} (2D check)")
+
+
 def fig_T_vs_psi(fields, res):
     fig = new_figure(4.2, 3.2)
     ax = fig.add_subplot()
@@ -197,48 +226,54 @@ def fig_T_vs_psi(fields, res):
     z = np.asarray(fields.z, float)[:, None]
     T = np.where(z < 0, np.asarray(fields.T, float), np.nan)
     _phase_scatter(ax, fields, psi, T)
-    pm = arr(res, "psi_bin_mean")
-    pm = res.psi_bin if pm is None else pm
-    ok = np.isfinite(res.F)
-    std = arr(res, "F_std")
-    if std is not None:
-        ax.fill_between(pm[ok], (res.F - std)[ok], (res.F + std)[ok], color=FIT_COLOR, alpha=0.15, lw=0)
-    ax.plot(pm[ok], res.F[ok], "-", color=FIT_COLOR, label=r"$F(\psi)$ (bin means $\pm$ std)")
-    sm = arr(res, "F_smooth")
-    if sm is not None:
-        ax.plot(res.psi_bin, sm, "--", color="k", lw=0.8, label="smoothing spline (gives $F'$)")
+    fp = res.fpsi
     ax.set_xscale("log")
-    ax.set_xlim(res.psi_edges[0], res.psi_edges[-1])
+    if fp is None:
+        _note(ax, res, "F", clear=False)
+        ax.set_title(_title(fields, r"$T$ against $\psi$"))
+    else:
+        pm = fp.psi_mean if fp.psi_mean is not None else fp.centre
+        ok = np.isfinite(fp.mean)
+        if fp.std is not None:
+            ax.fill_between(pm[ok], (fp.mean - fp.std)[ok], (fp.mean + fp.std)[ok], color=FIT_COLOR, alpha=0.15, lw=0)
+        ax.plot(pm[ok], fp.mean[ok], "o", ms=2.5, color=FIT_COLOR, label=r"$F(\psi)$ (bin means $\pm$ std)")
+        if fp.smooth is not None:
+            ax.plot(fp.centre, fp.smooth, "-", color="k", lw=0.8, label="smoothing spline in $\\psi$ (gives $F'$)")
+        _rep_curves(ax, res, "F_curve", fp.centre)
+        ax.set_xlim(fp.edges[0], fp.edges[-1])
+        ax.set_title(_title(fields, rf"$T=F(\psi)$, $R^2_F={res.R2_F:.3f}$"))
     ax.set_xlabel(r"$\psi/(d\sqrt{gd})$")
     ax.set_ylabel(r"$T/(gd)$")
-    ax.legend(loc="upper left", frameon=False)
-    ax.set_title(_title(fields, rf"$T=F(\psi)$, $R^2_F={res.R2_F:.3f}$"))
+    _legend(ax, loc="upper left", frameon=False, fontsize=6.5)
     return fig
 
 
 def fig_G_vs_psi(fields, res):
     fig = new_figure(4.2, 3.2)
     ax = fig.add_subplot()
-    psi = np.asarray(fields.psi, float)
-    Gc = arr(res, "G_cell")
-    if Gc is not None:
-        _phase_scatter(ax, fields, psi, Gc)
-    pm = arr(res, "psi_bin_mean")
-    pm = res.psi_bin if pm is None else pm
-    ok = np.isfinite(res.G)
-    ax.plot(pm[ok], res.G[ok], "-", color=FIT_COLOR, label=r"$G(\psi)$ (bin means)")
-    sm = arr(res, "G_smooth")
-    if sm is not None:
-        ax.plot(res.psi_bin, sm, "--", color="k", lw=0.8, label="smoothing spline (2D solve)")
+    gp, fp = res.gpsi, res.fpsi
     ax.set_xscale("log")
-    ax.set_xlim(res.psi_edges[0], res.psi_edges[-1])
-    vals = np.concatenate([res.G[ok], Gc[np.isfinite(Gc)] if Gc is not None else []])
-    lo, hi = _robust(vals, 1, 99)
-    ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
+    if gp is None or fp is None:
+        _note(ax, res, "G" if fp is not None else "F")
+        ax.set_title(_title(fields, r"$G(\psi)$"))
+    else:
+        psi = np.asarray(fields.psi, float)
+        Gc = np.asarray(gp.cell, float) if gp.cell is not None else np.full(psi.shape, np.nan)
+        _phase_scatter(ax, fields, psi, Gc)
+        pm = fp.psi_mean if fp.psi_mean is not None else fp.centre
+        ok = np.isfinite(gp.mean)
+        ax.plot(pm[ok], gp.mean[ok], "o", ms=2.5, color=FIT_COLOR, label=r"$G(\psi)$ (bin means)")
+        if gp.smooth is not None and np.isfinite(gp.smooth).any():
+            ax.plot(fp.centre, gp.smooth, "-", color="k", lw=0.8, label="smoothing spline in $\\psi$")
+        _rep_curves(ax, res, "G_curve", fp.centre)
+        ax.set_xlim(fp.edges[0], fp.edges[-1])
+        vals = np.concatenate([gp.mean[ok], Gc[np.isfinite(Gc)]])
+        lo, hi = _robust(vals, 1, 99)
+        ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
+        ax.set_title(_title(fields, rf"$G(\psi)$, $R^2_G={res.R2_G:.3f}$"))
     ax.set_xlabel(r"$\psi/(d\sqrt{gd})$")
     ax.set_ylabel(r"$[q + K F'(\psi)\log T_{\rm ref}]/\sqrt{g/d}$")
-    ax.legend(loc="upper left", frameon=False)
-    ax.set_title(_title(fields, rf"$G(\psi)$, $R^2_G={res.R2_G:.3f}$"))
+    _legend(ax, loc="upper left", frameon=False, fontsize=6.5)
     return fig
 
 
@@ -250,96 +285,149 @@ def _speed_colors(items):
     return [cmap(0.1 + 0.75 * i / max(n - 1, 1)) for i in range(n)]
 
 
-def fig_F_all(items):
+def _all_speeds(items, which):
     fig = new_figure(4.2, 3.2)
     ax = fig.add_subplot()
+    allv, missing = [], []
     for (f, r), col in zip(items, _speed_colors(items)):
-        pm = arr(r, "psi_bin_mean")
-        pm = r.psi_bin if pm is None else pm
-        ok = np.isfinite(r.F)
-        ax.plot(pm[ok], r.F[ok], "o-", ms=2.5, color=col, label=rf"{f.omega_rpm:g} rpm")
+        part = r.fpsi if which == "F" else r.gpsi
+        if part is None or r.fpsi is None:
+            missing.append(f"{f.omega_rpm:g} rpm: " + (step_note(r, "F") or step_note(r, which)))
+            continue
+        pm = r.fpsi.psi_mean if r.fpsi.psi_mean is not None else r.fpsi.centre
+        y = np.asarray(part.mean, float)
+        ok = np.isfinite(y)
+        ax.plot(pm[ok], y[ok], "o-", ms=2.5, color=col, label=rf"{f.omega_rpm:g} rpm")
+        allv.append(y[ok])
     ax.set_xscale("log")
+    if not allv:
+        ax.text(0.5, 0.5, textwrap.fill("; ".join(missing), 48), ha="center", va="center", transform=ax.transAxes,
+                fontsize=7, color="#b00000")
+    else:
+        if which == "G":
+            lo, hi = _robust(np.concatenate(allv), 2, 98)
+            ax.set_ylim(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo))
+        _legend(ax, frameon=False, loc="upper left" if which == "F" else "best")
+        if missing:
+            ax.text(0.98, 0.02, textwrap.fill("not shown: " + "; ".join(missing), 60), ha="right", va="bottom",
+                    transform=ax.transAxes, fontsize=5.5, color="#b00000")
     ax.set_xlabel(r"$\psi/(d\sqrt{gd})$")
-    ax.set_ylabel(r"$F/(gd)$")
-    ax.legend(frameon=False, loc="upper left")
-    ax.set_title(r"$F(\psi)$ for each rotation speed")
+    ax.set_ylabel(r"$F/(gd)$" if which == "F" else r"$G/\sqrt{g/d}$")
+    ax.set_title(rf"${which}(\psi)$ for each rotation speed")
     return fig
+
+
+def fig_F_all(items):
+    return _all_speeds(items, "F")
 
 
 def fig_G_all(items):
-    fig = new_figure(4.2, 3.2)
-    ax = fig.add_subplot()
-    allv = []
-    for (f, r), col in zip(items, _speed_colors(items)):
-        pm = arr(r, "psi_bin_mean")
-        pm = r.psi_bin if pm is None else pm
-        ok = np.isfinite(r.G)
-        ax.plot(pm[ok], r.G[ok], "o-", ms=2.5, color=col, label=rf"{f.omega_rpm:g} rpm")
-        allv.append(r.G[ok])
-    ax.set_xscale("log")
-    v = np.concatenate(allv) if allv else np.array([0.0, 1.0])
-    lo, hi = _robust(v, 2, 98)
-    ax.set_ylim(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo))
-    ax.set_xlabel(r"$\psi/(d\sqrt{gd})$")
-    ax.set_ylabel(r"$G/\sqrt{g/d}$")
-    ax.legend(frameon=False, loc="best")
-    ax.set_title(r"$G(\psi)$ for each rotation speed")
-    return fig
+    return _all_speeds(items, "G")
+
+
+def _fmt_err(v):
+    return "—" if not np.isfinite(v) else f"{v:.3g}"
 
 
 def fig_psi_compare(fields, res):
-    """Measured against predicted psi: 2D maps, difference, and the x = 0 profile with the 1D forms."""
-    fig = new_figure(8.2, 5.6)
-    axs = fig.subplots(2, 2)
+    """Measured against predicted psi: 2D maps, difference, x = 0 profiles of psi (with the 1D
+    forms) and of T, and per representation of F and G whether the 2D problem converged and how
+    well it predicts psi and T in each phase."""
+    fig = new_figure(11.0, 6.0)
+    axs = fig.subplots(2, 3)
     psi = np.asarray(fields.psi, float)
-    pred = arr(res, "psi_pred")
-    conv = scalar(res, "newton_converged")
-    label_pred = "predicted (2D Newton)"
-    if pred is None or not np.isfinite(pred).any():
-        last = arr(res, "psi_last_iterate")
-        pred = last if last is not None else np.full_like(psi, np.nan)
-        label_pred = "last Newton iterate (NOT converged)" if last is not None else "no 2D prediction"
+    ch = res.check2d
+    chosen = ch.solve(ch.chosen) if ch is not None else None
     vmax = np.nanmax(psi) if np.isfinite(psi).any() else 1.0
     _map(fig, axs[0, 0], fields, psi, "psi", cmap="magma", vmin=0, vmax=vmax)
     axs[0, 0].set_title(r"measured $\psi$")
-    _map(fig, axs[0, 1], fields, pred, "psi", cmap="magma", vmin=0, vmax=vmax)
-    axs[0, 1].set_title(label_pred)
-    diff = pred - psi
-    dm = np.nanmax(np.abs(diff)) if np.isfinite(diff).any() else 1.0
-    _map(fig, axs[1, 0], fields, diff, "psi", cmap="RdBu_r", vmin=-dm, vmax=dm)
-    axs[1, 0].set_title(rf"predicted $-$ measured; rel. $L_2$ = {scalar(res, 'psi2d_rel_L2_error'):.3g}")
-    ax = axs[1, 1]
+    _interface(axs[0, 0], fields, color="c", lw=0.7)
+    if chosen is not None and chosen.psi is not None and np.isfinite(chosen.psi).any():
+        pred = np.asarray(chosen.psi, float)
+        state = "converged" if chosen.converged == 1 else "last iterate, NOT converged"
+        _map(fig, axs[0, 1], fields, pred, "psi", cmap="magma", vmin=0, vmax=vmax)
+        axs[0, 1].set_title(f"predicted ({chosen.representation}; {state})")
+        diff = pred - psi
+        dm = np.nanmax(np.abs(diff)) if np.isfinite(diff).any() else 1.0
+        _map(fig, axs[0, 2], fields, diff, "psi", cmap="RdBu_r", vmin=-dm, vmax=dm)
+        if chosen.converged == 1:
+            axs[0, 2].set_title(rf"predicted $-$ measured; rel. $L_2$ = {chosen.psi_rel_L2:.3g} "
+                                rf"(flowing {_fmt_err(chosen.psi_rel_L2_flowing)}, static {_fmt_err(chosen.psi_rel_L2_static)})",
+                                fontsize=7)
+        else:
+            axs[0, 2].set_title("last iterate $-$ measured (not converged: no error reported)", fontsize=7)
+        for a_ in axs[0, 1:]:
+            _interface(a_, fields, color="c", lw=0.7)
+    else:
+        for a_ in axs[0, 1:]:
+            _note(a_, res, "consistency_2d")
+    # x = 0 profiles
     z = np.asarray(fields.z, float)
-    meas = arr(res, "psi_x0_measured")
-    x0 = scalar(res, "x0_column_x", 0.0)
+    f1 = res.forms1d
+    x0 = f1.x0_column_x if f1 is not None else 0.0
     j0 = int(np.argmin(np.abs(np.asarray(fields.x, float) - x0)))
-    if meas is None:
-        meas = psi[:, j0]
+    zc = np.asarray(fields.z, float)
+    pile0 = (np.asarray(fields.count)[:, j0] > 0) & (zc < 0)
+    ax = axs[1, 0]
+    meas = np.where(pile0, psi[:, j0], np.nan)
     ax.plot(z, meas, "o", color="k", ms=3, label="measured")
-    for name, style, lab in (("psi_1d_flow", dict(color=PHASE_COLORS[1], lw=1.6), r"1D flowing, eq. (integrgas) corrected"),
-                             ("psi_1d_static_bvp", dict(color=PHASE_COLORS[0], lw=1.6), r"1D static, $\psi=0$ on wall"),
-                             ("psi_1d_static", dict(color=PHASE_COLORS[0], ls="--", lw=1.0), r"1D static, from interface"),
-                             ("psi_1d_flow_printed", dict(color="0.5", ls=":", lw=1.0), r"eq. (integrgas) as printed")):
-        a = arr(res, name)
-        if a is not None and np.isfinite(a).any():
-            ax.plot(z, a, **style, label=lab)
-    ax.plot(z, pred[:, j0], "-", color=FIT_COLOR, lw=0.9, label="2D prediction")
-    zi = scalar(res, "z_interface_x0")
-    if np.isfinite(zi):
-        ax.axvline(zi, color="0.4", lw=0.6, ls="--")
+    if f1 is not None:
+        for a, style, lab in ((f1.psi_1d_flow, dict(color=PHASE_COLORS[1], lw=1.6), "1D flowing, eq. (integrgas) corrected"),
+                              (f1.psi_1d_static_bvp, dict(color=PHASE_COLORS[0], lw=1.6), r"1D static, $\psi=0$ on wall"),
+                              (f1.psi_1d_static, dict(color=PHASE_COLORS[0], ls="--", lw=1.0), "1D static, from interface"),
+                              (f1.psi_1d_flow_printed, dict(color="0.5", ls=":", lw=1.0), "eq. (integrgas) as printed")):
+            if a is not None and np.isfinite(a).any():
+                ax.plot(z, a, **style, label=lab)
+        if np.isfinite(f1.z_interface_x0):
+            ax.axvline(f1.z_interface_x0, color="0.4", lw=0.6, ls="--")
+    else:
+        ax.text(0.5, 0.9, textwrap.fill(step_note(res, "forms_1d"), 40), ha="center", va="top",
+                transform=ax.transAxes, fontsize=6, color="#b00000")
+    axT = axs[1, 1]
+    T = np.where(pile0, np.asarray(fields.T, float)[:, j0], np.nan)
+    axT.plot(z, T, "o", color="k", ms=3, label="measured $T$")
+    for sv in (ch.solves if ch is not None else ()):
+        if sv.psi is not None and np.isfinite(sv.psi[:, j0]).any():
+            lab = f"2D, {sv.representation}" + ("" if sv.converged == 1 else " (not converged)")
+            ax.plot(z, sv.psi[:, j0], lw=0.9, **REP_STYLES.get(sv.representation, {}), label=lab)
+            axT.plot(z, sv.T[:, j0], lw=0.9, **REP_STYLES.get(sv.representation, {}), label=rf"$F(\psi_{{pred}})$, {sv.representation}")
     ok = np.isfinite(meas)
-    if ok.any():
-        ax.set_xlim(z[ok].min() - 0.5, max(z[ok].max(), 0) + 0.5)
-        top = np.nanmax(meas)
-        ax.set_ylim(-0.1 * top, 1.25 * top)
-    ax.set_xlabel(r"$z/d$ at $x = %.1f\,d$" % x0)
+    for a_, y in ((ax, meas), (axT, T)):
+        if ok.any():
+            a_.set_xlim(z[ok].min() - 0.5, max(z[ok].max(), 0) + 0.5)
+            top = np.nanmax(y) if np.isfinite(y).any() else 1.0
+            a_.set_ylim(-0.1 * top, 1.3 * top)
+        a_.set_xlabel(r"$z/d$ at $x = %.1f\,d$" % x0)
+        _legend(a_, frameon=False, fontsize=6, loc="upper left")
     ax.set_ylabel(r"$\psi/(d\sqrt{gd})$")
-    ax.legend(frameon=False, fontsize=6.5, loc="upper left")
-    status = "converged" if conv == 1 else ("NOT converged" if conv == 0 else "not solved")
-    fig.suptitle(_title(fields, f"consistency check: 2D Newton {status} "
-                                f"({scalar(res, 'newton_iterations'):.0f} it.)"))
-    for a_ in axs[:, :].ravel()[:3]:
-        _interface(a_, fields, color="c", lw=0.7)
+    axT.set_ylabel(r"$T/(gd)$")
+    # the numbers per representation
+    axn = axs[1, 2]
+    axn.set_axis_off()
+    if ch is None or not ch.solves:
+        _note(axn, res, "consistency_2d")
+    else:
+        rows = []
+        for sv in ch.solves:
+            rows.append([sv.representation, "yes" if sv.converged == 1 else "NO", f"{sv.iterations:.0f}",
+                         f"{sv.residual_rel:.2g}"] +
+                        [_fmt_err(v) if sv.converged == 1 else "—" for v in
+                         (sv.psi_rel_L2_flowing, sv.psi_rel_L2_static, sv.T_rel_L2_flowing, sv.T_rel_L2_static)])
+        tab = axn.table(cellText=rows, colLabels=["F, G", "conv.", "steps", "resid.", "ψ fl.", "ψ st.", "T fl.", "T st."],
+                        loc="upper center", cellLoc="center")
+        tab.auto_set_font_size(False)
+        tab.set_fontsize(6.5)
+        tab.scale(1, 1.3)
+        notes = [f"{sv.representation}: {sv.reason}" for sv in ch.solves if sv.converged != 1]
+        ref = [f"{sv.representation}: F(measured ψ) vs T {_fmt_err(sv.T_meas_rel_L2_flowing)} / "
+               f"{_fmt_err(sv.T_meas_rel_L2_static)}" for sv in ch.solves]
+        axn.text(0.0, 0.45, textwrap.fill("relative L2 errors against the measured fields over the solved cells "
+                                          "(fl. = flowing, st. = static); for reference, " + "; ".join(ref), 70)
+                 + ("\n" + textwrap.fill("; ".join(notes), 70) if notes else ""),
+                 transform=axn.transAxes, fontsize=5.5, va="top")
+    status = ("not solved" if ch is None else
+              f"{ch.chosen} {'converged' if ch.converged == 1 else 'NOT converged'} ({ch.iterations:.0f} steps)")
+    fig.suptitle(_title(fields, f"consistency check, 2D problem: {status}"))
     return fig
 
 
@@ -348,33 +436,38 @@ def fig_K_table(items):
     fig = new_figure(8.2, 3.2)
     gs = fig.add_gridspec(1, 3, width_ratios=[1, 1, 1.5])
     ax = fig.add_subplot(gs[0])
-    om = np.array([f.omega_rpm for f, _ in items])
-    K = np.array([r.K for _, r in items])
-    Ke = np.array([r.K_err for _, r in items])
-    ax.errorbar(om, K, Ke, fmt="o", color="k", capsize=2, label="this work")
-    ax.plot(list(PAPER_K), list(PAPER_K.values()), "s", mfc="none", color=FIT_COLOR, label="paper, Table 1")
+    have = [(f, r) for f, r in items if r.eos is not None]
+    om = np.array([f.omega_rpm for f, _ in have], float)
+    ax.errorbar(om, [r.K for _, r in have], [r.K_err for _, r in have], fmt="o", color="k", capsize=2,
+                label="this work")
+    ax.plot(list(paper.K_TABLE), list(paper.K_TABLE.values()), "s", mfc="none", color=FIT_COLOR,
+            label="paper, Table 1")
     ax.set_xlabel(r"$\Omega$ (rpm)")
     ax.set_ylabel(r"$K$")
-    ax.legend(frameon=False)
+    _legend(ax, frameon=False)
     ax = fig.add_subplot(gs[1])
-    nu = np.array([r.nu_star for _, r in items])
-    nue = np.array([r.nu_star_err for _, r in items])
-    ax.axhspan(PAPER_NU_STAR[0] - PAPER_NU_STAR[1], PAPER_NU_STAR[0] + PAPER_NU_STAR[1], color=FIT_COLOR,
-               alpha=0.2, lw=0, label=r"paper, $0.824\pm0.003$")
-    ax.errorbar(om, nu, nue, fmt="o", color="k", capsize=2, label="this work")
+    ax.axhspan(paper.NU_STAR - paper.NU_STAR_ERR, paper.NU_STAR + paper.NU_STAR_ERR, color=FIT_COLOR,
+               alpha=0.2, lw=0, label=rf"paper, ${paper.NU_STAR}\pm{paper.NU_STAR_ERR}$")
+    ax.errorbar(om, [r.nu_star for _, r in have], [r.nu_star_err for _, r in have], fmt="o", color="k",
+                capsize=2, label="this work")
     ax.set_xlabel(r"$\Omega$ (rpm)")
     ax.set_ylabel(r"$\nu_*$")
-    ax.legend(frameon=False)
+    _legend(ax, frameon=False)
+    top = max([16.0] + [float(f.omega_rpm) + 1 for f, _ in items])
     for a_ in fig.axes:
-        a_.set_xlim(0, max(16.0, float(np.max(om)) + 1))
+        a_.set_xlim(0, top)
     ax = fig.add_subplot(gs[2])
     ax.set_axis_off()
     rows = []
     for f, r in items:
-        kp = PAPER_K.get(float(round(f.omega_rpm, 6)))
-        rows.append([f"{f.omega_rpm:g}", f"{r.K:.2f} ± {r.K_err:.2f}", "—" if kp is None else f"{kp:.1f}",
-                     f"{r.nu_star:.4f} ± {r.nu_star_err:.4f}"])
-    tab = ax.table(cellText=rows, colLabels=["Ω (rpm)", "K", "K (paper)", "ν* (paper: 0.824 ± 0.003)"],
+        kp = paper.paper_K(f.omega_rpm)
+        if r.eos is None:
+            rows.append([f"{f.omega_rpm:g}", r.status("eos").status, "—" if kp is None else f"{kp:.1f}", "—"])
+        else:
+            rows.append([f"{f.omega_rpm:g}", f"{r.K:.2f} ± {r.K_err:.2f}", "—" if kp is None else f"{kp:.1f}",
+                         f"{r.nu_star:.4f} ± {r.nu_star_err:.4f}"])
+    tab = ax.table(cellText=rows, colLabels=["Ω (rpm)", "K", "K (paper)",
+                                             f"ν* (paper: {paper.NU_STAR} ± {paper.NU_STAR_ERR})"],
                    loc="center", cellLoc="center")
     tab.auto_set_font_size(False)
     tab.set_fontsize(7)
@@ -388,16 +481,20 @@ def fig_collapse(items):
     """R2 of the collapse on F and G (all cells, per phase) against the depth-only null model."""
     fig = new_figure(6.4, 3.0)
     axs = fig.subplots(1, 2)
-    om = np.array([f.omega_rpm for f, _ in items])
+    have = [(f, r) for f, r in items if r.collapse is not None]
+    om = np.array([f.omega_rpm for f, _ in have], float)
     for ax, which in zip(axs, ("F", "G")):
         for key, mk, lab in ((f"R2_{which}", "o", "all cells"), (f"R2_{which}_flowing", "^", "flowing"),
                              (f"R2_{which}_static", "v", "static"),
                              (f"R2_{which}_null_depth", "x", "null model: binned on depth z")):
-            ax.plot(om, [scalar(r, key) for _, r in items], mk, label=lab)
+            ax.plot(om, [getattr(r.collapse, key) for _, r in have], mk, label=lab)
         ax.set_xlabel(r"$\Omega$ (rpm)")
         ax.set_ylabel(rf"$R^2_{which}$")
         ax.set_title(rf"collapse on ${which}(\psi)$")
-    axs[0].legend(frameon=False, fontsize=6.5)
+        if not have:
+            ax.text(0.5, 0.5, "collapse not computed for any speed", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=7, color="#b00000")
+    _legend(axs[0], frameon=False, fontsize=6.5)
     return fig
 
 
@@ -413,6 +510,6 @@ def fig_scatter_stats(study):
         ax.loglog(n, y0 * np.sqrt(n[0] / n), "k:", lw=0.8, label=r"$\propto N^{-1/2}$")
     ax.set_xlabel(r"samples $N$ = frames $\times$ runs")
     ax.set_ylabel("residual RMS")
-    ax.legend(frameon=False, fontsize=6.5)
+    _legend(ax, frameon=False, fontsize=6.5)
     ax.set_title("scatter about F and G against statistics")
     return fig

@@ -11,7 +11,8 @@ from typing import Sequence
 
 import numpy as np
 
-from drumflow.types import ClosureResult, DrumflowError, Fields
+from drumflow import paper
+from drumflow.types import STEP_NAMES, ClosureResult, DrumflowError, Fields, speed_tag
 
 from . import figures as F
 from .style import style
@@ -25,7 +26,8 @@ _PER_SPEED = [
     ("eos", F.fig_eos, "Equation of state: &nu; against &minus;T/(z cos&theta;) with the fit (paper fig. 4)"),
     ("T_vs_psi", F.fig_T_vs_psi, "T against &psi; coloured by phase, with F(&psi;) (paper fig. 5a)"),
     ("G_vs_psi", F.fig_G_vs_psi, "q + K F'(&psi;) log T<sub>ref</sub> against &psi;, with G(&psi;) (paper fig. 6a)"),
-    ("psi_compare", F.fig_psi_compare, "Consistency: measured against predicted &psi; (2D Newton, x = 0 profile, 1D forms)"),
+    ("psi_compare", F.fig_psi_compare, "Consistency: measured against predicted &psi; (the 2D problem per "
+                                       "representation of F and G; x = 0 profiles of &psi; with the 1D forms, and of T)"),
 ]
 _ALL_SPEEDS = [
     ("F_all", F.fig_F_all, "F(&psi;) for every speed (paper fig. 5b)"),
@@ -47,28 +49,27 @@ def _clean(v):
 
 
 def summary_dict(items) -> dict:
-    """Per speed: every scalar of Fields and ClosureResult (NaN -> null)."""
+    """Per speed: every scalar of Fields and ClosureResult (NaN -> null), the closure steps'
+    statuses under their file names (step_eos = "ok", step_eos_reason, ...)."""
     speeds = []
     for f, r in items:
         d = {k: _clean(getattr(f, k)) for k in _FIELD_SCALARS}
         d.update(K=_clean(r.K), K_err=_clean(r.K_err), nu_star=_clean(r.nu_star), nu_star_err=_clean(r.nu_star_err),
                  R2_F=_clean(r.R2_F), R2_G=_clean(r.R2_G))
-        for k, v in (r.scalars or {}).items():
+        for k, v in r.scalars.items():
             d.setdefault(k, _clean(v))
-        kp = F.PAPER_K.get(float(round(f.omega_rpm, 6)))
-        d["K_paper"] = kp
+        d["K_paper"] = paper.paper_K(f.omega_rpm)
         speeds.append(d)
     return {
         "speeds": speeds,
-        "paper": {"K": {f"{k:g}": v for k, v in F.PAPER_K.items()}, "nu_star": F.PAPER_NU_STAR[0],
-                  "nu_star_err": F.PAPER_NU_STAR[1], "theta_deg_6rpm": 19.7},
+        "paper": paper.reference_dict(),
         "units": {"length": "d", "time": "sqrt(d/g)", "velocity": "sqrt(g d)", "temperature": "g d",
                   "vorticity": "sqrt(g/d)", "stream_function": "d sqrt(g d)", "d_mean_m": "m", "g": "m s^-2"},
     }
 
 
 def _tag(f: Fields, used: set) -> str:
-    t = f"{f.omega_rpm:g}".replace(".", "p").replace("-", "m") + "rpm"
+    t = speed_tag(f.omega_rpm)
     base, i = t, 2
     while t in used:
         t = f"{base}_{i}"
@@ -163,10 +164,58 @@ _KEY_ROWS = [
     ("R2_F_null_depth", "R²_F null (depth)"), ("R2_G", "R²_G"), ("R2_G_null_depth", "R²_G null (depth)"),
     ("a_flow", "a (F ≈ a ψ, flowing)"), ("b_flow", "b (G ≈ b, flowing)"), ("c_static", "c (F ≈ c ψ², static)"),
     ("d_static", "d (G ≈ d ψ, static)"), ("psi1d_flow_rms_error", "1D flowing ψ rms error"),
-    ("psi1d_static_bvp_rms_error", "1D static ψ rms error"), ("newton_converged", "2D Newton converged"),
-    ("newton_iterations", "Newton iterations"), ("newton_residual_rel", "Newton relative residual"),
+    ("psi1d_static_bvp_rms_error", "1D static ψ rms error"), ("newton_converged", "2D check converged"),
+    ("check2d_chosen", "2D check: F, G as"), ("newton_iterations", "2D solver steps"),
+    ("newton_residual_rel", "2D relative residual"),
     ("psi2d_rel_L2_error", "2D ψ relative L2 error"), ("vx2d_rel_L2_error", "2D v_x relative L2 error"),
 ]
+
+
+def _steps_table(items, sp) -> str:
+    """What each closure step did per speed: ok, or partial / failed / skipped and why."""
+    rows = ["<h2>Closure steps</h2><table><tr><th>step</th>"
+            + "".join(f"<th>{_fmt(d['omega_rpm'])} rpm</th>" for d in sp) + "</tr>"]
+    for step in STEP_NAMES:
+        cells = []
+        for _, r in items:
+            st = r.status(step)
+            cls = "ok" if st.ok else "bad"
+            txt = html.escape(st.status) + (f": {html.escape(st.reason)}" if st.reason else "")
+            cells.append(f"<td class='{cls}' style='text-align:left'>{txt}</td>")
+        rows.append(f"<tr><th>{html.escape(F.STEP_TITLES[step])}</th>{''.join(cells)}</tr>")
+    rows.append("</table>")
+    return "\n".join(rows)
+
+
+def _check2d_table(items, sp) -> str:
+    """Per speed and representation of F and G: converged (why not), steps, psi and T errors per phase."""
+    rows = ["<h2>2D consistency check per representation of F and G</h2><p>Laplacian ψ = −K F′(ψ) log T<sub>ref</sub>"
+            " + G(ψ) on the pile cells below the free surface; ψ measured on the top cell of each column, ψ = 0 on the "
+            "wall; started from the harmonic field of those boundary values; converged when the residual is ≤ tol times"
+            " the larger side (RMS). Errors: relative L2 against the measured ψ and T = F(ψ) over the solved cells of "
+            "each phase; in brackets, F(measured ψ) against T.</p><table><tr><th>Ω (rpm)</th><th>F, G as</th>"
+            "<th>converged</th><th>steps</th><th>relative residual</th><th>ψ flowing</th><th>ψ static</th>"
+            "<th>T flowing</th><th>T static</th><th>why it stopped</th></tr>"]
+    for (f, r), d in zip(items, sp):
+        ch = r.check2d
+        if ch is None or not ch.solves:
+            rows.append(f"<tr><td>{_fmt(d['omega_rpm'])}</td><td colspan='9' class='bad' style='text-align:left'>"
+                        f"{html.escape(F.step_note(r, 'consistency_2d') or 'not solved')}</td></tr>")
+            continue
+        for sv in ch.solves:
+            conv = sv.converged == 1
+            e = [_fmt(float(v), 3) if conv else "—" for v in
+                 (sv.psi_rel_L2_flowing, sv.psi_rel_L2_static)]
+            t = [(_fmt(float(v), 3) if conv else "—") + f" ({_fmt(float(m), 3)})" for v, m in
+                 ((sv.T_rel_L2_flowing, sv.T_meas_rel_L2_flowing), (sv.T_rel_L2_static, sv.T_meas_rel_L2_static))]
+            rows.append(f"<tr><td>{_fmt(d['omega_rpm'])}</td><td>{html.escape(sv.representation)}"
+                        f"{' (reported)' if sv.representation == ch.chosen else ''}</td>"
+                        f"<td class='{'ok' if conv else 'bad'}'>{'yes' if conv else 'NO'}</td>"
+                        f"<td>{_fmt(float(sv.iterations))}</td><td>{_fmt(float(sv.residual_rel), 3)}</td>"
+                        f"<td>{e[0]}</td><td>{e[1]}</td><td>{t[0]}</td><td>{t[1]}</td>"
+                        f"<td style='text-align:left'>{html.escape(sv.reason)}</td></tr>")
+    rows.append("</table>")
+    return "\n".join(rows)
 
 
 def _img(name, written, formats):
@@ -189,7 +238,7 @@ def _html(items, tags, summ, written, captions, formats) -> str:
     for d in sp:
         parts.append(f"<tr><td>{_fmt(d['omega_rpm'])}</td><td>{_fmt(d['K'], 3)} ± {_fmt(d['K_err'], 2)}</td>"
                      f"<td>{_fmt(d['K_paper'])}</td><td>{_fmt(d['nu_star'], 4)} ± {_fmt(d['nu_star_err'], 2)}</td>"
-                     f"<td>0.824 ± 0.003</td><td>{_fmt(d['theta_deg'], 3)}</td></tr>")
+                     f"<td>{paper.NU_STAR} ± {paper.NU_STAR_ERR}</td><td>{_fmt(d['theta_deg'], 3)}</td></tr>")
     parts.append("</table>")
     parts.append("<h2>Closure and consistency numbers</h2><table><tr><th></th>"
                  + "".join(f"<th>{_fmt(d['omega_rpm'])} rpm</th>" for d in sp) + "</tr>")
@@ -198,16 +247,18 @@ def _html(items, tags, summ, written, captions, formats) -> str:
         for d in sp:
             v = d.get(key)
             if key == "newton_converged":
-                cls, txt = ("ok", "yes") if v == 1 else ("bad", "NO") if v == 0 else ("", "not solved")
+                cls, txt = ("ok", "yes") if v == 1 else ("bad", "NO") if v == 0 else ("bad", "not solved")
                 cells.append(f"<td class='{cls}'>{txt}</td>")
             else:
                 cells.append(f"<td>{_fmt(v)}</td>")
         parts.append(f"<tr><th>{html.escape(lab)}</th>{''.join(cells)}</tr>")
     parts.append("</table>")
+    parts.append(_steps_table(items, sp))
+    parts.append(_check2d_table(items, sp))
     for d in sp:
         if d.get("newton_converged") == 0:
-            parts.append(f"<p class='bad'>Ω = {_fmt(d['omega_rpm'])} rpm: the 2D Newton solve did NOT converge; "
-                         "its errors are not reported.</p>")
+            parts.append(f"<p class='bad'>Ω = {_fmt(d['omega_rpm'])} rpm: the 2D problem did NOT converge with "
+                         f"{html.escape(str(d.get('check2d_chosen') or 'its F and G'))}; its errors are not reported.</p>")
     parts.append("<h2>All speeds</h2>")
     for name, (cap, tag) in captions.items():
         if tag is None:

@@ -67,3 +67,7 @@ def colorbar(fig, mappable, ax, quantity, fields):
         sec.set_ylabel(si_label, fontsize=7)
         sec.tick_params(labelsize=6.5)
     return cb
+
+# one style per representation of F and G in the 2D consistency check
+REP_STYLES = {"logspline": dict(color="#d62728", ls="-"), "forms": dict(color="#9467bd", ls="--"),
+              "spline": dict(color="#8c564b", ls=":")}

@@ -1,11 +1,12 @@
-"""2D Newton solver: manufactured solution, second-order convergence, clear failure reports."""
+"""The plain Newton solver of earlier versions (kept: solve_psi_newton) and closure()'s 2D step on fields
+that solve the closure: manufactured solutions, second-order convergence, clear failure reports."""
 
 import warnings
 
 import numpy as np
 import pytest
 
-from drumflow.closure import ClosureWarning, NewtonConvergenceError, closure, solve_psi_newton
+from drumflow.closure import ClosureStepError, ClosureWarning, NewtonConvergenceError, closure, solve_psi_newton
 from drumflow.types import DrumflowError
 
 from .manufactured import exp_layer_fields
@@ -104,14 +105,16 @@ def test_bratu_below_critical_converges_and_above_raises():
 
 def test_closure_flags_non_convergence_and_can_raise():
     f = exp_layer_fields()
-    with pytest.warns(ClosureWarning, match="newton_converged"):
-        res = closure(f, newton_max_iter=1)
-    assert res.scalars["newton_converged"] == 0
+    with pytest.warns(ClosureWarning, match="consistency_2d failed"):
+        res = closure(f, max_iter=1)
+    st = res.steps["consistency_2d"]
+    assert st.status == "failed" and "not converged" in st.reason and "\n" not in st.reason
+    assert res.scalars["newton_converged"] == 0 and res.check2d.converged == 0
     assert np.isnan(res.scalars["psi2d_L2_error"]) and np.isnan(res.scalars["vx2d_L2_error"])
     assert np.isnan(res.arrays["psi_pred"][1]).all()
     assert np.isfinite(res.arrays["psi_last_iterate"][1]).any()
-    with pytest.raises(NewtonConvergenceError):
-        closure(f, newton_max_iter=1, on_newton_failure="raise")
+    with pytest.raises(ClosureStepError, match="consistency_2d"):
+        closure(f, max_iter=1, strict=True)
 
 
 def consistent_fields(R=20.0, rel_noise=0.0, seed=0):

@@ -65,7 +65,7 @@ def make_fields(nz=4, nx=5, seed=0, snapshot=True, variances=True, attrs=None):
 def make_closure(nb=6, nz=4, nx=5, seed=3):
     rng = np.random.default_rng(seed)
     edges = np.geomspace(1e-3, 10.0, nb + 1)
-    return ClosureResult(
+    return ClosureResult.from_flat(
         K=1.1,
         K_err=0.05,
         nu_star=0.824,

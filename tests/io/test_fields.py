@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import h5py
 import numpy as np
@@ -167,8 +168,8 @@ def test_round_trip_awkward_attribute_names_and_values(tmp_path):
     }
     fl = make_fields(attrs=attrs)
     cl = make_closure()
-    cl = ClosureResult(**{**cl.__dict__, "scalars": {**cl.scalars, "theta_deg": 1.0, "nan_metric": float("nan")},
-                          "arrays": {**cl.arrays, "T": (("psi_bin",), np.ones(cl.psi_bin.size))}})
+    cl = replace(cl, extra_scalars={**cl.extra_scalars, "theta_deg": 1.0, "nan_metric": float("nan")},
+                 extra_arrays={**cl.extra_arrays, "T": (("psi_bin",), np.ones(cl.psi_bin.size))})
     p = write_fields(tmp_path / "f.nc", fl, cl)
     got_f, got_c = read_fields(p)
     assert got_f.attrs["n"] == 4 and type(got_f.attrs["n"]) is int
@@ -199,7 +200,7 @@ def test_write_rejects_inconsistent_shapes(tmp_path):
     with pytest.raises(DrumflowError, match=r"T has shape \(3, 3\), expected \(4, 5\)"):
         write_fields(tmp_path / "bad.nc", bad)
     cl = make_closure()
-    bad_c = ClosureResult(**{**cl.__dict__, "arrays": {"thing": (("z", "x"), np.zeros((2, 2)))}})
+    bad_c = replace(cl, extra_arrays={"thing": (("z", "x"), np.zeros((2, 2)))})
     with pytest.raises(DrumflowError, match="closure array 'thing'"):
         write_fields(tmp_path / "bad2.nc", fl, bad_c)
     assert not (tmp_path / "bad.nc").exists() and not (tmp_path / "bad2.nc").exists()

@@ -44,10 +44,10 @@ def test_report_one_speed(tmp_path):
     r = closure(f)
     out = tmp_path / "rep"
     res = report([(f, r)], out, formats=("png", "pdf"))
-    names = [f"{n}_6rpm" for n in PER_SPEED] + ALL_SPEEDS
+    names = [f"{n}_rpm6" for n in PER_SPEED] + ALL_SPEEDS
     page = _check_outputs(out, res, names, ("png", "pdf"))
-    assert Path(res["figures"]["eos_6rpm"]["pdf"]).read_bytes().startswith(b"%PDF")
-    assert Path(res["figures"]["eos_6rpm"]["png"]).read_bytes().startswith(b"\x89PNG")
+    assert Path(res["figures"]["eos_rpm6"]["pdf"]).read_bytes().startswith(b"%PDF")
+    assert Path(res["figures"]["eos_rpm6"]["png"]).read_bytes().startswith(b"\x89PNG")
     summ = json.loads(Path(res["summary"]).read_text())
     (s,) = summ["speeds"]
     for key in ("K", "K_err", "nu_star", "nu_star_err", "theta_deg", "omega_rpm", "d_mean_m", "g", "n_frames",
@@ -57,7 +57,11 @@ def test_report_one_speed(tmp_path):
     assert s["omega_rpm"] == 6.0 and s["K_paper"] == 1.1
     for k, v in r.scalars.items():  # every scalar of the closure is in the summary
         assert k in s
-        assert (s[k] is None) == (not np.isfinite(v))
+        if isinstance(v, str):
+            assert s[k] == v
+        else:
+            assert (s[k] is None) == (not np.isfinite(v))
+    assert s["step_eos"] == "ok" and s["check2d_chosen"] == "spline"
     assert summ["paper"]["nu_star"] == 0.824
     assert f"{r.K:.3g}" in page and "1.1" in page
 
@@ -67,18 +71,18 @@ def test_report_several_speeds_with_failed_newton_and_no_snapshot(tmp_path):
     f15 = exp_layer_fields(V=3.5, lam=3.5, omega_rpm=15, sigma_T=0.001, seed=15)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ClosureWarning)
-        items = [(f15, closure(f15)), (f2, closure(f2, newton_max_iter=1))]
+        items = [(f15, closure(f15)), (f2, closure(f2, max_iter=1))]
     out = tmp_path / "multi"
     res = report(items, out, formats=("png",), scatter_study={"n_samples": [100, 400], "rms_F": [0.02, 0.01],
                                                               "rms_G": [0.2, 0.1]})
-    names = [f"{n}_{rpm}rpm" for rpm in (2, 15) for n in PER_SPEED] + ALL_SPEEDS + ["scatter_stats"]
+    names = [f"{n}_rpm{rpm}" for rpm in (2, 15) for n in PER_SPEED] + ALL_SPEEDS + ["scatter_stats"]
     page = _check_outputs(out, res, names, ("png",))
     summ = json.loads(Path(res["summary"]).read_text())
     assert [s["omega_rpm"] for s in summ["speeds"]] == [2.0, 15.0]  # sorted by speed
     assert [s["K_paper"] for s in summ["speeds"]] == [0.4, 0.8]
     assert summ["speeds"][0]["newton_converged"] == 0 and summ["speeds"][0]["psi2d_L2_error"] is None
     assert summ["speeds"][1]["newton_converged"] == 1
-    assert Path(res["figures"]["fields_2rpm"]["png"]).stat().st_size > 1000
+    assert Path(res["figures"]["fields_rpm2"]["png"]).stat().st_size > 1000
     assert "did NOT converge" in page
 
 
@@ -89,15 +93,18 @@ def test_report_refuses_empty_input(tmp_path):
         report([(None, None)], tmp_path, formats=("gif",))
 
 
-def test_figures_survive_a_result_without_extra_arrays():
-    """A ClosureResult read back with only its core fields (no .arrays, few scalars) still plots."""
-    from dataclasses import replace
-
+def test_figures_survive_a_result_read_from_a_bare_file():
+    """A ClosureResult with only the core numbers (as a foreign file gives) still plots, and the
+    panels without data say why."""
     from drumflow.plots import figures as F
     from drumflow.plots.style import style
+    from drumflow.types import ClosureResult
 
     f = exp_layer_fields(with_snapshot=False)
-    r = replace(closure(f, solve_2d=False), arrays={}, scalars={})
+    full = closure(f, solve_2d=False)
+    r = ClosureResult.from_flat(K=full.K, K_err=full.K_err, nu_star=full.nu_star, nu_star_err=full.nu_star_err,
+                                psi_bin=full.psi_bin, psi_edges=full.psi_edges, F=full.F, G=full.G,
+                                F_count=full.F_count, R2_F=full.R2_F, R2_G=full.R2_G)
     with style():
         for fn in (F.fig_vx_map, F.fig_fields, F.fig_psi_map, F.fig_eos, F.fig_T_vs_psi, F.fig_G_vs_psi,
                    F.fig_psi_compare):
