@@ -33,6 +33,61 @@ def _add_sim_options(p: argparse.ArgumentParser, *, speeds: bool = False) -> Non
     p.add_argument("--threads", type=int, help="numba threads")
 
 
+def _add_analysis_options(p: argparse.ArgumentParser) -> None:
+    """The coarse-graining options; analyze, sweep and reproduce take the same ones."""
+    p.add_argument("--theta", type=float, default=None, help="free-surface slope (deg); measured if omitted")
+    p.add_argument("--threshold", type=float, default=0.2, help="flowing phase: vx > threshold (sqrt(g d))")
+    p.add_argument("--cell", type=float, default=1.0, help="cell side (units of d)")
+    p.add_argument("--temperature", choices=["paper", "local"], default="paper",
+                   help="paper: cell mean velocity subtracted; local: mean velocity interpolated at the bead")
+    p.add_argument("--velocity", choices=["end", "step_mean"], default="end",
+                   help="bead velocity of a frame: end of the time step, or displacement over the step / dt")
+
+
+EXIT_CLOSURE_INCOMPLETE = 3  # docs/formats.md, section 8
+
+
+def _add_closure_options(p: argparse.ArgumentParser) -> None:
+    """The closure's options (drumflow.closure.ClosureOptions; defaults there and in docs/method.md)."""
+    g = p.add_argument_group("closure options")
+    g.add_argument("--eos-surface", type=float, metavar="D", help="EOS cells at least D below the free surface (d)")
+    g.add_argument("--eos-wall", type=float, metavar="D", help="EOS cells at least D from the wall (d)")
+    g.add_argument("--eos-min-count", type=int, metavar="N", help="EOS cells with at least N samples")
+    g.add_argument("--eos-min-cells", type=int, metavar="N", help="fewest cells the EOS fit accepts")
+    g.add_argument("--eos-weights", choices=["count", "equal"], help="EOS weights: samples per cell, or equal")
+    g.add_argument("--bins", type=int, metavar="N", help="logarithmic psi bins for F and G")
+    g.add_argument("--psi-range", type=float, nargs=2, metavar=("LO", "HI"), help="psi range of the bins (d sqrt(g d))")
+    g.add_argument("--psi-lo-quantile", type=float, metavar="Q", help="lowest bin edge: this quantile of psi > 0")
+    g.add_argument("--smoothing", type=float, metavar="LAM", help="penalty of the smoothing splines (default: GCV)")
+    g.add_argument("--min-bin-cells", type=int, metavar="N", help="bins with fewer cells are left out of the smooth fits")
+    g.add_argument("--threshold", type=float, metavar="X", help="phase threshold: flowing where vx > X (sqrt(g d)); "
+                                                                "default: the file's")
+    g.add_argument("--representations", nargs="+", choices=["logspline", "forms", "spline"], metavar="R",
+                   help="smooth F and G for the 2D check, first reported: logspline, forms, spline")
+    g.add_argument("--tol", type=float, metavar="X", help="2D check: converged when relative residual <= X")
+    g.add_argument("--max-iter", type=int, metavar="N", help="2D check: at most N solver steps")
+    g.add_argument("--no-2d", action="store_true", help="skip the 2D consistency check")
+
+
+def _closure_options(args) -> dict:
+    opts = {"eos_surface_d": args.eos_surface, "eos_wall_d": args.eos_wall, "eos_min_count": args.eos_min_count,
+            "eos_min_cells": args.eos_min_cells, "eos_weights": args.eos_weights, "n_bins": args.bins,
+            "psi_range": args.psi_range, "psi_lo_quantile": args.psi_lo_quantile, "smoothing": args.smoothing,
+            "min_bin_cells": args.min_bin_cells, "threshold": args.threshold,
+            "representations": args.representations, "tol": args.tol, "max_iter": args.max_iter}
+    opts = {k: v for k, v in opts.items() if v is not None}
+    if args.no_2d:
+        opts["solve_2d"] = False
+    return opts
+
+
+def _analysis(args):
+    from .pipeline import AnalysisOptions
+
+    return AnalysisOptions(theta_deg=args.theta, threshold=args.threshold, cell=args.cell,
+                           temperature=args.temperature, velocity=args.velocity)
+
+
 def _config(args):
     from .sim import load_config, with_overrides
 
@@ -66,12 +121,22 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("analyze", help="coarse-grain trajectories and run the closure into a NetCDF file")
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--theta", type=float, default=None, help="free-surface slope (deg); measured if omitted")
-    p.add_argument("--threshold", type=float, default=0.2, help="flowing phase: vx > threshold (sqrt(g d))")
-    p.add_argument("--cell", type=float, default=1.0, help="cell side (units of d)")
-    p.add_argument("--temperature", choices=["paper", "local"], default="paper")
+    _add_analysis_options(p)
     p.add_argument("--force", action="store_true")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--require-closure", action="store_true",
+                   help=f"exit with status {EXIT_CLOSURE_INCOMPLETE} (the file still written) when a closure step "
+                        "is not done")
+
+    p = sub.add_parser("closure", help="run the closure again on a fields file (no trajectories needed)",
+                       description="Rerun the closure (EOS, F and G, collapse, 1D forms, 2D check) on the fields "
+                                   "of a NetCDF file written by analyze (docs/method.md).")
+    p.add_argument("fields", type=Path)
+    p.add_argument("--out", type=Path, default=None, help="new fields file (default: replace FIELDS, needs --force)")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.add_argument("--require-closure", action="store_true",
+                   help=f"exit with status {EXIT_CLOSURE_INCOMPLETE} (the file still written) when a step is not done")
+    _add_closure_options(p)
 
     p = sub.add_parser("report", help="figures, summary.json and report.html from fields files")
     p.add_argument("fields", nargs="+", type=Path)
@@ -82,14 +147,16 @@ def _parser() -> argparse.ArgumentParser:
     _add_sim_options(p, speeds=True)
     p.add_argument("--runs", type=int, default=None, help="independent packings per speed")
     p.add_argument("--out", required=True, type=Path)
+    _add_analysis_options(p)
     p.add_argument("--workers", type=int, default=None, help="local dask workers")
     p.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
     p.add_argument("--force", action="store_true")
 
     p = sub.add_parser("reproduce", help="sweep + analyze + report: the paper's results")
     _add_sim_options(p, speeds=True)
-    p.add_argument("--runs", type=int, default=None)
+    p.add_argument("--runs", type=int, default=None, help="independent packings per speed")
     p.add_argument("--out", required=True, type=Path)
+    _add_analysis_options(p)
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--scheduler", default=None)
     p.add_argument("--force", action="store_true")
@@ -153,26 +220,35 @@ def main(argv=None) -> int:
 
 
 def _dispatch(args) -> int:
-    from .sweep import tasks
+    from . import pipeline
 
     if args.verb == "simulate":
         cfg = _config(args)
-        summary = tasks.simulate_to_file(cfg, args.out, force=args.force, resume=args.resume,
+        summary = pipeline.simulate_to_file(cfg, args.out, force=args.force, resume=args.resume,
                                          progress=not args.no_progress)
         print(json.dumps(summary, indent=1))
         print(f"wrote {args.out}", file=sys.stderr)
         return 0
-    if args.verb == "analyze":
-        fields, result = tasks.analyze_files(args.runs, args.out, theta_deg=args.theta, threshold=args.threshold,
-                                             cell=args.cell, temperature=args.temperature, force=args.force,
-                                             progress=not args.no_progress)
+    if args.verb in ("analyze", "closure"):
+        warn = lambda msg: print(f"drumflow {args.verb}: {msg}", file=sys.stderr)  # noqa: E731
+        try:
+            if args.verb == "analyze":
+                fields, result = pipeline.analyze_files(args.runs, args.out, _analysis(args), force=args.force,
+                                                        progress=not args.no_progress,
+                                                        require_closure=args.require_closure, log=warn)
+            else:
+                fields, result = pipeline.closure_file(args.fields, args.out, _closure_options(args), force=args.force,
+                                                       require_closure=args.require_closure, log=warn)
+        except pipeline.ClosureIncomplete as exc:
+            print(f"drumflow {args.verb}: error: {exc}", file=sys.stderr)
+            return EXIT_CLOSURE_INCOMPLETE
         print(f"theta = {fields.theta_deg:.2f} deg, K = {result.K:.3f} +- {result.K_err:.3f}, "
               f"nu* = {result.nu_star:.4f} +- {result.nu_star_err:.4f}, R2_F = {result.R2_F:.3f}, "
               f"R2_G = {result.R2_G:.3f}")
-        print(f"wrote {args.out}", file=sys.stderr)
+        print(f"wrote {args.out or args.fields}", file=sys.stderr)
         return 0
     if args.verb == "report":
-        written = tasks.report_files(args.fields, args.out, force=args.force)
+        written = pipeline.report_files(args.fields, args.out, force=args.force)
         print(f"wrote {len(written['files'])} files into {args.out} (open {written['html']})", file=sys.stderr)
         return 0
     if args.verb in ("sweep", "reproduce"):
@@ -184,7 +260,7 @@ def _dispatch(args) -> int:
         runs = args.runs if args.runs is not None else (1 if preset == "quick" else 20)
         result = run_sweep(cfg, _speeds(args, default_speeds), runs, args.out, workers=args.workers,
                            scheduler=args.scheduler, force=args.force,
-                           analyze=True, report=args.verb == "reproduce")
+                           analyze=True, report=args.verb == "reproduce", analysis=_analysis(args))
         print(json.dumps(result, indent=1, default=str))
         return 0
     if args.verb == "import":

@@ -80,6 +80,9 @@ class Frame:
     position         : (N, 2) bead centres (m)
     velocity         : (N, 2) bead velocities of that step (m/s)
     angular_velocity : (N,) spins (rad/s, +CCW) or None when unknown
+    step_mean_velocity : (N, 2) displacement over the frame's last time step divided by the
+                       step (m/s): the velocity averaged over the step, which is what the
+                       paper's code recorded; None when not recorded (imports)
     """
 
     step: int
@@ -87,6 +90,7 @@ class Frame:
     position: np.ndarray
     velocity: np.ndarray
     angular_velocity: np.ndarray | None = None
+    step_mean_velocity: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -57,14 +57,15 @@ def _gravity_frame(drum: Drum):
 
 
 def mean_diameter(runs) -> float:
-    """Mean bead diameter (m) over all beads of all runs (reads no frames)."""
-    ds = []
-    for k, run in enumerate(runs):
-        check_run(run, run_label(run, k))
-        ds.append(np.asarray(run.diameter, dtype=float))
-    if not ds:
+    """Mean bead diameter (m) over all beads of all runs, which must share one drum (reads no frames)."""
+    runs = list(runs)
+    if not runs:
         raise DrumflowError("no runs given")
-    return float(np.concatenate(ds).mean())
+    labels = [run_label(run, k) for k, run in enumerate(runs)]
+    for run, label in zip(runs, labels):
+        check_run(run, label)
+    same_drum(runs, labels)
+    return float(np.concatenate([np.asarray(run.diameter, dtype=float) for run in runs]).mean())
 
 
 @dataclass

@@ -52,6 +52,8 @@ __all__ = [
 H5MD_VERSION = (1, 1)
 PARTICLES = "/particles/beads"
 DRUM_GROUP = "/parameters/drum"
+STEP_MEAN_VELOCITY = "velocity_step_mean"  # extension: displacement over the frame's last step / dt
+VELOCITIES = {"end": "velocity", "step_mean": STEP_MEAN_VELOCITY}  # read_trajectory(velocity=...)
 CHECKPOINT = "/checkpoint"
 _STEP_FILL = -1
 _DRUM_KEYS = ("radius", "center", "omega", "gravity")
@@ -110,6 +112,9 @@ class TrajectoryWriter:
     author    : /h5md/author name
     force     : replace an existing file (otherwise DrumflowError)
     with_angular_velocity : write /particles/beads/angular_velocity (rad/s)
+    with_step_mean_velocity : also write /particles/beads/velocity_step_mean (m/s), the
+                displacement over each frame's last step divided by the step
+                (docs/formats.md); in append mode the file's own layout decides
     append    : open an existing file and continue it (N, diameters, drum and
                 the angular-velocity flag must match); a trailing partial frame
                 is dropped first
@@ -131,6 +136,7 @@ class TrajectoryWriter:
         author: str = "drumflow",
         force: bool = False,
         with_angular_velocity: bool = True,
+        with_step_mean_velocity: bool = False,
         append: bool = False,
         ids=None,
         compression: str | None = None,
@@ -146,6 +152,7 @@ class TrajectoryWriter:
         self.diameter = d
         self.n_beads = int(d.size)
         self.with_angular_velocity = bool(with_angular_velocity)
+        self.with_step_mean_velocity = bool(with_step_mean_velocity)
         self.flush_every = max(1, int(flush_every))
         self._since_flush = 0
         self._file: h5py.File | None = None
@@ -207,6 +214,8 @@ class TrajectoryWriter:
             elements = [("position", (n, 2), "m"), ("velocity", (n, 2), "m/s")]
             if self.with_angular_velocity:
                 elements.append(("angular_velocity", (n,), "rad/s"))
+            if self.with_step_mean_velocity:
+                elements.append((STEP_MEAN_VELOCITY, (n, 2), "m/s"))
             for name, shape, unit in elements:
                 grp = beads.require_group(name)
                 fpc = _frames_per_chunk(n, shape[-1] if len(shape) == 2 else 1)
@@ -255,6 +264,7 @@ class TrajectoryWriter:
         if not self._file[PARTICLES + "/position/value"].maxshape[0] is None:
             self.close()
             raise fail(self.path, "cannot append: position/value is not resizable")
+        self.with_step_mean_velocity = STEP_MEAN_VELOCITY in self._file[PARTICLES]
         self._n = run.n_frames
         self._resize(self._n)  # drop a trailing partial frame
         if config_json is not None:
@@ -266,6 +276,8 @@ class TrajectoryWriter:
     def _datasets(self):
         f = self._file
         names = ["position", "velocity"] + (["angular_velocity"] if self.with_angular_velocity else [])
+        if self.with_step_mean_velocity:
+            names.append(STEP_MEAN_VELOCITY)
         return [f[f"{PARTICLES}/{n}/value"] for n in names]
 
     def _resize(self, n: int) -> None:
@@ -308,6 +320,17 @@ class TrajectoryWriter:
             if not np.isfinite(w).all():
                 raise fail(where, f"non-finite angular_velocity of bead {int(np.flatnonzero(~np.isfinite(w))[0])}")
             arrays.append(w)
+        if self.with_step_mean_velocity:
+            vm = frame.step_mean_velocity
+            if vm is None:
+                raise fail(where, "frame has no step_mean_velocity but the file records velocity_step_mean")
+            vm = np.asarray(vm, dtype=np.float64)
+            if vm.shape != (n, 2):
+                raise fail(where, f"step_mean_velocity has shape {vm.shape}, expected ({n}, 2)")
+            if not np.isfinite(vm).all():
+                raise fail(where, "non-finite step_mean_velocity of bead "
+                                  f"{int(np.flatnonzero(~np.isfinite(vm).all(axis=1))[0])}")
+            arrays.append(vm)
         t = float(frame.time)
         if not math.isfinite(t):
             raise fail(where, f"time {frame.time!r} is not finite")
@@ -551,6 +574,7 @@ def _series(ds: h5py.Dataset, n: int, where, name: str) -> np.ndarray:
 @dataclass(frozen=True)
 class _Layout:
     group: str
+    velocity: str  # the dataset the frames' velocity comes from
     has_av: bool
     av_vector: bool  # angular_velocity stored as (frames, N, 3)
     dim: int  # 2 or 3
@@ -637,7 +661,7 @@ class H5MDRun:
         with _open_h5(self.path) as f:
             try:
                 pos_ds = f[g + "/position/value"]
-                vel_ds = f[g + "/velocity/value"]
+                vel_ds = f[g + f"/{self._layout.velocity}/value"]
                 av_ds = f[g + "/angular_velocity/value"] if self._layout.has_av else None
             except KeyError as exc:
                 raise fail(self.path, f"dataset vanished while reading ({exc})") from None
@@ -736,7 +760,7 @@ def _scan_nonfinite(ds: h5py.Dataset, n: int) -> int:
 
 
 def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str | None = None,
-                    plane: str | None = None, validate: bool = True) -> H5MDRun:
+                    plane: str | None = None, validate: bool = True, velocity: str = "end") -> H5MDRun:
     """Open an H5MD trajectory for streaming frame by frame (docs/formats.md, section 3).
 
     path     : the .h5 file
@@ -747,20 +771,29 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
     plane    : for 3D files, the two axes forming the 2D (x, z), e.g. 'xz'
                (spin sign as in :func:`drumflow.io._common.plane_axes`)
     validate : scan every frame for NaN/inf (frames() checks each frame anyway)
+    velocity : which bead velocity the frames carry: "end" (the end-of-step velocity,
+               /velocity) or "step_mean" (displacement over the last step / dt,
+               /velocity_step_mean, written by drumflow's simulator)
 
     Raises a one-line :class:`DrumflowError` naming the file and the fault.
     """
     path = Path(path)
+    if velocity not in VELOCITIES:
+        raise fail(path, f"velocity = {velocity!r} is not one of {', '.join(map(repr, VELOCITIES))}")
+    source = {"position": "position", "velocity": VELOCITIES[velocity]}
     with _open_h5(path) as f:
         if "h5md" not in f:
             raise fail(path, "not an H5MD file (no /h5md group)")
         g = _pick_group(f, path, group)
+        if f"{g}/{source['velocity']}" not in f:
+            raise fail(path, f"no {g}/{source['velocity']} in the file: velocity = {velocity!r} needs a "
+                             "trajectory from drumflow's simulator (use velocity 'end')")
         names = ["position", "velocity"]
         vals, steps_ds, times_ds = {}, {}, {}
         for name in names:
-            vals[name] = _require(f, path, f"{g}/{name}/value")
-            steps_ds[name] = _require(f, path, f"{g}/{name}/step")
-            times_ds[name] = _require(f, path, f"{g}/{name}/time")
+            vals[name] = _require(f, path, f"{g}/{source[name]}/value")
+            steps_ds[name] = _require(f, path, f"{g}/{source[name]}/step")
+            times_ds[name] = _require(f, path, f"{g}/{source[name]}/time")
         has_av = f"{g}/angular_velocity" in f
         if has_av:
             vals["angular_velocity"] = _require(f, path, f"{g}/angular_velocity/value")
@@ -858,6 +891,7 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
 
         layout = _Layout(
             group=g,
+            velocity=source["velocity"],
             has_av=has_av,
             av_vector=av_vector,
             dim=dim,

@@ -23,6 +23,8 @@ from .solver import BeadState, Solver, StepStats
 __all__ = ["Simulation", "simulate"]
 
 _SETTLE_CHECK = 50  # steps between settling checks
+_TRANSIENT_CHUNK = 500  # steps per solver call in the transient
+TRANSIENT_CHECKPOINT_STEPS = 5000  # steps between checkpoints of the transient (a multiple of the chunk)
 
 
 class Simulation:
@@ -31,6 +33,10 @@ class Simulation:
     Attributes available before iterating: ``drum`` (:class:`Drum`, omega of
     the rotation phase), ``diameter`` (N,) m, ``config``.  After settling:
     ``fill`` (:class:`FillReport`).  ``solver.stats`` holds the NLGS statistics.
+
+    ``on_transient_checkpoint``: a callable (no argument) called every
+    :data:`TRANSIENT_CHECKPOINT_STEPS` steps of the transient, where :meth:`checkpoint`
+    resumes the run exactly (the caller stores it; the simulator does no I/O).
     """
 
     SETTLE_RESTORE = 0.2  # overlap fraction removed per step while settling (the collapse of the fill)
@@ -48,6 +54,8 @@ class Simulation:
         self.settle_stats: StepStats | None = None
         self.phase = "fill"          # fill -> transient -> record -> done
         self.frames_done = 0
+        self.transient_done = 0      # steps of the transient taken so far
+        self.on_transient_checkpoint = None
         self.rotation_start = math.nan
         self.settle_time = math.nan
         self.wall_time = 0.0
@@ -113,31 +121,40 @@ class Simulation:
         solver = self.solver
         solver.omega = self.config.drum.omega
         if self.phase == "transient":
-            self.rotation_start = self.state.time
-            self.phase = "record"
+            if self.transient_done == 0:
+                self.rotation_start = self.state.time
             n = self._transient_steps()
-            bar = _bar(self.progress, n, "transient")
-            done = 0
-            while done < n:
-                k = min(500, n - done)
+            bar = _bar(self.progress, n - self.transient_done, "transient")
+            while self.transient_done < n:
+                k = min(_TRANSIENT_CHUNK, n - self.transient_done)
                 solver.advance(k)
-                done += k
+                self.transient_done += k
                 _update(bar, k, solver)
+                if (self.on_transient_checkpoint is not None and self.transient_done < n
+                        and self.transient_done % TRANSIENT_CHECKPOINT_STEPS == 0):
+                    self.on_transient_checkpoint()
             _close(bar)
+            self.phase = "record"
         frames = self.config.protocol.frames
         spf = self.steps_per_frame
         bar = _bar(self.progress, (frames - self.frames_done) * spf, "record")
+        st = self.state
         while self.frames_done < frames:
-            solver.advance(spf)
+            # the last step alone, so that its displacement gives the step-averaged velocity
+            if spf > 1:
+                solver.advance(spf - 1)
+            before = st.position.copy()
+            solver.advance(1)
+            step_mean = (st.position - before) / self.config.solver.dt
             _update(bar, spf, solver)
             self.frames_done += 1
             if self.frames_done == frames:
                 self.phase = "done"
-            st = self.state
             self.wall_time += _time.perf_counter() - t0
             t0 = _time.perf_counter()
             yield Frame(step=st.step, time=st.time, position=st.position.copy(),
-                        velocity=st.velocity.copy(), angular_velocity=st.spin.copy())
+                        velocity=st.velocity.copy(), angular_velocity=st.spin.copy(),
+                        step_mean_velocity=step_mean)
         _close(bar)
         self.wall_time += _time.perf_counter() - t0
 
@@ -150,7 +167,8 @@ class Simulation:
                   "radius": st.radius.copy(), "contact_i": ci, "contact_j": cj,
                   "contact_pn": pn, "contact_pt": pt}
         attrs = {"step": int(st.step), "time": float(st.time), "phase": self.phase,
-                 "frames_done": int(self.frames_done), "rotation_start": float(self.rotation_start),
+                 "frames_done": int(self.frames_done), "transient_done": int(self.transient_done),
+                 "rotation_start": float(self.rotation_start),
                  "settle_time": float(self.settle_time), "config": self.config.to_json(),
                  "fill": json.dumps(None if self.fill is None else self.fill.__dict__)}
         return arrays, attrs
@@ -174,6 +192,7 @@ class Simulation:
             sim.diameter = 2.0 * st.radius.copy()
             sim.phase = str(attrs["phase"])
             sim.frames_done = int(attrs["frames_done"])
+            sim.transient_done = int(attrs.get("transient_done", 0))
             sim.rotation_start = float(attrs["rotation_start"])
             sim.settle_time = float(attrs["settle_time"])
             fill = json.loads(attrs.get("fill", "null"))

@@ -9,8 +9,10 @@ Layout of a sweep directory::
 
 A finished member is never recomputed or overwritten (``force`` restarts
 everything); an interrupted one resumes from its checkpoint.  A speed's
-fields file is kept when none of its members changed, and recomputed from
-them otherwise; the report is always redrawn from the fields files.
+fields file is kept when none of its members changed and it was made with the
+same analysis options, and recomputed from them otherwise; the report is
+always redrawn from the fields files.  The wiring of each member (simulate to a
+file, coarse-grain, closure) is :mod:`drumflow.pipeline`, shared with the CLI.
 """
 
 from __future__ import annotations
@@ -21,10 +23,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+from .. import pipeline
+from ..pipeline import AnalysisOptions
 from ..types import DrumflowError
-from . import tasks
 
-__all__ = ["Member", "plan_sweep", "run_sweep", "coarse_grain_members"]
+__all__ = ["Member", "plan_sweep", "run_sweep"]
 
 
 @dataclass(frozen=True)
@@ -57,53 +60,18 @@ def _run_member(config, member: Member, force: bool, progress: bool) -> dict:
 
     cfg = with_overrides(config, **{"drum.rpm": member.rpm, "seed": member.seed})
     member.path.parent.mkdir(parents=True, exist_ok=True)
-    if not force and tasks.run_is_complete(member.path):
+    if not force and pipeline.run_is_complete(member.path):
         return {"path": str(member.path), "status": "complete (kept)"}
     resume = member.path.exists() and not force
     try:
-        summary = tasks.simulate_to_file(cfg, member.path, force=force, resume=resume, progress=progress,
+        summary = pipeline.simulate_to_file(cfg, member.path, force=force, resume=resume, progress=progress,
                                          log=lambda m: None if not progress else print(m, file=sys.stderr))
     except DrumflowError:
         if not resume:
             raise
         # a file without a usable checkpoint (killed before settling ended): start it again
-        summary = tasks.simulate_to_file(cfg, member.path, force=True, progress=progress)
+        summary = pipeline.simulate_to_file(cfg, member.path, force=True, progress=progress)
     return {"path": str(member.path), "status": "simulated", "summary": summary}
-
-
-def _member_density(path, d_mean):
-    from ..coarse import surface_density
-    from ..io import read_trajectory
-
-    return surface_density(read_trajectory(path), d_mean)
-
-
-def _member_accumulate(path, grid, snapshot: bool):
-    from ..coarse import accumulate_run
-    from ..io import read_trajectory
-
-    return accumulate_run(read_trajectory(path), grid, snapshot_frame=-1 if snapshot else None)
-
-
-def coarse_grain_members(paths: Sequence, executor, *, theta_deg=None, threshold: float = 0.2,
-                         cell: float = 1.0):
-    """Coarse-grain the members of one speed, each on a worker, merging exactly.
-
-    Pass 1 (free surface) and pass 2 (fields) run per member; their
-    accumulators are merged (Chan et al.), so the result equals
-    ``coarse_grain`` over all files at once.  ``temperature="paper"``.
-    """
-    from functools import reduce
-
-    from ..coarse import fields_from_accumulators, grid_from_density, mean_diameter
-    from ..io import read_trajectory
-
-    paths = [str(p) for p in paths]
-    d_mean = mean_diameter([read_trajectory(p) for p in paths])
-    density = reduce(lambda a, b: a.merge(b), executor.map(_member_density, paths, [d_mean] * len(paths)))
-    grid = grid_from_density(density, theta_deg=theta_deg, cell=cell)
-    accs = executor.map(_member_accumulate, paths, [grid] * len(paths), [k == 0 for k in range(len(paths))])
-    return fields_from_accumulators(reduce(lambda a, b: a.merge(b), accs), grid, threshold=threshold)
 
 
 class _Executor:
@@ -155,11 +123,13 @@ class _Executor:
 
 def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int | None = None,
               scheduler: str | None = None, force: bool = False, analyze: bool = True,
-              report: bool = True, progress: bool = True) -> dict:
-    """Simulate and coarse-grain every member (on dask when asked), analyse per speed, report."""
-    from ..closure import closure
-    from ..io import write_fields
+              report: bool = True, progress: bool = True,
+              analysis: AnalysisOptions = AnalysisOptions()) -> dict:
+    """Simulate and coarse-grain every member (on dask when asked), analyse per speed, report.
 
+    analysis: the coarse-graining options, as for ``drumflow analyze`` (the fields of a
+    speed equal those of ``analyze`` on its members' files).
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     members = plan_sweep(speeds, runs, out, base_seed=config.seed)
@@ -169,25 +139,26 @@ def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int |
         results = ex.map(_run_member, [config] * len(members), members, [force] * len(members),
                          [serial_progress] * len(members), desc="simulate")
         manifest = {"config": json.loads(config.to_json()), "speeds": list(map(float, speeds)),
-                    "runs": runs, "members": results}
+                    "runs": runs, "analysis": analysis.to_dict(), "members": results}
         fields_files = []
         if analyze:
             for rpm in speeds:
                 idx = [k for k, m in enumerate(members) if m.rpm == float(rpm)]
                 nc = out / f"fields_{_rpm_tag(rpm)}.nc"
                 fresh = any(results[k]["status"] == "simulated" for k in idx)
-                if nc.exists() and not fresh and not force:
+                same_options = nc.exists() and pipeline.fields_options(nc) == analysis.to_dict()
+                if same_options and not fresh and not force:
                     fields_files.append(str(nc))  # up to date with its members: kept
                     continue
-                fields = coarse_grain_members([members[k].path for k in idx], ex)
                 # replaced only when its members changed (or with force): derived from them
-                write_fields(nc, fields, closure(fields), force=True)
+                pipeline.analyze_files([members[k].path for k in idx], nc, analysis, force=True,
+                                       map_fn=ex.map)
                 fields_files.append(str(nc))
             manifest["fields"] = fields_files
     finally:
         ex.close()
     if report and fields_files:
-        written = tasks.report_files(fields_files, out / "report", force=True, progress=progress)
+        written = pipeline.report_files(fields_files, out / "report", force=True, progress=progress)
         manifest["report"] = str(out / "report")
         manifest["report_files"] = len(written["files"])
     (out / "sweep.json").write_text(json.dumps(manifest, indent=1, default=str))

@@ -5,7 +5,7 @@ import pytest
 
 from drumflow.io import TrajectoryWriter, read_checkpoint, read_trajectory
 from drumflow.sim import preset, with_overrides
-from drumflow.sweep import tasks
+from drumflow import pipeline as tasks
 from drumflow.types import DrumflowError
 
 

@@ -1,4 +1,5 @@
-"""Sweeps: members coarse-grained separately (serially or on dask workers) merge exactly."""
+"""Sweeps: members coarse-grained separately (serially or on dask workers) merge exactly,
+and a sweep's fields equal ``drumflow analyze`` on the same member files."""
 
 import numpy as np
 import pytest
@@ -6,8 +7,11 @@ import pytest
 from drumflow.coarse import coarse_grain
 from drumflow.io import read_trajectory
 from drumflow.sim import preset, with_overrides
-from drumflow.sweep import _Executor, coarse_grain_members, plan_sweep, run_sweep
-from drumflow.sweep import tasks
+from drumflow import pipeline
+from drumflow.cli import main
+from drumflow.io import read_fields
+from drumflow.pipeline import AnalysisOptions, coarse_grain_files
+from drumflow.sweep import _Executor, plan_sweep, run_sweep
 from drumflow.types import DrumflowError
 
 
@@ -23,7 +27,7 @@ def two_runs(tmp_path_factory):
     paths = []
     for seed in (0, 1):
         p = d / f"run{seed}.h5"
-        tasks.simulate_to_file(with_overrides(tiny(), seed=seed), p)
+        pipeline.simulate_to_file(with_overrides(tiny(), seed=seed), p)
         paths.append(p)
     return paths
 
@@ -39,7 +43,7 @@ def _same_fields(a, b):
 def test_members_merge_exactly_serial(two_runs):
     """Chan et al.'s merge: per-member accumulators merged == one pass over all runs."""
     ex = _Executor(None, None, progress=False)
-    merged = coarse_grain_members(two_runs, ex)
+    merged = coarse_grain_files(two_runs, map_fn=ex.map)
     whole = coarse_grain([read_trajectory(p) for p in two_runs])
     _same_fields(merged, whole)
     assert merged.n_runs == 2 and merged.count.sum() == 2 * 8 * 60
@@ -48,7 +52,7 @@ def test_members_merge_exactly_serial(two_runs):
 def test_members_merge_exactly_on_dask_workers(two_runs):
     ex = _Executor(2, None, progress=False)
     try:
-        merged = coarse_grain_members(two_runs, ex)
+        merged = coarse_grain_files(two_runs, map_fn=ex.map)
     finally:
         ex.close()
     whole = coarse_grain([read_trajectory(p) for p in two_runs])
@@ -76,3 +80,56 @@ def test_sweep_keeps_completed_members(tmp_path):
     again = run_sweep(cfg, [10.0], 1, out, analyze=False, report=False, progress=False)
     assert again["members"][0]["status"] == "complete (kept)"
     assert path.stat().st_mtime_ns == stamp
+
+
+def test_local_temperature_and_step_mean_velocity_merge_exactly(two_runs):
+    """Every option of the file path agrees with the in-memory coarse_grain on the same data."""
+    opts = AnalysisOptions(temperature="local", velocity="step_mean", cell=1.5, threshold=0.1)
+    merged = coarse_grain_files(two_runs, opts)
+    whole = coarse_grain([read_trajectory(p, velocity="step_mean") for p in two_runs],
+                         temperature="local", cell=1.5, threshold=0.1)
+    _same_fields(merged, whole)
+    np.testing.assert_array_equal(merged.phase, whole.phase)
+    assert merged.attrs["velocity"] == "step_mean"
+
+
+def test_step_mean_velocity_is_read_from_its_own_dataset(two_runs):
+    """Same frames, other velocity (its physics is tested in tests/sim/test_step_mean.py)."""
+    end = read_trajectory(two_runs[0])
+    mean = read_trajectory(two_runs[0], velocity="step_mean")
+    for a, b in zip(end.frames(), mean.frames()):
+        np.testing.assert_array_equal(a.position, b.position)
+        assert not np.array_equal(a.velocity, b.velocity)
+
+
+@pytest.mark.parametrize("cli_opts, opts", [
+    (["--temperature", "local", "--threshold", "0.1", "--cell", "1.5"],
+     AnalysisOptions(temperature="local", threshold=0.1, cell=1.5)),
+    (["--theta", "20", "--velocity", "step_mean"], AnalysisOptions(theta_deg=20.0, velocity="step_mean")),
+])
+def test_sweep_with_analysis_options_equals_analyze(tmp_path, cli_opts, opts):
+    """`drumflow sweep` with non-default analysis options gives the fields of `drumflow analyze`
+    on its member files (one code path, drumflow.pipeline)."""
+    cfg = tiny()
+    out = tmp_path / "sw"
+    run_sweep(cfg, [10.0], 2, out, report=False, progress=False, analysis=opts)
+    members = sorted((out / "rpm10").glob("run*.h5"))
+    assert len(members) == 2
+    nc = tmp_path / "analyzed.nc"
+    assert main(["analyze", *map(str, members), "--out", str(nc), "--no-progress", *cli_opts]) == 0
+    swept, _ = read_fields(out / "fields_rpm10.nc")
+    analyzed, _ = read_fields(nc)
+    _same_fields(swept, analyzed)
+    assert swept.attrs["analysis_options"] == opts.to_dict() == analyzed.attrs["analysis_options"]
+    assert swept.attrs["temperature"] == opts.temperature
+
+
+def test_sweep_recomputes_fields_when_the_analysis_options_change(tmp_path):
+    cfg = tiny()
+    out = tmp_path / "sw"
+    run_sweep(cfg, [10.0], 1, out, report=False, progress=False)
+    first, _ = read_fields(out / "fields_rpm10.nc")
+    run_sweep(cfg, [10.0], 1, out, report=False, progress=False,
+              analysis=AnalysisOptions(cell=2.0))
+    second, _ = read_fields(out / "fields_rpm10.nc")
+    assert first.attrs["cell_d"] == 1.0 and second.attrs["cell_d"] == 2.0
