@@ -351,7 +351,7 @@ def fig_psi_compare(fields, res):
         dm = np.nanmax(np.abs(diff)) if np.isfinite(diff).any() else 1.0
         _map(fig, axs[0, 2], fields, diff, "psi", cmap="RdBu_r", vmin=-dm, vmax=dm)
         if chosen.converged == 1:
-            axs[0, 2].set_title(rf"predicted $-$ measured; rel. $L_2$ = {chosen.psi_rel_L2:.3g} "
+            axs[0, 2].set_title(rf"pred. $-$ meas.: rel. $L_2$ {chosen.psi_rel_L2:.3g} "
                                 rf"(flowing {_fmt_err(chosen.psi_rel_L2_flowing)}, static {_fmt_err(chosen.psi_rel_L2_static)})",
                                 fontsize=7)
         else:
@@ -409,22 +409,23 @@ def fig_psi_compare(fields, res):
     else:
         rows = []
         for sv in ch.solves:
-            rows.append([sv.representation, "yes" if sv.converged == 1 else "NO", f"{sv.iterations:.0f}",
-                         f"{sv.residual_rel:.2g}"] +
+            rows.append([sv.representation, "yes" if sv.converged == 1 else "NO", f"{sv.iterations:.0f}"] +
                         [_fmt_err(v) if sv.converged == 1 else "—" for v in
                          (sv.psi_rel_L2_flowing, sv.psi_rel_L2_static, sv.T_rel_L2_flowing, sv.T_rel_L2_static)])
-        tab = axn.table(cellText=rows, colLabels=["F, G", "conv.", "steps", "resid.", "ψ fl.", "ψ st.", "T fl.", "T st."],
+        tab = axn.table(cellText=rows, colLabels=["F, G", "conv.", "steps", "ψ flow", "ψ static", "T flow", "T static"],
                         loc="upper center", cellLoc="center")
         tab.auto_set_font_size(False)
         tab.set_fontsize(6.5)
-        tab.scale(1, 1.3)
+        tab.auto_set_column_width(list(range(7)))
+        tab.scale(1, 1.4)
         notes = [f"{sv.representation}: {sv.reason}" for sv in ch.solves if sv.converged != 1]
-        ref = [f"{sv.representation}: F(measured ψ) vs T {_fmt_err(sv.T_meas_rel_L2_flowing)} / "
-               f"{_fmt_err(sv.T_meas_rel_L2_static)}" for sv in ch.solves]
-        axn.text(0.0, 0.45, textwrap.fill("relative L2 errors against the measured fields over the solved cells "
-                                          "(fl. = flowing, st. = static); for reference, " + "; ".join(ref), 70)
-                 + ("\n" + textwrap.fill("; ".join(notes), 70) if notes else ""),
-                 transform=axn.transAxes, fontsize=5.5, va="top")
+        ref = [f"{sv.representation} {_fmt_err(sv.T_meas_rel_L2_flowing)} / {_fmt_err(sv.T_meas_rel_L2_static)}"
+               for sv in ch.solves]
+        axn.text(0.0, 0.5, textwrap.fill("Relative L2 errors of the prediction against the measured fields over the "
+                                         "solved cells, per phase. For reference, F(measured ψ) against T "
+                                         "(flowing / static): " + "; ".join(ref) + ".", 62)
+                 + ("\n" + textwrap.fill("Not converged: " + "; ".join(notes), 62) if notes else ""),
+                 transform=axn.transAxes, fontsize=6, va="top")
     status = ("not solved" if ch is None else
               f"{ch.chosen} {'converged' if ch.converged == 1 else 'NOT converged'} ({ch.iterations:.0f} steps)")
     fig.suptitle(_title(fields, f"consistency check, 2D problem: {status}"))

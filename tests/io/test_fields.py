@@ -268,3 +268,122 @@ def test_error_wrong_dimensions(tmp_path):
     ds.to_netcdf(p, engine="h5netcdf")
     with pytest.raises(DrumflowError, match=r"vx has dimensions \('x', 'z'\), expected \('z', 'x'\)"):
         read_fields(p)
+
+
+# --------------------------------------------------------------------------- typed closure results
+
+LEGACY_SCALARS = (
+    "K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G", "R2_F_flowing", "R2_F_static", "R2_F_null_depth",
+    "R2_F_null_depth_flowing", "R2_F_null_depth_static", "R2_G_flowing", "R2_G_static", "R2_G_null_depth",
+    "R2_G_null_depth_flowing", "R2_G_null_depth_static", "a0_flow", "a_flow", "a_flow_err", "b_flow", "b_flow_err",
+    "c0_static", "c_static", "c_static_err", "d_static", "d_static_err", "eos_chi2_red", "eos_cov_nu_slope",
+    "eos_min_count", "eos_n_cells", "eos_slope", "eos_slope_err", "eos_surface_exclusion_d", "eos_wall_exclusion_d",
+    "min_bin_cells", "n_bins", "n_bins_in_smooth_fit", "n_cells_below_bins", "n_cells_binned", "n_cells_flowing",
+    "n_cells_static", "newton_converged", "newton_iterations", "newton_n_unknowns", "newton_residual",
+    "newton_residual_rel", "psi1d_flow_A", "psi1d_flow_B", "psi1d_flow_rms_error", "psi1d_static_bvp_rms_error",
+    "psi1d_static_rms_error", "psi2d_L2_error", "psi2d_rel_L2_error", "psi_interface_x0", "psi_meas_pde_residual_rel",
+    "rms_F", "rms_F_flowing", "rms_F_static", "rms_G", "rms_G_flowing", "rms_G_static", "vx2d_L2_error",
+    "vx2d_rel_L2_error", "vx_interface_x0", "vx_interface_x0_bvp", "x0_column_x", "z_interface_x0",
+)
+LEGACY_ARRAYS = (
+    "F_at_cell", "F_ncells", "F_smooth", "F_std", "G_cell", "G_count", "G_smooth", "G_std", "T_null_depth", "T_ref",
+    "dF", "depth_bin_mean", "eos_used", "null_depth_edges", "psi_1d_flow", "psi_1d_flow_printed", "psi_1d_static",
+    "psi_1d_static_bvp", "psi_bin_mean", "psi_pred", "psi_x0_measured", "vx_pred", "vx_x0_measured",
+)
+
+
+def _closure_of(f, **kw):
+    import warnings
+
+    from drumflow.closure import ClosureWarning, closure
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ClosureWarning)
+        return closure(f, **kw)
+
+
+@pytest.fixture(scope="module")
+def computed():
+    from tests.closure.manufactured import exp_layer_fields
+
+    f = exp_layer_fields(R=12.0, sigma_T=0.001, seed=3)
+    return f, _closure_of(f)
+
+
+def test_a_computed_closure_keeps_every_name_of_earlier_files(tmp_path, computed):
+    f, r = computed
+    p = write_fields(tmp_path / "c.nc", f, r)
+    with h5py.File(p, "r") as h:
+        layout = __import__("json").loads(h.attrs["drumflow_layout"])
+        scalars, arrays = set(layout["closure_scalars"].values()), set(layout["closure_arrays"].values())
+        for name in ("F", "G", "F_count", "psi_bin", "psi_edges"):
+            assert name in h, name
+        for name in ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G"):
+            assert name in h.attrs, name
+    assert not set(LEGACY_SCALARS) - scalars
+    assert not set(LEGACY_ARRAYS) - arrays
+    assert {"step_eos", "step_consistency_2d", "check2d_chosen", "check2d_spline_converged"} <= scalars
+    assert {"psi_pred_spline", "T_pred_forms", "F_smooth_logspline"} <= arrays
+    ds = xr.open_dataset(p)
+    try:
+        assert ds["T_pred_spline"].attrs["units"] == "g d" and ds["eos_used"].attrs["units"] == "1"
+        assert ds["G_cell"].attrs["units"] == "sqrt(g/d)" and ds["dF"].attrs["units"] == "g d / (d sqrt(g d))"
+        assert ds.attrs["step_F"] == "ok" and ds.attrs["check2d_chosen"] == "spline"
+    finally:
+        ds.close()
+
+
+def test_a_computed_closure_round_trips_into_its_typed_parts(tmp_path, computed):
+    f, r = computed
+    got_f, got = read_fields(write_fields(tmp_path / "c.nc", f, r))
+    assert_closure_equal(got, r)
+    assert got.steps == r.steps and got.options == r.options
+    assert got.eos.K == r.eos.K and np.array_equal(got.eos.used, r.eos.used)
+    assert got.check2d.chosen == r.check2d.chosen
+    assert [s.representation for s in got.check2d.solves] == [s.representation for s in r.check2d.solves]
+    for a, b in zip(got.check2d.solves, r.check2d.solves):
+        assert a.reason == b.reason and a.converged == b.converged
+        assert_arrays_identical(a.psi, b.psi)
+    assert got.forms1d.a_flow == r.forms1d.a_flow and not got.extra_scalars and not got.extra_arrays
+
+
+def test_failed_steps_are_recorded_in_the_file_and_read_back(tmp_path, computed):
+    f, _ = computed
+    Z = np.broadcast_to(f.z[:, None], f.T.shape)
+    bad = Fields(**{**f.__dict__, "nu": 0.824 * (1 - f.T / (np.minimum(Z, -0.5) * np.cos(np.deg2rad(f.theta_deg))))})
+    r = _closure_of(bad)
+    assert r.steps["eos"].status == "failed" and r.gpsi is None and r.fpsi is not None
+    p = write_fields(tmp_path / "b.nc", bad, r)
+    ds = xr.open_dataset(p)
+    try:
+        assert ds.attrs["step_eos"] == "failed" and "K = -1 <= 0" in ds.attrs["step_eos_reason"]
+        assert ds.attrs["step_G"] == "skipped" and ds.attrs["step_consistency_2d"] == "skipped"
+        assert math.isnan(ds.attrs["K"]) and "F" in ds.variables and "G" not in ds.variables
+    finally:
+        ds.close()
+    _, got = read_fields(p)
+    assert got.steps == r.steps and got.eos is None and got.gpsi is None and got.check2d is None
+    assert_closure_equal(got, r)
+    assert np.isnan(got.G).all() and got.G.shape == got.F.shape
+
+
+def test_a_file_of_an_earlier_version_reads_into_typed_parts(tmp_path, computed):
+    """Emulate an earlier file: no step_* attributes and none of the names added since."""
+    import json
+
+    f, r = computed
+    p = write_fields(tmp_path / "old.nc", f, r)
+    with h5py.File(p, "r+") as h:
+        layout = json.loads(h.attrs["drumflow_layout"])
+        for stored, key in list(layout["closure_scalars"].items()):
+            if key not in LEGACY_SCALARS:
+                del h.attrs[stored], layout["closure_scalars"][stored]
+        for stored, key in list(layout["closure_arrays"].items()):
+            if key not in LEGACY_ARRAYS:
+                del h[stored], layout["closure_arrays"][stored]
+        h.attrs["drumflow_layout"] = json.dumps(layout)
+    _, got = read_fields(p)
+    assert got.steps == {} and got.status("eos").ok and got.status("consistency_2d").ok
+    assert got.eos.K == r.eos.K and got.check2d.solves == () and got.check2d.converged == r.check2d.converged
+    assert_arrays_identical(got.check2d.psi_pred, r.check2d.psi_pred)
+    assert not got.extra_scalars and not got.extra_arrays

@@ -75,7 +75,7 @@ def test_psi_compare_shows_each_representation_and_no_nan(full):
         fig = F.fig_psi_compare(f, r)
     titles = " ".join(ax.get_title() for ax in fig.axes) + fig._suptitle.get_text()
     assert "nan" not in titles.lower()
-    assert "rel. $L_2$ = " in titles
+    assert "rel. $L_2$ 0.000" in titles  # the value itself (1e-4 on this consistent field)
     labels = [t.get_text() for ax in fig.axes for leg in [ax.get_legend()] if leg for t in leg.get_texts()]
     for rep in ("spline", "logspline", "forms"):
         assert any(rep in lab for lab in labels), (rep, labels)
