@@ -23,8 +23,7 @@ from typing import Callable, Sequence
 from .types import DrumflowError
 
 __all__ = ["AnalysisOptions", "simulate_to_file", "run_is_complete", "coarse_grain_files",
-           "fields_options", "analyze_files", "report_files", "closure_file", "closure_summary",
-           "ClosureIncomplete"]
+           "fields_options", "analyze_files", "report_files", "closure_file", "ClosureIncomplete"]
 
 CHECKPOINT_EVERY = 10  # frames between checkpoints (and after settling, and at the end)
 TEMPERATURES = ("paper", "local")
@@ -241,11 +240,6 @@ class ClosureIncomplete(DrumflowError):
     """The closure was required (``--require-closure``) and a step is not ok; the file is written."""
 
 
-def closure_summary(result) -> str:
-    """One line: the closure steps that are not ok, with their reasons ('' when all are ok)."""
-    return result.problems()
-
-
 def _closure_quiet(fields, closure_options):
     """closure() with its ClosureWarning held back (the outcome is reported once, by _closure_outcome)."""
     import warnings
@@ -258,7 +252,7 @@ def _closure_quiet(fields, closure_options):
 
 
 def _closure_outcome(result, out, require_closure, log):
-    line = closure_summary(result)
+    line = result.problems()
     if not line:
         return
     if require_closure:

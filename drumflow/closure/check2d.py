@@ -153,14 +153,10 @@ def check_2d_step(cells, fb: FBins, eos: EOSResult, opts) -> tuple[Check2DResult
     psi_pred = ch.psi if (conv and ch.psi is not None) else nan
     if conv:
         vx_pred = np.where(unknown, _vx_of(cells, np.nan_to_num(ch.psi)), np.nan)
-        e = (psi_pred - cells.psi)[unknown]
         m_vx = unknown & np.isfinite(cells.vx)
-        ev = (vx_pred - cells.vx)[m_vx]
-        errs = dict(psi_L2=float(np.sqrt(np.mean(e**2))),
-                    psi_rel_L2=float(np.linalg.norm(e) / max(np.linalg.norm(cells.psi[unknown]), 1e-300)),
-                    vx_L2=float(np.sqrt(np.mean(ev**2))) if ev.size else np.nan,
-                    vx_rel_L2=float(np.linalg.norm(ev) / max(np.linalg.norm(cells.vx[m_vx]), 1e-300))
-                    if ev.size else np.nan)
+        errs = dict(psi_L2=float(np.sqrt(np.mean((psi_pred - cells.psi)[unknown] ** 2))), psi_rel_L2=ch.psi_rel_L2,
+                    vx_L2=float(np.sqrt(np.mean((vx_pred - cells.vx)[m_vx] ** 2))) if m_vx.any() else np.nan,
+                    vx_rel_L2=ch.vx_rel_L2)
     else:
         vx_pred = nan
         errs = dict(psi_L2=np.nan, psi_rel_L2=np.nan, vx_L2=np.nan, vx_rel_L2=np.nan)
