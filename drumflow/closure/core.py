@@ -21,6 +21,7 @@ from drumflow.types import STEP_NAMES, ClosureResult, DrumflowError, Fields, Ste
 from .check2d import check_2d_step
 from .collapse import collapse_step
 from .eos import eos_step
+from .flow import flow_step
 from .fg import f_step, g_step
 from .forms1d import forms_1d_step
 from .options import ClosureOptions
@@ -148,7 +149,8 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
             try:
                 out = fn()
                 steps.setdefault(name, StepStatus("ok"))
-                return out
+                if not (strict and steps[name].status == "failed"):
+                    return out
             except DrumflowError as exc:
                 steps[name] = StepStatus("failed", str(exc).replace("\n", " "))
         if strict:
@@ -185,13 +187,12 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
         def check():
             out, status, reason = check_2d_step(c, fb, eos, opts)
             steps["consistency_2d"] = StepStatus(status, reason)
-            if strict and status == "failed":
-                raise ClosureStepError(f"closure step consistency_2d: {reason}")
             return out
 
         parts["check2d"] = run("consistency_2d", ("eos", "F"), check)
     else:
         steps["consistency_2d"] = StepStatus("skipped", "switched off (solve_2d = False)")
+    parts["flow"] = run("flow", (), lambda: flow_step(fields))
     result = ClosureResult(steps={k: steps[k] for k in STEP_NAMES if k in steps}, options=opts.to_dict(), **parts)
     line = result.problems()
     if line:
