@@ -136,25 +136,12 @@ def test_no_solution_is_reported_as_such():
 def test_ptc_matches_the_second_order_manufactured_solution():
     """The manufactured problem of test_newton (exact psi, second-order discretisation): PTC from
     psi = 0 reaches the same discrete solution as Newton, and the error halves twice per halving of h."""
-    from .test_newton import COS, R, Fp, Fpp, G, Gp, lap_exact, psi_exact
-
     errs = []
     for h in (1.0, 0.5):
-        x = np.arange(-R - 2 * h + h / 2, R + 2 * h, h)
-        z = np.arange(-R - 2 * h + h / 2, 2 * h, h)
-        X, Z = np.meshgrid(x, z)
-        pile = (np.hypot(X, Z) < R) & (Z < 0)
-        top = pile & ~np.roll(pile, -1, axis=0)
-        unknown = pile & ~top
-        exact = psi_exact(X, Z)
-        logT = np.log(-Z[unknown] * COS / 1.0)
-        fsrc = lap_exact(X, Z)[unknown] - (-Fp(exact[unknown]) * logT + G(exact[unknown]))
-        sol = solve_psi_ptc(np.where(unknown, 0.0, exact), unknown, h,
-                            lambda u: (-Fp(u) * logT + G(u) + fsrc, -Fpp(u) * logT + Gp(u)), tol=1e-11)
-        assert sol.converged
+        sol, err = solve_on_grid(h, solver=solve_psi_ptc)
         newton, _ = solve_on_grid(h)
-        assert np.allclose(sol.psi[unknown], newton.psi[unknown], atol=1e-8)
-        errs.append(np.sqrt(np.mean((sol.psi[unknown] - exact[unknown]) ** 2)))
+        assert sol.converged and np.allclose(sol.psi, newton.psi, atol=1e-8)
+        errs.append(err)
     assert 3.4 < errs[0] / errs[1] < 4.9
 
 

@@ -41,9 +41,10 @@ def Gp(p):
     return 0.3 + 0.1 * p
 
 
-def solve_on_grid(h):
+def solve_on_grid(h, solver=solve_psi_newton):
     """Half disk of radius R below z = 0, cells of side h; Dirichlet = exact psi on the top row and
-    on every cell outside; source S = -K F'(psi) log T_ref + G(psi) + f with f manufactured."""
+    on every cell outside; source S = -K F'(psi) log T_ref + G(psi) + f with f manufactured.
+    solver(start, unknown, h, source, tol=...) -> solution with .psi (Newton by default)."""
     x = np.arange(-R - 2 * h + h / 2, R + 2 * h, h)
     z = np.arange(-R - 2 * h + h / 2, 2 * h, h)
     X, Z = np.meshgrid(x, z)
@@ -58,7 +59,7 @@ def solve_on_grid(h):
         return -K * Fp(u) * logT + G(u) + f, -K * Fpp(u) * logT + Gp(u)
 
     start = np.where(unknown, 0.0, exact)  # start far from the answer: psi = 0 inside
-    sol = solve_psi_newton(start, unknown, h, source, tol=1e-11)
+    sol = solver(start, unknown, h, source, tol=1e-11)
     err = np.sqrt(np.mean((sol.psi[unknown] - exact[unknown]) ** 2))
     return sol, err
 
