@@ -36,6 +36,7 @@ from typing import Any, Iterator, Mapping
 import h5py
 import numpy as np
 
+from .._faults import hit
 from ..types import Drum, DrumflowError, Frame, Run
 from ._common import (fail, h5file, hdf5_error, jsonable as _jsonable, plane_axes, prepare_output, require_hdf5,
                       unit_factor)
@@ -46,6 +47,7 @@ __all__ = [
     "Checkpoint",
     "read_trajectory",
     "read_checkpoint",
+    "read_run_config",
     "is_h5md",
 ]
 
@@ -121,6 +123,10 @@ class TrajectoryWriter:
     ids       : optional (N,) integer ids stored as /particles/beads/id
     compression : None (default), "gzip" or "lzf" for the value datasets
     flush_every : flush to disk every this many frames (1: crash-safe per frame)
+    config_hash : stored as /parameters/drum attribute ``config_hash`` (docs/formats.md):
+                the hash of the configuration that produces this file
+    label     : the name error messages give the file (default ``path``; a writer of a
+                temporary file that will replace ``label`` names ``label``)
 
     ``write(frame)`` appends a :class:`~drumflow.types.Frame`;
     ``write_checkpoint(arrays, attrs)`` stores solver state to resume from.
@@ -141,14 +147,18 @@ class TrajectoryWriter:
         ids=None,
         compression: str | None = None,
         flush_every: int = 1,
+        config_hash: str | None = None,
+        label=None,
     ):
         self.path = Path(path)
+        self.label = Path(label) if label is not None else None
+        self.config_hash = config_hash
         self.drum = drum
         d = np.asarray(diameter, dtype=np.float64)
         if d.ndim != 1 or d.size == 0:
-            raise fail(self.path, f"diameter must be a non-empty (N,) array, got shape {d.shape}")
+            raise fail(self._where, f"diameter must be a non-empty (N,) array, got shape {d.shape}")
         if not np.all(np.isfinite(d)) or np.any(d <= 0):
-            raise fail(self.path, f"diameters must be finite and positive (bead {int(np.flatnonzero(~(np.isfinite(d) & (d > 0)))[0])})")
+            raise fail(self._where, f"diameters must be finite and positive (bead {int(np.flatnonzero(~(np.isfinite(d) & (d > 0)))[0])})")
         self.diameter = d
         self.n_beads = int(d.size)
         self.with_angular_velocity = bool(with_angular_velocity)
@@ -158,17 +168,21 @@ class TrajectoryWriter:
         self._file: h5py.File | None = None
         if append:
             if not self.path.exists():
-                raise fail(self.path, "cannot append: file does not exist")
+                raise fail(self._where, "cannot append: file does not exist")
             self._open_append(config_json)
         else:
             config = _check_json(config_json, self.path)
             if ids is not None:
                 ids = np.asarray(ids)
                 if ids.shape != (self.n_beads,) or not np.issubdtype(ids.dtype, np.integer):
-                    raise fail(self.path, f"ids must be ({self.n_beads},) integers, got {ids.dtype} {ids.shape}")
+                    raise fail(self._where, f"ids must be ({self.n_beads},) integers, got {ids.dtype} {ids.shape}")
                 ids = ids.astype(np.int64)
             prepare_output(self.path, force, "trajectory file")
             self._create(config, author, ids, compression)
+
+    @property
+    def _where(self) -> Path:
+        return self.label if self.label is not None else self.path
 
     # -- creation / reopening
 
@@ -177,11 +191,11 @@ class TrajectoryWriter:
             try:
                 self.path.unlink()
             except OSError as exc:
-                raise fail(self.path, f"cannot remove the existing file ({exc.strerror})") from None
+                raise fail(self._where, f"cannot remove the existing file ({exc.strerror})") from None
         try:
             f = h5file(self.path, "w")
         except OSError as exc:
-            raise fail(self.path, f"cannot create the file ({exc})") from None
+            raise fail(self._where, f"cannot create the file ({exc})") from None
         self._file = f
         try:
             h5 = f.create_group("h5md")
@@ -237,33 +251,36 @@ class TrajectoryWriter:
             for k, val in _drum_attrs(self.drum).items():
                 drum_grp.attrs[k] = val
             drum_grp.attrs["config"] = config
+            if self.config_hash is not None:
+                drum_grp.attrs["config_hash"] = str(self.config_hash)
             f.flush()
         except DrumflowError:
             self.close()
             raise
         except (OSError, ValueError, TypeError) as exc:
             self.close()
-            raise fail(self.path, f"cannot write the H5MD layout ({exc})") from None
+            raise fail(self._where, f"cannot write the H5MD layout ({exc})") from None
         self._n = 0
 
     def _open_append(self, config_json) -> None:
-        run = read_trajectory(self.path, validate=False)  # validates the layout
+        # validates the layout; a run checkpointed in its settling or transient has no frame yet
+        run = read_trajectory(self.path, validate=False, allow_empty=True)
         if run.n_beads != self.n_beads:
-            raise fail(self.path, f"cannot append: the file has {run.n_beads} beads, the writer {self.n_beads}")
+            raise fail(self._where, f"cannot append: the file has {run.n_beads} beads, the writer {self.n_beads}")
         if not np.allclose(run.diameter, self.diameter, rtol=1e-12, atol=0.0):
-            raise fail(self.path, "cannot append: bead diameters differ from the file's")
+            raise fail(self._where, "cannot append: bead diameters differ from the file's")
         if not _same_drum(run.drum, self.drum):
-            raise fail(self.path, f"cannot append: drum {self.drum} differs from the file's {run.drum}")
+            raise fail(self._where, f"cannot append: drum {self.drum} differs from the file's {run.drum}")
         if run.has_angular_velocity != self.with_angular_velocity:
             have = "has" if run.has_angular_velocity else "has no"
-            raise fail(self.path, f"cannot append: the file {have} angular_velocity but with_angular_velocity={self.with_angular_velocity}")
+            raise fail(self._where, f"cannot append: the file {have} angular_velocity but with_angular_velocity={self.with_angular_velocity}")
         try:
             self._file = h5file(self.path, "r+")
         except OSError as exc:
-            raise fail(self.path, f"cannot open for appending ({exc})") from None
+            raise fail(self._where, f"cannot open for appending ({exc})") from None
         if not self._file[PARTICLES + "/position/value"].maxshape[0] is None:
             self.close()
-            raise fail(self.path, "cannot append: position/value is not resizable")
+            raise fail(self._where, "cannot append: position/value is not resizable")
         self.with_step_mean_velocity = STEP_MEAN_VELOCITY in self._file[PARTICLES]
         self._n = run.n_frames
         self._resize(self._n)  # drop a trailing partial frame
@@ -295,9 +312,9 @@ class TrajectoryWriter:
     def write(self, frame: Frame) -> None:
         """Append one frame (SI, lab frame); flushed to disk every ``flush_every`` frames."""
         if self._file is None:
-            raise fail(self.path, "writer is closed")
+            raise fail(self._where, "writer is closed")
         n = self.n_beads
-        where = f"{self.path} (frame {self._n}, step {frame.step})"
+        where = f"{self._where} (frame {self._n}, step {frame.step})"
         pos = np.asarray(frame.position, dtype=np.float64)
         vel = np.asarray(frame.velocity, dtype=np.float64)
         if pos.shape != (n, 2):
@@ -354,7 +371,7 @@ class TrajectoryWriter:
         """Keep only the first ``n_frames`` frames (e.g. back to a checkpoint)."""
         n_frames = int(n_frames)
         if not 0 <= n_frames <= self._n:
-            raise fail(self.path, f"cannot truncate to {n_frames} frames (file has {self._n})")
+            raise fail(self._where, f"cannot truncate to {n_frames} frames (file has {self._n})")
         self._resize(n_frames)
         self._n = n_frames
         self._file.flush()
@@ -374,7 +391,7 @@ class TrajectoryWriter:
         the number of trajectory frames written when it was taken.
         """
         if self._file is None:
-            raise fail(self.path, "writer is closed")
+            raise fail(self._where, "writer is closed")
         f = self._file
         root = f.require_group(CHECKPOINT)
         cur = root.attrs.get("current", "")
@@ -386,10 +403,10 @@ class TrajectoryWriter:
         for name, value in arrays.items():
             name = str(name)
             if not name or "/" in name or name.startswith("."):
-                raise fail(self.path, f"checkpoint array name {name!r} is not allowed")
+                raise fail(self._where, f"checkpoint array name {name!r} is not allowed")
             a = np.asarray(value)
             if not (np.issubdtype(a.dtype, np.number) or a.dtype == np.bool_):
-                raise fail(self.path, f"checkpoint array {name!r} has unsupported dtype {a.dtype}")
+                raise fail(self._where, f"checkpoint array {name!r} has unsupported dtype {a.dtype}")
             prepared[name] = a
         try:
             for name in list(slot.keys()):
@@ -418,6 +435,7 @@ class TrajectoryWriter:
                         slot.create_dataset(name, data=a, maxshape=(None,) * a.ndim, chunks=chunks)
             for key in list(slot.attrs.keys()):
                 del slot.attrs[key]
+            hit("checkpoint")  # the slot half written (new arrays, no attributes)
             json_keys = []
             for key, value in (attrs or {}).items():
                 key = str(key)
@@ -433,7 +451,26 @@ class TrajectoryWriter:
             root.attrs["current"] = slot_name
             f.flush()
         except (OSError, TypeError, ValueError) as exc:
-            raise fail(self.path, f"cannot write the checkpoint ({exc})") from None
+            raise fail(self._where, f"cannot write the checkpoint ({exc})") from None
+
+    def move_to(self, path) -> None:
+        """Rename the open file to ``path`` (replacing it) after flushing and fsyncing it.
+
+        Used by ``simulate --force``: the new run is written under a temporary name and
+        takes the old file's place once it holds its first checkpoint (docs/formats.md).
+        """
+        from ._common import commit
+
+        if self._file is None:
+            raise fail(self._where, "writer is closed")
+        path = Path(path)
+        try:
+            self._file.flush()
+            commit(self.path, path)
+        except OSError as exc:
+            raise fail(path, f"cannot replace the file ({exc.strerror or exc})") from None
+        self.path = path
+        self.label = None
 
     def flush(self) -> None:
         if self._file is not None:
@@ -496,6 +533,22 @@ class Checkpoint:
     arrays: dict[str, np.ndarray]
     attrs: dict[str, Any]
     n_frames: int
+
+
+def read_run_config(path) -> tuple[str | None, str | None]:
+    """(config JSON, config_hash) of a trajectory file's /parameters/drum, None where absent.
+
+    Reads only those attributes, so it works on a file with no frame yet (a run killed
+    while settling); the file must be an HDF5 file (a damaged one is refused as corrupt).
+    """
+    path = Path(path)
+    with _open_h5(path) as f:
+        grp = f.get(DRUM_GROUP)
+        if not isinstance(grp, h5py.Group):
+            return None, None
+        config = _attr_read(grp.attrs["config"]) if "config" in grp.attrs else None
+        digest = _attr_read(grp.attrs["config_hash"]) if "config_hash" in grp.attrs else None
+    return (None if config is None else str(config)), (None if digest is None else str(digest))
 
 
 def read_checkpoint(path) -> Checkpoint | None:
@@ -592,13 +645,14 @@ class H5MDRun:
 
     Stands in for :class:`drumflow.types.Run`: ``drum``, ``diameter`` (m),
     ``frames()`` (a fresh iterator of :class:`Frame` per call), ``n_frames``.
-    Also ``path``, ``config_json``, ``steps``, ``times`` (s), ``ids`` (or None),
+    Also ``path``, ``config_json``, ``config_hash`` (None for files written before
+    drumflow stored one), ``steps``, ``times`` (s), ``ids`` (or None),
     ``has_angular_velocity``, ``frame(k)``.  Holds no open file handle (it can
     be pickled to worker processes).
     """
 
     def __init__(self, path: Path, drum: Drum, diameter: np.ndarray, n_frames: int, config_json: str,
-                 steps: np.ndarray, times: np.ndarray, ids, layout: _Layout):
+                 steps: np.ndarray, times: np.ndarray, ids, layout: _Layout, config_hash: str | None = None):
         self.path = path
         self.drum = drum
         self.diameter = diameter
@@ -608,6 +662,7 @@ class H5MDRun:
         self.times = times
         self.ids = ids
         self._layout = layout
+        self.config_hash = config_hash
 
     @property
     def n_beads(self) -> int:
@@ -643,12 +698,9 @@ class H5MDRun:
                 av = lay.spin_sign * av[:, lay.spin_axis]
             av = np.asarray(av, dtype=np.float64) * lay.f_av
         where = f"{self.path}"
-        if not np.isfinite(pos).all():
-            raise fail(where, f"NaN positions in frame {k} (step {int(self.steps[k])})")
-        if not np.isfinite(vel).all():
-            raise fail(where, f"NaN velocities in frame {k} (step {int(self.steps[k])})")
-        if av is not None and not np.isfinite(av).all():
-            raise fail(where, f"NaN angular velocities in frame {k} (step {int(self.steps[k])})")
+        for a, label in ((pos, "positions"), (vel, "velocities"), (av, "angular velocities")):
+            if a is not None and not np.isfinite(a).all():
+                raise fail(where, f"{_nonfinite_word(a)} {label} in frame {k} (step {int(self.steps[k])})")
         return Frame(step=int(self.steps[k]), time=float(self.times[k]), position=pos, velocity=vel, angular_velocity=av)
 
     def frames(self, start: int = 0, stop: int | None = None, stride: int = 1) -> Iterator[Frame]:
@@ -746,8 +798,13 @@ def _unit_of(ds) -> Any:
     return u
 
 
-def _scan_nonfinite(ds: h5py.Dataset, n: int) -> int:
-    """First frame < n holding a NaN/inf, reading in blocks of ~16 MiB; -1 if none."""
+def _nonfinite_word(a) -> str:
+    """How a block with a non-finite value is named: "inf" when it holds an infinity, else "NaN"."""
+    return "inf" if np.isinf(np.asarray(a, dtype=np.float64)).any() else "NaN"
+
+
+def _scan_nonfinite(ds: h5py.Dataset, n: int) -> tuple[int, str]:
+    """(first frame < n holding a NaN/inf, "NaN" or "inf"), reading in blocks of ~16 MiB; (-1, "") if none."""
     per_frame = int(np.prod(ds.shape[1:])) or 1
     block = max(1, (1 << 21) // per_frame)
     for a in range(0, n, block):
@@ -755,12 +812,46 @@ def _scan_nonfinite(ds: h5py.Dataset, n: int) -> int:
         chunk = ds[a:b]
         bad = ~np.isfinite(chunk.reshape(b - a, -1)).all(axis=1)
         if bad.any():
-            return a + int(np.flatnonzero(bad)[0])
-    return -1
+            k = int(np.flatnonzero(bad)[0])
+            return a + k, _nonfinite_word(chunk[k])
+    return -1, ""
+
+
+# A bead counts as outside the drum when its edge lies beyond 1.02 R: the importers'
+# first-frame check (catching a wrong plane, unit or drum), applied to every frame read.
+OUTSIDE_TOLERANCE = 1.02
+
+
+def _scan_positions(ds: h5py.Dataset, n: int, cols, f_pos: float, diameter: np.ndarray, drum: Drum, path,
+                    steps) -> None:
+    """Every frame's positions finite and every bead inside the drum (one read of the positions)."""
+    per_frame = int(np.prod(ds.shape[1:])) or 1
+    block = max(1, (1 << 21) // per_frame)
+    cx, cz = drum.center
+    limit = drum.radius * OUTSIDE_TOLERANCE + 1e-12
+    half = 0.5 * diameter
+    for a in range(0, n, block):
+        b = min(n, a + block)
+        chunk = ds[a:b]
+        if chunk.shape[-1] != 2:
+            chunk = chunk[..., list(cols)]
+        bad = ~np.isfinite(chunk.reshape(b - a, -1)).all(axis=1)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise fail(path, f"{_nonfinite_word(chunk[k])} positions in frame {a + k} (step {int(steps[a + k])})")
+        edge = np.hypot(chunk[..., 0] * f_pos - cx, chunk[..., 1] * f_pos - cz) + half
+        out = edge > limit
+        if out.any():
+            k, j = (int(v[0]) for v in np.nonzero(out))
+            raise fail(path, f"bead {j} lies outside the drum in frame {a + k} (step {int(steps[a + k])}): its edge "
+                             f"is {edge[k, j]:.6g} m from the centre {tuple(drum.center)}, the drum radius "
+                             f"{drum.radius:g} m (allowed: up to {OUTSIDE_TOLERANCE:g} R); check the drum "
+                             "(/parameters/drum or the drum options), the plane and the units")
 
 
 def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str | None = None,
-                    plane: str | None = None, validate: bool = True, velocity: str = "end") -> H5MDRun:
+                    plane: str | None = None, validate: bool = True, velocity: str = "end",
+                    allow_empty: bool = False) -> H5MDRun:
     """Open an H5MD trajectory for streaming frame by frame (docs/formats.md, section 3).
 
     path     : the .h5 file
@@ -770,10 +861,13 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
     group    : the particles group (default 'beads', or the only one present)
     plane    : for 3D files, the two axes forming the 2D (x, z), e.g. 'xz'
                (spin sign as in :func:`drumflow.io._common.plane_axes`)
-    validate : scan every frame for NaN/inf (frames() checks each frame anyway)
+    validate : scan every frame for NaN/inf (frames() checks each frame anyway) and for
+               beads outside the drum (edge beyond 1.02 R), refused naming the frame and bead
     velocity : which bead velocity the frames carry: "end" (the end-of-step velocity,
                /velocity) or "step_mean" (displacement over the last step / dt,
                /velocity_step_mean, written by drumflow's simulator)
+    allow_empty : accept a file with the layout but no frame yet (a run checkpointed before its
+               first frame, being resumed); otherwise such a file is refused
 
     Raises a one-line :class:`DrumflowError` naming the file and the fault.
     """
@@ -856,10 +950,11 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
         except OSError as exc:
             raise fail(path, f"cannot read step/time ({exc})") from None
         if n == 0:
-            raise fail(path, "empty trajectory (0 frames)")
+            if not allow_empty:
+                raise fail(path, "empty trajectory (0 frames)")
         if not np.isfinite(times).all():
             k = int(np.flatnonzero(~np.isfinite(times))[0])
-            raise fail(path, f"NaN time in frame {k}")
+            raise fail(path, f"{_nonfinite_word(times[k])} time in frame {k}")
 
         if diameter is not None:
             d = np.asarray(diameter, dtype=np.float64).reshape(-1)
@@ -874,13 +969,20 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
         if d.shape != (nb,):
             raise fail(path, f"{g}/diameter has {d.size} values but position/value has N={nb} beads")
         if not (np.isfinite(d).all() and (d > 0).all()):
-            raise fail(path, f"{g}/diameter has a non-positive or NaN value (bead {int(np.flatnonzero(~(np.isfinite(d) & (d > 0)))[0])})")
+            j = int(np.flatnonzero(~(np.isfinite(d) & (d > 0)))[0])
+            raise fail(path, f"{g}/diameter of bead {j} is {float(d[j])!r} m: allowed (0, inf) (finite and positive)")
 
         ids = None
         if f"{g}/id" in f and isinstance(f[f"{g}/id"], h5py.Dataset):
             raw = f[f"{g}/id"]
             if raw.ndim == 1 and raw.shape[0] == nb:
                 ids = np.asarray(raw[()])
+                order = np.argsort(ids, kind="stable")
+                same = np.flatnonzero(ids[order][1:] == ids[order][:-1])
+                if same.size:
+                    j1, j2 = sorted((int(order[same[0]]), int(order[same[0] + 1])))
+                    raise fail(path, f"{g}/id: id {ids[j1]} appears twice (beads {j1} and {j2}); every bead "
+                                     "needs its own id")
 
         the_drum = _read_drum(f, path, drum)
         config = "{}"
@@ -888,6 +990,9 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
             config = _attr_read(f[DRUM_GROUP].attrs["config"])
             if not isinstance(config, str):
                 config = str(config)
+        stored_hash = None
+        if DRUM_GROUP in f and "config_hash" in f[DRUM_GROUP].attrs:
+            stored_hash = str(_attr_read(f[DRUM_GROUP].attrs["config_hash"]))
 
         layout = _Layout(
             group=g,
@@ -907,24 +1012,25 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
 
         if validate:
             try:
-                for name, label in (("position", "positions"), ("velocity", "velocities"), ("angular_velocity", "angular velocities")):
+                _scan_positions(vals["position"], n, (a, b), layout.f_pos, d, the_drum, path, steps)
+                for name, label in (("velocity", "velocities"), ("angular_velocity", "angular velocities")):
                     if name not in vals:
                         continue
                     ds = vals[name]
                     if dim == 3 and name != "angular_velocity":
-                        k = _scan_nonfinite_cols(ds, n, (a, b))
+                        k, word = _scan_nonfinite_cols(ds, n, (a, b))
                     else:
-                        k = _scan_nonfinite(ds, n)
+                        k, word = _scan_nonfinite(ds, n)
                     if k >= 0:
-                        raise fail(path, f"NaN {label} in frame {k} (step {int(steps[k])})")
+                        raise fail(path, f"{word} {label} in frame {k} (step {int(steps[k])})")
             except OSError as exc:
                 raise fail(path, f"cannot read the frames ({exc})") from None
 
     return H5MDRun(path=path, drum=the_drum, diameter=d, n_frames=n, config_json=config,
-                   steps=steps, times=times, ids=ids, layout=layout)
+                   steps=steps, times=times, ids=ids, layout=layout, config_hash=stored_hash)
 
 
-def _scan_nonfinite_cols(ds, n, cols) -> int:
+def _scan_nonfinite_cols(ds, n, cols) -> tuple[int, str]:
     per_frame = int(np.prod(ds.shape[1:])) or 1
     block = max(1, (1 << 21) // per_frame)
     for a in range(0, n, block):
@@ -932,8 +1038,9 @@ def _scan_nonfinite_cols(ds, n, cols) -> int:
         chunk = ds[a:b][..., list(cols)]
         bad = ~np.isfinite(chunk.reshape(b - a, -1)).all(axis=1)
         if bad.any():
-            return a + int(np.flatnonzero(bad)[0])
-    return -1
+            k = int(np.flatnonzero(bad)[0])
+            return a + k, _nonfinite_word(chunk[k])
+    return -1, ""
 
 
 def copy_trajectory(run, out, *, force: bool = False, config_json: str | None = None, author: str = "drumflow") -> Path:
