@@ -20,7 +20,7 @@ from numba import njit
 
 CAP = -1
 WALL = -2
-MAXV = 512
+MAXV = 512  # vertex buffer of a polygon, grown per call when the wall needs more tangent lines
 
 
 @njit(cache=True)
@@ -61,8 +61,8 @@ def _clip(px, pz, pl, n, wx, wz, c, label, qx, qz, ql, f):
             qz[m] = pz[k] + t * (pz[k1] - pz[k])
             ql[m] = pl[k]
             m += 1
-        if m >= MAXV - 1:
-            raise ValueError("Voronoi polygon exceeds MAXV vertices")
+        if m >= qx.shape[0] - 1:
+            raise ValueError("Voronoi polygon exceeds its vertex buffer")
     return m
 
 
@@ -190,13 +190,16 @@ def voronoi_kernel(x, z, vx, vz, cx, cz, radius, cap, h, wall_dphi,
         items[fill[b]] = i
         fill[b] += 1
 
-    px = np.empty(MAXV)
-    pz = np.empty(MAXV)
-    pl = np.empty(MAXV, np.int64)
-    qx = np.empty(MAXV)
-    qz = np.empty(MAXV)
-    ql = np.empty(MAXV, np.int64)
-    f = np.empty(MAXV)
+    # a polygon has at most 4 cap corners, one edge per neighbour and one per wall tangent line
+    # (2 pi / wall_dphi of them around the whole drum), each clip adding at most one vertex
+    maxv = max(MAXV, int(2.0 * np.pi / wall_dphi) + 2 * n_beads + 16)
+    px = np.empty(maxv)
+    pz = np.empty(maxv)
+    pl = np.empty(maxv, np.int64)
+    qx = np.empty(maxv)
+    qz = np.empty(maxv)
+    ql = np.empty(maxv, np.int64)
+    f = np.empty(maxv)
     cand = np.empty(n_beads, np.int64)
     cand_d2 = np.empty(n_beads)
     r2cap = cap * cap

@@ -122,3 +122,15 @@ def test_simple_shear_on_lattice_and_on_average():
     q = res.vorticity[res.interior]
     assert np.std(q) > 1e-3  # disorder does spoil the per-bead value
     assert abs(q.mean() - s) < 5 * q.std() / np.sqrt(q.size)
+
+
+def test_few_beads_in_a_large_drum_with_a_tight_wall_tolerance():
+    """Regression (found by hypothesis: seed 43, 25 beads, radius 11): a cell spanning a long arc of
+    a finely approximated wall needs more vertices than the default buffer; the cells still tile
+    the disk (analytic: sum A_i = pi R^2 within the polygonal wall's excess 2 pi R tol)."""
+    rng = np.random.default_rng(43)
+    radius, tol = 11.0, 1e-5
+    x, z = _random_in_disk(rng, 25, radius, 0.05)
+    res = voronoi_cells(x, z, np.zeros(25), np.zeros(25), np.ones(25), drum_center=(0.0, 0.0),
+                        drum_radius=radius, cap=10 * radius, wall_tolerance=tol)
+    assert np.pi * radius**2 - 1e-9 <= res.area.sum() <= np.pi * radius**2 + 2 * np.pi * radius * tol
