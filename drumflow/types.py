@@ -18,7 +18,7 @@ import numpy as np
 
 __all__ = ["Drum", "Frame", "Run", "Snapshot", "Fields", "ClosureResult", "DrumflowError", "StepStatus",
            "EOSResult", "FResult", "GResult", "CollapseResult", "Forms1DResult", "Solve2DResult",
-           "Check2DResult", "STEP_NAMES", "rpm_to_rad_s", "rad_s_to_rpm", "speed_tag"]
+           "Check2DResult", "FlowResult", "STEP_NAMES", "rpm_to_rad_s", "rad_s_to_rpm", "speed_tag"]
 
 
 def rpm_to_rad_s(rpm: float) -> float:
@@ -180,7 +180,7 @@ def _array(nc: str, units: str | None, dims: tuple[str, ...], *, top: bool = Fal
     return field(default=None, metadata={"nc": nc, "units": units, "dims": dims, "top": top})
 
 
-STEP_NAMES = ("eos", "F", "G", "collapse", "forms_1d", "consistency_2d")
+STEP_NAMES = ("eos", "F", "G", "collapse", "forms_1d", "consistency_2d", "flow")
 STEP_STATES = ("ok", "partial", "failed", "skipped")
 
 
@@ -203,6 +203,24 @@ class StepStatus:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+
+@dataclass(frozen=True, eq=False)
+class FlowResult:
+    """Shape of the steady flow (closure step "flow"), paper units.
+
+    flowing_thickness_d (d)        : depth at x = 0 where the drum-frame v_x falls to the threshold
+    max_surface_speed (sqrt(g d))  : largest drum-frame v_x over the central half of the drum
+    mean_T_flowing (g d)           : count-weighted mean T over the flowing cells
+    flowing_fraction (1)           : share of the samples in flowing cells
+    vx_profile_x0 (z) (sqrt(g d))  : v_x in the column at x = 0 (NaN where too few samples)
+    """
+
+    flowing_thickness_d: float = _scalar("flowing_thickness_d", "d")
+    max_surface_speed: float = _scalar("max_surface_speed", "sqrt(g d)")
+    mean_T_flowing: float = _scalar("mean_T_flowing", "g d")
+    flowing_fraction: float = _scalar("flowing_fraction", "1")
+    vx_profile_x0: np.ndarray | None = _array("vx_profile_x0", "sqrt(g d)", ("z",))
 
 
 @dataclass(frozen=True, eq=False)
@@ -464,7 +482,7 @@ class Check2DResult:
 
 
 _PARTS = (("eos", EOSResult), ("fpsi", FResult), ("gpsi", GResult), ("collapse", CollapseResult),
-          ("forms1d", Forms1DResult), ("check2d", Check2DResult))
+          ("forms1d", Forms1DResult), ("check2d", Check2DResult), ("flow", FlowResult))
 _TOP_SCALARS = ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G")
 
 
@@ -541,6 +559,7 @@ class ClosureResult:
     collapse : CollapseResult (R2, RMS, null model)
     forms1d  : Forms1DResult (the paper's 1D forms, profiles at x = 0)
     check2d  : Check2DResult (the 2D problem for psi)
+    flow     : FlowResult (flowing-layer thickness, surface speed, mean flowing T)
     options  : the closure options used (name -> value), for the record
     extra_scalars, extra_arrays : entries of a file that no part claims (foreign or older
                files), kept so that a file round-trips
@@ -557,6 +576,7 @@ class ClosureResult:
     collapse: CollapseResult | None = None
     forms1d: Forms1DResult | None = None
     check2d: Check2DResult | None = None
+    flow: FlowResult | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
     extra_scalars: Mapping[str, Any] = field(default_factory=dict)
     extra_arrays: Mapping[str, tuple[tuple[str, ...], np.ndarray]] = field(default_factory=dict)
@@ -596,7 +616,7 @@ class ClosureResult:
         if step in self.steps:
             return self.steps[step]
         part = {"eos": "eos", "F": "fpsi", "G": "gpsi", "collapse": "collapse", "forms_1d": "forms1d",
-                "consistency_2d": "check2d"}[step]
+                "consistency_2d": "check2d", "flow": "flow"}[step]
         return StepStatus("ok") if getattr(self, part) is not None else StepStatus("skipped", "not recorded")
 
     @property

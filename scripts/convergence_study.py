@@ -31,32 +31,15 @@ import numpy as np
 
 
 def observables(fields) -> dict:
-    """Scalars of one coarse-grained run (paper units)."""
-    x, z, vx, T, count = fields.x, fields.z, fields.vx, fields.T, fields.count
-    ok = count >= 20
-    col = int(np.argmin(np.abs(x)))
-    prof = np.where(ok[:, col], vx[:, col], np.nan)
-    order = np.argsort(z)[::-1]  # from the top down
-    zs, vs = z[order], prof[order]
-    thickness = np.nan
-    seen = False
-    for k in range(len(zs) - 1):
-        if not np.isfinite(vs[k]):
-            continue
-        if vs[k] > fields.threshold:
-            seen = True
-        if seen and np.isfinite(vs[k + 1]) and vs[k] > fields.threshold >= vs[k + 1]:
-            zc = zs[k] + (fields.threshold - vs[k]) * (zs[k + 1] - zs[k]) / (vs[k + 1] - vs[k])
-            thickness = -zc
-            break
-    central = ok & (np.abs(x)[None, :] <= 0.5 * fields.drum_radius_d)
-    flowing = ok & (fields.phase == 1)
-    w = np.where(flowing, count, 0)
+    """Scalars of one coarse-grained run (paper units), from the closure's "flow" step."""
+    from drumflow.closure.flow import flow_step
+
+    flow = flow_step(fields)
     return {
         "theta_deg": float(fields.theta_deg),
-        "flowing_thickness_d": float(thickness),
-        "max_surface_speed": float(np.nanmax(np.where(central, vx, np.nan))),
-        "mean_T_flowing": float(np.nansum(np.where(flowing, T, 0) * w) / max(w.sum(), 1)),
+        "flowing_thickness_d": flow.flowing_thickness_d,
+        "max_surface_speed": flow.max_surface_speed,
+        "mean_T_flowing": flow.mean_T_flowing,
         "n_frames": int(fields.n_frames),
     }
 

@@ -21,6 +21,7 @@ from drumflow.types import STEP_NAMES, ClosureResult, DrumflowError, Fields, Ste
 from .check2d import check_2d_step
 from .collapse import collapse_step
 from .eos import eos_step
+from .flow import flow_step
 from .fg import f_step, g_step
 from .forms1d import forms_1d_step
 from .options import ClosureOptions
@@ -191,6 +192,7 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
         parts["check2d"] = run("consistency_2d", ("eos", "F"), check)
     else:
         steps["consistency_2d"] = StepStatus("skipped", "switched off (solve_2d = False)")
+    parts["flow"] = run("flow", (), lambda: flow_step(fields))
     result = ClosureResult(steps={k: steps[k] for k in STEP_NAMES if k in steps}, options=opts.to_dict(), **parts)
     line = result.problems()
     if line:

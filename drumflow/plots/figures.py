@@ -19,7 +19,7 @@ from drumflow import paper
 from .style import FIT_COLOR, PHASE_COLORS, REP_STYLES, colorbar, new_figure
 
 STEP_TITLES = {"eos": "equation of state", "F": "F(psi)", "G": "G(psi)", "collapse": "collapse quality",
-               "forms_1d": "1D forms", "consistency_2d": "2D consistency check"}
+               "forms_1d": "1D forms", "consistency_2d": "2D consistency check", "flow": "flow profile"}
 
 
 def step_note(res, step) -> str:
@@ -429,6 +429,34 @@ def fig_psi_compare(fields, res):
     status = ("not solved" if ch is None else
               f"{ch.chosen} {'converged' if ch.converged == 1 else 'NOT converged'} ({ch.iterations:.0f} steps)")
     fig.suptitle(_title(fields, f"consistency check, 2D problem: {status}"))
+    return fig
+
+
+def fig_flow_vs_speed(items):
+    """Free-surface slope, flowing-layer thickness at x = 0 and maximum drum-frame surface speed
+    against the rotation speed (the paper quotes the slope at 6 rpm)."""
+    fig = new_figure(8.2, 2.8)
+    om = np.array([f.omega_rpm for f, _ in items], float)
+    flow = [r.flow for _, r in items]
+    panels = [
+        (r"slope $\theta$ (deg)", [f.theta_deg for f, _ in items]),
+        (r"flowing layer at $x=0$ ($d$)", [np.nan if q is None else q.flowing_thickness_d for q in flow]),
+        (r"max $v_x$ at the surface ($\sqrt{gd}$)", [np.nan if q is None else q.max_surface_speed for q in flow]),
+    ]
+    for k, (label, vals) in enumerate(panels):
+        ax = fig.add_subplot(1, 3, k + 1)
+        vals = np.asarray(vals, float)
+        if np.isfinite(vals).any():
+            ax.plot(om, vals, "o-", color="k", ms=4, label="this work")
+        else:
+            _note(ax, items[0][1], "flow")
+        if k == 0:
+            ax.plot([6.0], [paper.SLOPE_DEG_6RPM], "s", mfc="none", color=FIT_COLOR, label="paper, 6 rpm")
+            _legend(ax, frameon=False, fontsize=7)
+        ax.set_xlabel(r"$\Omega$ (rpm)")
+        ax.set_ylabel(label)
+        ax.set_xlim(0, max([16.0] + [float(o) + 1 for o in om]))
+    fig.suptitle("Shape of the flow per rotation speed")
     return fig
 
 

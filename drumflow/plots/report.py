@@ -33,6 +33,8 @@ _ALL_SPEEDS = [
     ("F_all", F.fig_F_all, "F(&psi;) for every speed (paper fig. 5b)"),
     ("G_all", F.fig_G_all, "G(&psi;) for every speed (paper fig. 6b)"),
     ("K_table", F.fig_K_table, "K and &nu;<sub>*</sub> per speed beside the paper's values (Table 1)"),
+    ("flow_vs_speed", F.fig_flow_vs_speed, "Free-surface slope, flowing-layer thickness at x = 0 and maximum "
+                                           "drum-frame surface speed per rotation speed"),
     ("collapse", F.fig_collapse, "Collapse quality R<sup>2</sup> per speed and phase, against the depth-only null model"),
 ]
 

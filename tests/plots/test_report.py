@@ -14,7 +14,7 @@ from drumflow.types import DrumflowError
 from tests.closure.manufactured import exp_layer_fields
 
 PER_SPEED = ["vx_map", "fields", "psi_map", "eos", "T_vs_psi", "G_vs_psi", "psi_compare"]
-ALL_SPEEDS = ["F_all", "G_all", "K_table", "collapse"]
+ALL_SPEEDS = ["F_all", "G_all", "K_table", "flow_vs_speed", "collapse"]
 
 
 def _check_outputs(out_dir: Path, result, expected_names, formats):
