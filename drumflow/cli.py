@@ -107,8 +107,44 @@ def _config(args):
     )
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors in one line, like drumflow's own (docs/formats.md, section 8)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())} (see {self.prog} --help)\n")
+
+
+def _resume_config(args):
+    """simulate --resume without configuration options: the one the file was started with (--threads applied).
+
+    None with --force when the file holds none (then the options given start a new run)."""
+    from .io import read_run_config
+    from .sim import with_overrides
+    from .sim.config import config_from_dict
+
+    try:
+        stored, _ = read_run_config(args.out)
+    except DrumflowError:
+        if args.force:
+            return None
+        raise
+    if not stored and args.force:
+        return None
+    if not stored:
+        raise DrumflowError(f"{args.out}: holds no configuration to resume with (not written by drumflow simulate); "
+                            "use --force to start a new run")
+    try:
+        data = json.loads(stored)
+    except ValueError as exc:
+        raise DrumflowError(f"{args.out}: /parameters/drum attribute config is not valid JSON ({exc})") from None
+    return with_overrides(config_from_dict(data), **{"solver.threads": args.threads})
+
+
+_SIM_OPTIONS = ("preset", "config", "rpm", "seed", "dt", "tolerance", "rotations", "record_turns", "frames")
+
+
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="drumflow", description=__doc__.splitlines()[0])
+    ap = _Parser(prog="drumflow", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="verb", required=True, metavar="VERB")
 
     p = sub.add_parser("simulate", help="simulate one run of the drum into an H5MD file")
@@ -223,7 +259,11 @@ def _dispatch(args) -> int:
     from . import pipeline
 
     if args.verb == "simulate":
-        cfg = _config(args)
+        cfg = None
+        if args.resume and args.out.exists() and all(getattr(args, k) is None for k in _SIM_OPTIONS):
+            cfg = _resume_config(args)  # continue it as it was started
+        if cfg is None:
+            cfg = _config(args)  # with options: they must be the ones it was started with
         summary = pipeline.simulate_to_file(cfg, args.out, force=args.force, resume=args.resume,
                                          progress=not args.no_progress)
         print(json.dumps(summary, indent=1))

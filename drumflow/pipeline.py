@@ -20,10 +20,13 @@ from functools import reduce
 from pathlib import Path
 from typing import Callable, Sequence
 
+from . import _faults
 from .types import DrumflowError
 
 __all__ = ["AnalysisOptions", "simulate_to_file", "run_is_complete", "coarse_grain_files",
-           "fields_options", "analyze_files", "report_files", "closure_file", "ClosureIncomplete"]
+           "fields_options", "analyze_files", "report_files", "closure_file", "ClosureIncomplete",
+           "sim_config_hash", "config_differences", "check_run_config", "fields_config_hash",
+           "stored_fields_hash", "RESULT_NEUTRAL_KEYS"]
 
 CHECKPOINT_EVERY = 10  # frames between checkpoints (and after settling, and at the end)
 TEMPERATURES = ("paper", "local")
@@ -67,6 +70,112 @@ class AnalysisOptions:
         return asdict(self)
 
 
+# -- configuration hashes -------------------------------------------------------------------------
+RESULT_NEUTRAL_KEYS = ("solver.threads",)  # config keys that never change a run's results
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _float_keys() -> set:
+    """Dotted names of the SimConfig values declared float (an int given for one is the same value)."""
+    from dataclasses import fields, is_dataclass
+
+    from .sim import SimConfig
+
+    keys = set()
+    for f in fields(SimConfig):
+        if f.type in ("float", float):
+            keys.add(f.name)
+        elif is_dataclass(f.default_factory):
+            keys |= {f"{f.name}.{sf.name}" for sf in fields(f.default_factory) if sf.type in ("float", float)}
+    return keys
+
+
+def _result_config(config) -> dict:
+    """The configuration as flat dotted keys, without RESULT_NEUTRAL_KEYS, floats as floats."""
+    if hasattr(config, "to_json"):
+        config = config.to_json()
+    d = _flat(json.loads(config) if isinstance(config, str) else dict(config))
+    floats = _float_keys()
+    for key in RESULT_NEUTRAL_KEYS:
+        d.pop(key, None)
+    return {k: (float(v) if k in floats and isinstance(v, int) and not isinstance(v, bool) else v)
+            for k, v in d.items()}
+
+
+def sim_config_hash(config) -> str:
+    """The ``config_hash`` of a simulation (docs/formats.md): SHA-256 of its configuration's JSON
+    (flat dotted keys, sorted, compact) without the keys that do not change results (solver.threads)."""
+    from .io._common import config_hash
+
+    return config_hash(_result_config(config))
+
+
+def config_differences(old, new, limit: int = 4) -> str:
+    """'key = OLD there, NEW now; ...' for the result-changing keys that differ ('' when none)."""
+    a, b = _result_config(old), _result_config(new)
+    keys = [k for k in sorted(set(a) | set(b)) if a.get(k, "absent") != b.get(k, "absent")]
+    shown = [f"{k} = {a.get(k, '(absent)')!r} there, {b.get(k, '(absent)')!r} now" for k in keys[:limit]]
+    if len(keys) > limit:
+        shown.append(f"and {len(keys) - limit} more")
+    return "; ".join(shown)
+
+
+def check_run_config(path, config, what: str = "use --force to start it again with this configuration") -> None:
+    """Refuse (one line) a trajectory file that was not made with ``config``.
+
+    A file without a ``config_hash`` (written before drumflow stored one) is unknown and refused too.
+    """
+    from .io import read_run_config
+
+    stored_json, stored_hash = read_run_config(path)
+    if stored_hash is None:
+        raise DrumflowError(f"{path}: has no config_hash (written before drumflow recorded one, or not by "
+                            f"drumflow simulate): cannot tell whether it was made with this configuration; {what}")
+    if stored_hash != sim_config_hash(config):
+        diff = config_differences(stored_json or "{}", config) or "the stored configuration does not match its hash"
+        raise DrumflowError(f"{path}: was made with another configuration ({diff}); {what}")
+
+
+def fields_config_hash(analysis: dict, closure: dict, member_hashes: Sequence) -> str:
+    """The ``config_hash`` of a fields file: its analysis and closure options and its members' hashes."""
+    from .io._common import config_hash
+
+    return config_hash({"analysis": dict(analysis), "closure": dict(closure), "members": list(member_hashes)})
+
+
+def stored_fields_hash(path) -> str | None:
+    """The ``config_hash`` of a fields file (None when it has none or cannot be read)."""
+    from .io import read_fields
+
+    try:
+        fields, _ = read_fields(path)
+    except DrumflowError:
+        return None
+    value = fields.attrs.get("config_hash")
+    return None if value is None else str(value)
+
+
+def _member_hashes(paths) -> list:
+    from .io import read_run_config
+
+    return [read_run_config(p)[1] for p in paths]
+
+
+def _closure_dict(closure_options) -> dict:
+    from .closure import ClosureOptions
+
+    return ClosureOptions.make(closure_options).to_dict()
+
+
 # -- simulation -------------------------------------------------------------------------------
 def run_is_complete(path: Path) -> bool:
     """True when ``path`` holds a finished simulation (its checkpoint says so)."""
@@ -86,24 +195,48 @@ def simulate_to_file(config, out, *, force: bool = False, resume: bool = False,
                      progress: bool = False, log=None) -> dict:
     """Run the drum protocol for ``config`` into the H5MD file ``out``.
 
-    resume: continue an interrupted run from the checkpoint in ``out`` (its
-    stored config is used; a finished run is left untouched).
+    resume: continue an interrupted run from the checkpoint in ``out``; the file must have been
+    made with ``config`` (its ``config_hash``; solver.threads may differ), else it is refused
+    naming the differing keys (with ``force`` too: started again).  A finished run is left
+    untouched; a run killed before its first checkpoint (while settling) starts again.
+    force: replace an existing ``out``.  The new run is written under a temporary name beside it
+    and takes its place once it holds its first checkpoint (after settling): until then a kill
+    leaves the old file as it was.
+    A run stopped by the solver's divergence guard keeps the frames written so far and is
+    reported as a DrumflowError (one line).
     Returns the run summary (fill, NLGS statistics, overlaps, timing).
     """
     from .io import TrajectoryWriter, read_checkpoint
+    from .io._common import temp_sibling
     from .sim import Simulation, simulate
 
     out = Path(out)
     log = log or (lambda msg: print(msg, file=sys.stderr))
+    ck = None
     if resume and out.exists():
-        ck = read_checkpoint(out)
-        if ck is None:
-            raise DrumflowError(f"{out}: has no checkpoint to resume from (use --force to start again)")
+        try:
+            check_run_config(out, config, "use --force to start it again with this configuration, or resume it "
+                                          "with the options it was started with")
+        except DrumflowError:
+            if not force:
+                raise
+            log(f"{out}: not made with this configuration: --force starts it again")
+        else:
+            ck = read_checkpoint(out)
+            if ck is None:
+                log(f"{out}: no checkpoint yet (stopped while settling): starting the run again")
+                force = True
+    if ck is not None:
         if ck.attrs.get("phase") == "done":
             log(f"{out}: run already complete, nothing to do")
             summary = ck.attrs.get("summary") or "{}"
             return json.loads(summary) if isinstance(summary, str) else dict(summary)
-        sim = Simulation.from_checkpoint(ck.arrays, ck.attrs, progress=progress)
+        attrs = dict(ck.attrs)
+        stored = json.loads(attrs["config"]) if isinstance(attrs.get("config"), str) else None
+        if isinstance(stored, dict) and isinstance(stored.get("solver"), dict):
+            stored["solver"]["threads"] = config.solver.threads  # does not change results (RESULT_NEUTRAL_KEYS)
+            attrs["config"] = json.dumps(stored, sort_keys=True)
+        sim = Simulation.from_checkpoint(ck.arrays, attrs, progress=progress)
         writer = TrajectoryWriter(out, sim.drum, sim.diameter, append=True)
         if writer.n_frames > ck.n_frames:
             writer.truncate(ck.n_frames)
@@ -112,22 +245,75 @@ def simulate_to_file(config, out, *, force: bool = False, resume: bool = False,
         if out.exists() and not force:
             raise DrumflowError(f"{out}: already exists; use --force to replace it or --resume to continue it")
         sim = simulate(config, progress=progress)
-        writer = TrajectoryWriter(out, sim.drum, sim.diameter, config_json=config.to_json(), force=force,
-                                  with_step_mean_velocity=True)
-    with writer:
-        if sim.phase == "fill":
-            fill = sim.settle()
-            log(f"filled: {fill.count} beads, fill level {fill.fill_level:.3f} D, "
-                f"packing fraction {fill.packing_fraction:.3f}, settled in {sim.settle_time:.2f} s")
-            _checkpoint(writer, sim)
-        sim.on_transient_checkpoint = lambda: _checkpoint(writer, sim)
-        for frame in sim:
-            writer.write(frame)
-            if sim.frames_done % CHECKPOINT_EVERY == 0 or sim.phase == "done":
+        target = temp_sibling(out) if out.exists() else out  # --force: the old file stays until replaced
+        writer = TrajectoryWriter(target, sim.drum, sim.diameter, config_json=config.to_json(),
+                                  force=force or target != out, with_step_mean_velocity=True,
+                                  config_hash=sim_config_hash(config), label=out)
+    diverged = _diverged_errors()
+    try:
+        with writer:
+            if sim.phase == "fill":
+                fill = _settle(sim)
+                log(f"filled: {fill.count} beads, fill level {fill.fill_level:.3f} D, "
+                    f"packing fraction {fill.packing_fraction:.3f}, settled in {sim.settle_time:.2f} s")
                 _checkpoint(writer, sim)
-        summary = sim.summary()
-        _checkpoint(writer, sim, summary)
+            if writer.path != out:
+                _faults.hit("replace")
+                writer.move_to(out)  # the new run holds its first checkpoint: it replaces the old file
+            sim.on_transient_checkpoint = lambda: _checkpoint(writer, sim)
+            for frame in sim:
+                writer.write(frame)
+                _faults.hit("frame")
+                if sim.frames_done % CHECKPOINT_EVERY == 0 or sim.phase == "done":
+                    _checkpoint(writer, sim)
+            summary = sim.summary()
+            _checkpoint(writer, sim, summary)
+    except diverged as exc:
+        kept = (f"the {writer.n_frames} frames written so far are kept in it" if writer.path == out
+                else "the previous file is kept")
+        _drop_temporary(writer, out)
+        raise DrumflowError(f"{out}: the simulation diverged: {' '.join(str(exc).split())}; {kept}") from None
+    except BaseException:
+        _drop_temporary(writer, out)
+        raise
     return summary
+
+
+def _drop_temporary(writer, out: Path) -> None:
+    """Remove a --force run's temporary file that never replaced ``out`` (it holds no checkpoint)."""
+    if Path(writer.path) != out:
+        writer.close()
+        try:
+            Path(writer.path).unlink()
+        except OSError:
+            pass
+
+
+def _diverged_errors() -> tuple:
+    """The solver's divergence error (drumflow.sim.SimulationDiverged), when this version has it."""
+    from . import sim
+
+    err = getattr(sim, "SimulationDiverged", None)
+    return (err,) if isinstance(err, type) and issubclass(err, BaseException) else ()
+
+
+def _settle(sim):
+    """sim.settle(); with the 'settle' fault armed, a kill point after each chunk of solver steps."""
+    if not _faults.armed("settle"):
+        return sim.settle()
+    solver = sim.solver
+    advance = solver.advance
+
+    def advance_then_hit(n, *args, **kwargs):
+        result = advance(n, *args, **kwargs)
+        _faults.hit("settle")
+        return result
+
+    solver.advance = advance_then_hit
+    try:
+        return sim.settle()
+    finally:
+        del solver.advance
 
 
 def _checkpoint(writer, sim, summary=None) -> None:
@@ -189,17 +375,33 @@ def coarse_grain_files(paths: Sequence, options: AnalysisOptions = AnalysisOptio
     map_fn = map_fn or _serial_map
     # every file is opened (and checked: one drum, valid beads) before any pass starts
     d_mean = mean_diameter([_read(p, options.velocity) for p in paths])
-    density = reduce(lambda a, b: a.merge(b), map_fn(_member_density, paths, [d_mean] * n, vel, bars))
+    density = reduce(_merge, map_fn(_member_density, paths, [d_mean] * n, vel, bars))
     grid = grid_from_density(density, theta_deg=options.theta_deg, cell=options.cell)
-    acc = reduce(lambda a, b: a.merge(b),
-                 map_fn(_member_accumulate, paths, [grid] * n, [k == 0 for k in range(n)], vel, bars))
+    acc = reduce(_merge, map_fn(_member_accumulate, paths, [grid] * n, [k == 0 for k in range(n)], vel, bars))
     local = None
     if options.temperature == "local":
-        local = reduce(lambda a, b: a.merge(b),
-                       map_fn(_member_local_temperature, paths, [grid] * n, [acc] * n, vel, bars))
+        local = reduce(_merge, map_fn(_member_local_temperature, paths, [grid] * n, [acc] * n, vel, bars))
     fields = fields_from_accumulators(acc, grid, threshold=options.threshold, local_temperature=local)
     return replace(fields, attrs={**fields.attrs, "velocity": options.velocity,
                                   "analysis_options": options.to_dict()})
+
+
+def _merge(a, b):
+    """One exact merge of two members' accumulators (a kill point of the reliability tests)."""
+    merged = a.merge(b)
+    _faults.hit("merge")
+    return merged
+
+
+def _with_config_hash(fields, closure_options, member_hashes):
+    """``fields`` with the attributes config_hash and member_config_hashes (docs/formats.md)."""
+    analysis = fields.attrs.get("analysis_options")
+    attrs = {**fields.attrs, "member_config_hashes": list(member_hashes)}
+    if isinstance(analysis, dict):
+        attrs["config_hash"] = fields_config_hash(analysis, _closure_dict(closure_options), member_hashes)
+    else:  # a fields file from before the analysis options were recorded: its origin is unknown
+        attrs.pop("config_hash", None)
+    return replace(fields, attrs=attrs)
 
 
 def fields_options(path) -> dict | None:
@@ -230,6 +432,7 @@ def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptio
     out = Path(out)
     prepare_output(out, force, "fields file")
     fields = coarse_grain_files(paths, options, map_fn=map_fn, progress=progress)
+    fields = _with_config_hash(fields, closure_options, _member_hashes(paths))
     result = _closure_quiet(fields, closure_options)
     write_fields(out, fields, result, force=force)
     _closure_outcome(result, out, require_closure, log)
@@ -283,6 +486,11 @@ def closure_file(path, out=None, closure_options=None, *, force: bool = False, r
         prepare_output(out, force, "fields file")
     fields, _ = read_fields(path)
     opts = ClosureOptions.make(closure_options)
+    members = fields.attrs.get("member_config_hashes")
+    if isinstance(members, list):
+        fields = _with_config_hash(fields, opts, members)
+    else:  # written before drumflow recorded the members' hashes: the new closure's origin is unknown too
+        fields = replace(fields, attrs={k: v for k, v in fields.attrs.items() if k != "config_hash"})
     fields = with_threshold(fields, opts.threshold)
     if opts.threshold is not None:
         opts = _replace(opts, threshold=None)  # applied; the file records the fields' own threshold

@@ -20,6 +20,7 @@ from .h5md import (
     copy_trajectory,
     is_h5md,
     read_checkpoint,
+    read_run_config,
     read_trajectory,
 )
 from .importers import IMPORT_FORMATS, import_csv, import_h5md, import_lammps, import_trajectory
@@ -31,6 +32,7 @@ __all__ = [
     "Checkpoint",
     "read_trajectory",
     "read_checkpoint",
+    "read_run_config",
     "copy_trajectory",
     "is_h5md",
     "import_lammps",

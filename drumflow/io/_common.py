@@ -116,22 +116,29 @@ def hdf5_error(path, exc: BaseException, doing: str = "open the HDF5 file") -> D
     A file another process holds for writing (HDF5's file lock), a truncated
     file (shorter than the end-of-file address its superblock records) and a
     file whose metadata or data cannot be decoded are told apart; anything else
-    is "cannot <doing> (<h5py's message>)".
+    is "cannot <doing> (<h5py's message>)".  The error's ``reason`` attribute says which:
+    "locked", "corrupt" or "other".
     """
     text = " ".join(str(exc).split())
     low = text.lower()
     if "unable to lock file" in low:
-        return fail(path, "is open for writing by another process (a running simulation?); "
-                          "read it when the writer has finished")
+        return _reason(fail(path, "is open for writing by another process (a running simulation?); "
+                                  "read it when the writer has finished"), "locked")
     if "truncated file" in low:
         m = re.search(r"eof\s*=\s*(\d+).*stored_eof\s*=\s*(\d+)", low)
         size = f": {m.group(1)} of the {m.group(2)} bytes its header records" if m else ""
-        return fail(path, f"is corrupt: the file is truncated{size} (an interrupted copy, download or "
-                          "write); copy it again or regenerate it")
+        return _reason(fail(path, f"is corrupt: the file is truncated{size} (an interrupted copy, download or "
+                                  "write); copy it again or regenerate it"), "corrupt")
     if any(k in low for k in _CORRUPT_MARKERS):
         detail = re.sub(r"^unable to (synchronously )?\w+ \w+ \((.*)\)$", r"\2", text, flags=re.I)
-        return fail(path, f"is corrupt: HDF5 cannot decode it ({detail}); copy it again or regenerate it")
-    return fail(path, f"cannot {doing} ({text})")
+        return _reason(fail(path, f"is corrupt: HDF5 cannot decode it ({detail}); copy it again or regenerate it"),
+                       "corrupt")
+    return _reason(fail(path, f"cannot {doing} ({text})"), "other")
+
+
+def _reason(err: DrumflowError, reason: str) -> DrumflowError:
+    err.reason = reason
+    return err
 
 
 def require_hdf5(path, expected: str, kind: str = "an HDF5/NetCDF-4") -> Path:
@@ -149,7 +156,7 @@ def require_hdf5(path, expected: str, kind: str = "an HDF5/NetCDF-4") -> Path:
     except OSError:
         ok = False
     if not ok:
-        raise fail(p, f"not {kind} file (expected {expected})")
+        raise _reason(fail(p, f"not {kind} file (expected {expected})"), "corrupt")
     try:
         h5file(p, "r").close()
     except (OSError, RuntimeError, ValueError) as exc:
@@ -171,7 +178,104 @@ def prepare_output(path, force: bool, what: str = "file") -> Path:
 
 def temp_sibling(path: Path) -> Path:
     """A temporary file name next to ``path`` (same filesystem, for os.replace)."""
+    path = Path(path)
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
+def fsync_path(path, *, directory: bool = False) -> None:
+    """Flush a file's (or a directory's) data and metadata to the disk.
+
+    A directory is synced so that a rename in it survives a crash of the machine;
+    filesystems that cannot sync a directory are let be.
+    """
+    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        if directory:
+            return
+        raise
+    try:
+        os.fsync(fd)
+    except OSError:
+        if not directory:
+            raise
+    finally:
+        os.close(fd)
+
+
+def commit(tmp, path) -> Path:
+    """Move a finished temporary file onto ``path`` atomically: fsync it, rename it, fsync the directory.
+
+    A kill at any moment leaves either the previous ``path`` (or none) or the complete new one.
+    """
+    from .._faults import hit
+
+    tmp, path = Path(tmp), Path(path)
+    fsync_path(tmp)
+    hit("rename")
+    os.replace(tmp, path)
+    fsync_path(path.parent, directory=True)
+    return path
+
+
+class atomic_output:
+    """``with atomic_output(path) as tmp:`` write ``tmp``; on success it replaces ``path`` (see :func:`commit`).
+
+    On an exception the temporary file is removed and ``path`` is left as it was.  The
+    temporary name is ``.NAME.tmp-PID`` in the same directory; a process killed while
+    writing leaves that hidden file behind, never a partial ``path``.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.tmp = temp_sibling(self.path)
+
+    def __enter__(self) -> Path:
+        _unlink(self.tmp)
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc_type is None:
+                try:
+                    commit(self.tmp, self.path)
+                except OSError as err:
+                    raise fail(self.path, f"cannot write the file ({err.strerror or err})") from None
+        finally:
+            _unlink(self.tmp)
+
+
+def _unlink(path: Path) -> None:
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        pass
+    except OSError:
+        pass
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """Write a text file atomically (temporary sibling, fsync, rename)."""
+    with atomic_output(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    return Path(path)
+
+
+def config_hash(config) -> str:
+    """SHA-256 (hex) of a JSON-able configuration: keys sorted, compact separators.
+
+    The trajectories' and fields files' ``config_hash`` (docs/formats.md); equal
+    configurations give equal hashes whatever their key order.
+    """
+    import hashlib
+    import json
+
+    if isinstance(config, str):
+        config = json.loads(config)
+    text = json.dumps(jsonable(config), sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def first_true(mask: np.ndarray) -> int:

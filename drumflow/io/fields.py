@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 from pathlib import Path
 from typing import Any
@@ -42,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..types import ClosureResult, DrumflowError, Fields, Snapshot
-from ._common import fail, h5file, jsonable as _jsonable, prepare_output, require_hdf5, temp_sibling
+from ._common import commit, fail, h5file, jsonable as _jsonable, prepare_output, require_hdf5, temp_sibling
 
 __all__ = ["write_fields", "read_fields", "is_fields_file", "GRID_VARIABLES", "UNITS"]
 
@@ -347,7 +346,7 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
     tmp = temp_sibling(path)
     try:
         ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
-        os.replace(tmp, path)
+        commit(tmp, path)  # fsynced, then renamed: a kill leaves the old file or the complete new one
     except (OSError, ValueError, TypeError) as exc:
         raise fail(where, f"cannot write the NetCDF file ({exc})") from None
     finally:

@@ -1044,7 +1044,15 @@ def _scan_nonfinite_cols(ds, n, cols) -> tuple[int, str]:
 
 
 def copy_trajectory(run, out, *, force: bool = False, config_json: str | None = None, author: str = "drumflow") -> Path:
-    """Write any Run-like object (drum, diameter, frames()) to ``out`` in drumflow's H5MD layout."""
+    """Write any Run-like object (drum, diameter, frames()) to ``out`` in drumflow's H5MD layout.
+
+    The file is written under a temporary name and moved onto ``out`` when complete (fsync,
+    rename): a failure or a kill leaves ``out`` as it was.  Its ``config_hash`` is that of
+    ``config_json``.
+    """
+    from ._common import commit, config_hash, temp_sibling
+
+    out = prepare_output(out, force, "trajectory file")
     it = iter(run.frames())
     first = next(it, None)
     if first is None:
@@ -1052,10 +1060,20 @@ def copy_trajectory(run, out, *, force: bool = False, config_json: str | None = 
     with_av = first.angular_velocity is not None
     if config_json is None:
         config_json = getattr(run, "config_json", "{}")
+    config_json = _check_json(config_json, out)
     ids = getattr(run, "ids", None)
-    with TrajectoryWriter(out, run.drum, run.diameter, config_json=config_json, author=author, force=force,
-                          with_angular_velocity=with_av, ids=ids) as w:
-        w.write(first)
-        for fr in it:
-            w.write(fr)
+    tmp = temp_sibling(out)
+    try:
+        with TrajectoryWriter(tmp, run.drum, run.diameter, config_json=config_json, author=author, force=True,
+                              with_angular_velocity=with_av, ids=ids, config_hash=config_hash(config_json),
+                              label=out) as w:
+            w.write(first)
+            for fr in it:
+                w.write(fr)
+        commit(tmp, out)
+    except OSError as exc:
+        raise fail(out, f"cannot write the file ({exc.strerror or exc})") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     return Path(out)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import gzip
 import io
 import json
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
@@ -26,8 +27,9 @@ from typing import Iterator, Sequence
 import h5py
 import numpy as np
 
+from .._faults import hit
 from ..types import Drum, DrumflowError, Frame
-from ._common import fail, plane_axes, prepare_output, require_file, unit_system
+from ._common import commit, config_hash, fail, plane_axes, prepare_output, require_file, temp_sibling, unit_system
 from .h5md import H5MDRun, TrajectoryWriter, copy_trajectory, read_trajectory
 
 __all__ = ["import_lammps", "import_csv", "import_h5md", "import_trajectory", "parse_columns", "cli_options",
@@ -68,6 +70,30 @@ def _open_text(path: Path):
         return open(path, "r", encoding="utf-8", errors="replace")
     except OSError as exc:
         raise fail(path, f"cannot open ({exc.strerror or exc})") from None
+
+
+def _guarded(path: Path, frames: Iterator) -> Iterator:
+    """The frames of a text source, with a damaged or truncated gzip stream reported in one line."""
+    try:
+        yield from frames
+    except EOFError:
+        raise fail(path, "is corrupt: the gzip stream ends before its end marker (a truncated file); "
+                         "copy it again or regenerate it") from None
+    except (gzip.BadGzipFile, zlib.error) as exc:
+        raise fail(path, f"is corrupt: not a valid gzip stream ({exc}); copy it again or regenerate it") from None
+    except OSError as exc:
+        raise fail(path, f"cannot read ({exc.strerror or exc})") from None
+
+
+def _finish(writer, tmp: Path, out: Path) -> H5MDRun:
+    """Close an import's temporary file and move it onto ``out`` (fsync, rename): never a partial ``out``."""
+    writer.close()
+    try:
+        commit(tmp, out)
+    except OSError as exc:
+        _remove(tmp)
+        raise fail(out, f"cannot write the file ({exc.strerror or exc})") from None
+    return read_trajectory(out)
 
 
 def _sources(src) -> list[Path]:
@@ -271,6 +297,7 @@ def import_lammps(
     if units is not None:
         unit_system(units, sources[0])
     out = prepare_output(out, force, "trajectory file")
+    tmp = temp_sibling(out)  # written there, moved onto out when complete
     ax = "xyz"
     writer = None
     ref_ids = ref_d = None
@@ -279,7 +306,7 @@ def import_lammps(
     n_written = 0
     try:
         for path in sources:
-            for fr in _iter_dump(path, first_step):
+            for fr in _guarded(path, _iter_dump(path, first_step)):
                 if fr.data is None:
                     continue
                 where = f"{path}:{fr.line}"
@@ -355,9 +382,12 @@ def import_lammps(
                     cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "lammps",
                                                      "plane": plane, "units": units or fr.units or "si",
                                                      "timestep": timestep, "first_step": first_step})
-                    writer = TrajectoryWriter(out, drum, d, config_json=cfg, force=force,
-                                              with_angular_velocity=spin is not None, ids=ids_sorted)
+                    writer = TrajectoryWriter(tmp, drum, d, config_json=cfg, force=True,
+                                              with_angular_velocity=spin is not None, ids=ids_sorted,
+                                              config_hash=config_hash(cfg), label=out)
                 else:
+                    if check_drum:
+                        _check_inside(where, pos, d, drum, f"--plane (now {plane}), --units")
                     what = _id_change(ref_ids, ids_sorted)
                     if what:
                         raise fail(where, f"step {fr.step} has {ids.size} atoms, the first frame {ref_ids.size} ({what}); atoms must not be inserted or deleted")
@@ -367,17 +397,17 @@ def import_lammps(
                     if (spin is None) == writer.with_angular_velocity:
                         raise fail(where, f"step {fr.step}: column omega{ax[c]} present in some frames only")
                 writer.write(Frame(step=fr.step, time=t, position=pos, velocity=vel, angular_velocity=spin))
+                hit("import")
                 last_step = fr.step
                 n_written += 1
     except BaseException:
         if writer is not None:
             writer.close()
-            _remove(out)
+        _remove(tmp)
         raise
     if writer is None:
         raise fail(sources[0], "no frames found" + (f" at or after step {first_step} (--first-step)" if first_step is not None else ""))
-    writer.close()
-    return read_trajectory(out)
+    return _finish(writer, tmp, out)
 
 
 def _auto_plane(fr: _DumpFrame) -> str:
@@ -575,12 +605,13 @@ def import_csv(
     _check_first_step(first_step)
     length, tscale = unit_system(units, sources[0])
     out = prepare_output(out, force, "trajectory file")
+    tmp = temp_sibling(out)  # written there, moved onto out when complete
     writer = None
     ref_ids = ref_d = None
     last = None
     try:
         for path in sources:
-            for fkey, lines, rows, cols in _iter_csv(path, mapping):
+            for fkey, lines, rows, cols in _guarded(path, _iter_csv(path, mapping)):
                 where = f"{path}:{lines[0]}"
                 frame_no = int(_csv_block(path, lines[:1], rows[:1], cols["frame"], "frame", int)[0])
                 ids = _csv_block(path, lines, rows, cols["id"], "id", int)
@@ -631,9 +662,12 @@ def import_csv(
                     cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "csv",
                                                      "units": units or "si", "columns": mapping,
                                                      "first_step": first_step})
-                    writer = TrajectoryWriter(out, drum, d, config_json=cfg, force=force,
-                                              with_angular_velocity=spin is not None, ids=ids_sorted)
+                    writer = TrajectoryWriter(tmp, drum, d, config_json=cfg, force=True,
+                                              with_angular_velocity=spin is not None, ids=ids_sorted,
+                                              config_hash=config_hash(cfg), label=out)
                 else:
+                    if check_drum:
+                        _check_inside(where, pos, d, drum, "--units")
                     what = _id_change(ref_ids, ids_sorted)
                     if what:
                         raise fail(where, f"frame {fkey} has {ids.size} beads, the first frame {ref_ids.size} ({what})")
@@ -642,18 +676,18 @@ def import_csv(
                         row = int(order[j])
                         raise fail(f"{path}:{lines[row]}", f"column {cols[size] + 1} ({size!r}): bead id {ref_ids[j]} changes diameter")
                 writer.write(Frame(step=step, time=float(times[0]) * tscale, position=pos, velocity=vel, angular_velocity=spin))
+                hit("import")
                 last = frame_no
     except BaseException:
         if writer is not None:
             writer.close()
-            _remove(out)
+        _remove(tmp)
         raise
     if writer is None:
         if first_step is not None and last is not None:
             raise fail(sources[0], f"no frames at or after step {first_step} (--first-step)")
         raise fail(sources[0], "no data rows after the header")
-    writer.close()
-    return read_trajectory(out)
+    return _finish(writer, tmp, out)
 
 
 # --------------------------------------------------------------------------- H5MD from other tools
@@ -745,11 +779,7 @@ def import_h5md(src, out, drum: Drum | None = None, *, force: bool = False, grou
         run.config_json if run.config_json not in ("", "{}") else json.dumps({"source": str(src), "format": "h5md"})
     )
     view = run if first_step is None else _FromStep(run, first_step)
-    try:
-        copy_trajectory(view, out, force=force, config_json=cfg)
-    except BaseException:
-        _remove(out)
-        raise
+    copy_trajectory(view, out, force=force, config_json=cfg)  # atomic: a failure leaves out as it was
     return read_trajectory(out)
 
 

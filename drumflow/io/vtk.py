@@ -33,7 +33,7 @@ from xml.sax.saxutils import escape, quoteattr
 import numpy as np
 
 from ..types import DrumflowError
-from ._common import fail, require_hdf5
+from ._common import fail, require_hdf5, write_text_atomic
 from .fields import GRID_VARIABLES, is_fields_file, read_fields
 from .h5md import is_h5md, read_trajectory
 
@@ -150,7 +150,8 @@ def _prepare_dir(out_dir: Path, names: list[str], force: bool) -> None:
 
 def _write(path: Path, text: str) -> Path:
     try:
-        path.write_text(text, encoding="ascii")
+        text.encode("ascii")
+        write_text_atomic(path, text)  # temporary sibling, fsync, rename
     except OSError as exc:
         raise fail(path, f"cannot write ({exc.strerror or exc})") from None
     return path

@@ -12,6 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from drumflow import paper
+from drumflow.io._common import atomic_output, write_text_atomic
 from drumflow.types import STEP_NAMES, ClosureResult, DrumflowError, Fields, speed_tag
 
 from . import figures as F
@@ -140,16 +141,17 @@ def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("
             written[name] = {}
             for fmt in formats:
                 p = out / f"{name}.{fmt}"
-                fig.savefig(p, format=fmt)
+                with atomic_output(p) as tmp:  # a kill leaves the old figure or the new one, never half
+                    fig.savefig(tmp, format=fmt)
                 written[name][fmt] = str(p)
             captions[name] = (cap, tag)
             fig.clear()
     summ = summary_dict(items)
     summ["figures"] = {k: {fmt: os.path.basename(p) for fmt, p in v.items()} for k, v in written.items()}
     summary_path = out / "summary.json"
-    summary_path.write_text(json.dumps(summ, indent=2, allow_nan=False))
+    write_text_atomic(summary_path, json.dumps(summ, indent=2, allow_nan=False))
     html_path = out / "report.html"
-    html_path.write_text(_html(items, tags, summ, written, captions, formats))
+    write_text_atomic(html_path, _html(items, tags, summ, written, captions, formats))
     files = [p for v in written.values() for p in v.values()] + [str(summary_path), str(html_path)]
     return {"figures": written, "summary": str(summary_path), "html": str(html_path), "files": files}
 

@@ -317,6 +317,9 @@ def load_config(path: str | Path | None = None, *, preset_name: str | None = Non
     except tomllib.TOMLDecodeError as exc:
         raise DrumflowError(f"{path}: not valid TOML: {exc}") from None
     name = preset_name or data.get("preset", "paper")
+    if not isinstance(name, str):
+        raise DrumflowError(f"{path}: config: preset = {name!r} has the wrong type: expected a string, "
+                            f"allowed {sorted(PRESETS)}")
     try:
         return config_from_dict(data, preset(name))
     except DrumflowError as exc:
