@@ -18,7 +18,7 @@ from .core import Cells, ClosureStepError, ClosureWarning, closure, prepare_cell
 from .fg import f_step, g_step
 from .forms1d import forms_1d_step
 from .options import REPRESENTATIONS, ClosureOptions
-from .smooth import LogSpline, PhaseForms, logistic_phase_fit
+from .smooth import Continued, LogSpline, PhaseForms, logistic_phase_fit
 from .solve2d import PTCSolution, harmonic_start, solve_psi_ptc
 from .eos import EOSExclusion, EOSFit, eos_mask, eos_step, fit_eos, wall_distance
 from .newton import NewtonConvergenceError, NewtonSolution, laplacian_system, solve_psi_newton
@@ -49,6 +49,7 @@ __all__ = [
     "problem_2d",
     "representation_curves",
     "LogSpline",
+    "Continued",
     "PhaseForms",
     "logistic_phase_fit",
     "PTCSolution",

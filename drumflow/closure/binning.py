@@ -219,6 +219,9 @@ class PsiSpline:
     psi, y : bin abscissae (> 0) and values; w : weights (e.g. cells per bin)
     lam    : smoothing penalty on int y''(psi)^2 dpsi, None = chosen by generalised
              cross-validation over a fixed grid of penalties (:func:`gcv_lambda`)
+    parity : None, or "even" / "odd": fit the points together with their mirror images about
+             psi = 0 (y(-psi) = y(psi) or -y(psi)), so the curve has y'(0) = 0 (even) or
+             y(0) = 0 (odd) and covers psi <= 0 too
     Call ``curve(psi, nu)`` for the value (nu=0), dy/dpsi (nu=1) or d2y/dpsi2 (nu=2).
     Beyond the data range the curve continues linearly in psi (value and slope of
     the end point), so nu=2 is 0 there.
@@ -229,7 +232,7 @@ class PsiSpline:
     gives F' = F_u / psi, which multiplies that noise by 1/psi).
     """
 
-    def __init__(self, psi, y, w=None, lam=None, name: str = "F"):
+    def __init__(self, psi, y, w=None, lam=None, name: str = "F", parity: str | None = None):
         psi = np.asarray(psi, float)
         y = np.asarray(y, float)
         ok = np.isfinite(psi) & np.isfinite(y) & (psi > 0)
@@ -245,6 +248,13 @@ class PsiSpline:
         p = psi[ok][o]
         ww = None if w is None else w[ok][o] / np.mean(w[ok])
         yy = y[ok][o]
+        if parity is not None:  # mirror the points about psi = 0: an even or odd curve
+            if parity not in ("even", "odd"):
+                raise DrumflowError(f"PsiSpline parity: {parity!r} is not 'even' or 'odd'")
+            sign = 1.0 if parity == "even" else -1.0
+            p, yy = np.r_[-p[::-1], p], np.r_[sign * yy[::-1], yy]
+            ww = None if ww is None else np.r_[ww[::-1], ww]
+        self.parity = parity
         if lam is None:
             lam = gcv_lambda(p, yy, ww)
         self.lam = float(lam)

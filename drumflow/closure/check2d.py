@@ -24,7 +24,7 @@ from .binning import PsiSpline, bin_stats
 from .fg import FBins, fit_weights, g_cells
 from .forms1d import phase_fits
 from .newton import laplacian_system
-from .smooth import LogSpline, PhaseForms, logistic_phase_fit
+from .smooth import Continued, LogSpline, PhaseForms, logistic_phase_fit
 from .solve2d import solve_psi_ptc
 
 __all__ = ["check_2d_step", "representation_curves", "problem_2d"]
@@ -45,7 +45,7 @@ def representation_curves(rep: str, cells, fb: FBins, K: float, logTref, *, smoo
     st = fb.stats
     w = fit_weights(st, min_bin_cells)
     if rep == "spline":
-        Fc = fb.curve
+        Fc = PsiSpline(st.coord_mean, st.mean, w, lam=smoothing, name="F", parity="even")
     elif rep == "logspline":
         Fc = LogSpline(st.coord_mean, st.mean, w, space="log", monotone=True, name="F")
     elif rep == "forms":
@@ -55,17 +55,21 @@ def representation_curves(rep: str, cells, fb: FBins, K: float, logTref, *, smoo
                         name="F")
     else:
         raise DrumflowError(f"closure option representations: {rep!r} is not logspline, forms or spline")
+    if rep != "forms":
+        Fc = Continued(Fc, 1)
     cell = g_cells(cells, lambda p: Fc(p, 1), K, logTref)
     pile = cells.pile
     gst = bin_stats(cells.psi[pile], cell[pile], cells.cnt[pile], fb.edges)
     gw = fit_weights(gst, min_bin_cells)
     if rep == "spline":
-        Gc = PsiSpline(gst.coord_mean, gst.mean, gw, lam=smoothing, name="G")
+        Gc = PsiSpline(gst.coord_mean, gst.mean, gw, lam=smoothing, name="G", parity="odd")
     elif rep == "logspline":
         Gc = LogSpline(gst.coord_mean, gst.mean, gw, space="auto", monotone=False, name="G")
     else:
         gf = phase_fits(cells, fb.binned, cell)
         Gc = PhaseForms((0.0, gf["d_static"]), (gf["b_flow"],), Fc.psi_j, Fc.delta, name="G")
+    if rep != "forms":
+        Gc = Continued(Gc, 0)
     return Fc, Gc, gst
 
 

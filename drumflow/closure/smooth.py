@@ -29,7 +29,7 @@ from scipy.optimize import lsq_linear, minimize
 
 from drumflow.types import DrumflowError
 
-__all__ = ["LogSpline", "PhaseForms", "logistic_phase_fit"]
+__all__ = ["LogSpline", "PhaseForms", "Continued", "logistic_phase_fit"]
 
 
 def _design(u, t, k=3):
@@ -234,3 +234,36 @@ class PhaseForms:
             d2s, d2f = self.static.deriv(2)(psi), self.flowing.deriv(2)(psi)
             return (1 - p) * d2s + p * d2f + 2 * dp * (d1f - d1s) + d2p * (yf - ys)
         raise ValueError("nu must be 0, 1 or 2")
+
+
+
+class Continued:
+    """A fitted curve inside its range [p_lo, p_hi], continued beyond with the Taylor polynomial
+    of degree ``order`` at the end point: 1 (linear: for F) or 0 (constant: for G).
+
+    Why: inside the bins G and F' are tied (G = q + K F' log T_ref binned), so that G' follows
+    K F'' <log T_ref>; beyond the data a linear F (F'' = 0) with a constant G keeps that tie, and
+    the source's psi-derivative -K F'' log T_ref + G' is zero there: the Laplacian alone governs
+    the cells outside the bins (at the wall, psi below the lowest bin, often negative from noise).
+    A G continued with its end slope instead can make the problem run away there.
+    """
+
+    def __init__(self, curve, order: int):
+        if order not in (0, 1):
+            raise DrumflowError(f"Continued order: {order!r} is not 0 or 1")
+        self.curve, self.order = curve, order
+        self.p_lo, self.p_hi = float(curve.p_lo), float(curve.p_hi)
+        ends = np.array([self.p_lo, self.p_hi])
+        self.y, self.s = curve(ends, 0), curve(ends, 1)
+        self.psi_j = getattr(curve, "psi_j", None)
+
+    def __call__(self, psi, nu: int = 0):
+        if nu not in (0, 1, 2):
+            raise ValueError("nu must be 0, 1 or 2")
+        psi = np.asarray(psi, float)
+        out = np.asarray(self.curve(np.clip(psi, self.p_lo, self.p_hi), nu), float).copy()
+        for k, sel in enumerate((psi < self.p_lo, psi > self.p_hi)):
+            q = psi[sel] - (self.p_lo, self.p_hi)[k]
+            slope = self.s[k] if self.order == 1 else 0.0
+            out[sel] = (self.y[k] + slope * q, slope + 0 * q, 0 * q)[nu]
+        return out

@@ -27,8 +27,13 @@ def fields():
 
 def _analyze(monkeypatch, tmp_path, capsys, f, *extra):
     """drumflow analyze with the coarse-graining replaced by ``f`` (the closure handling under test)."""
+    from drumflow.io import TrajectoryWriter
+    from tests.io.conftest import DRUM, make_diameter, make_frames
+
     monkeypatch.setattr(pipeline, "coarse_grain_files", lambda paths, options, **kw: f)
-    (tmp_path / "run.h5").write_bytes(b"")
+    with TrajectoryWriter(tmp_path / "run.h5", DRUM, make_diameter(5), force=True) as w:  # a valid (tiny) input
+        for fr in make_frames(5, 2):
+            w.write(fr)
     code = main(["analyze", str(tmp_path / "run.h5"), "--out", str(tmp_path / "f.nc"), "--no-progress", *extra])
     out = capsys.readouterr()
     return code, out.out, out.err.strip().splitlines()

@@ -73,3 +73,28 @@ def test_psi_spline_is_c2_through_its_ends():
     s = PsiSpline(P, F_TRUE, np.ones(P.size))
     for inside in (s.p_lo * (1 + 1e-9), s.p_hi * (1 - 1e-9)):  # just inside each end
         assert abs(s(np.array([inside]), 2)[0]) < 1e-6 * np.max(np.abs(s(P, 2)))
+
+
+def test_even_and_odd_splines_vanish_as_a_medium_at_rest():
+    """parity="even" gives F'(0) = 0, parity="odd" G(0) = 0, the wall's conditions; they cover psi < 0."""
+    G = 0.17 * P / (0.05 + P)
+    f = PsiSpline(P, F_TRUE, np.ones(P.size), parity="even")
+    g = PsiSpline(P, G, np.ones(P.size), parity="odd")
+    zero = np.array([0.0])
+    assert abs(f(zero, 1)[0]) < 1e-9 and abs(g(zero)[0]) < 1e-9
+    q = np.array([0.3, 1.0])
+    assert np.allclose(f(-q), f(q)) and np.allclose(g(-q), -g(q))
+    assert np.max(np.abs(g(P) - G)) < 0.02 * G.max()
+
+
+def test_continued_is_linear_for_F_and_constant_for_G_beyond_the_range():
+    from drumflow.closure import Continued
+
+    s = LogSpline(P, F_TRUE, 1 / (0.01 * F_TRUE) ** 2, space="log")
+    F, G = Continued(s, 1), Continued(s, 0)
+    out = np.array([1e-5, 20.0])
+    ends = np.array([s.p_lo, s.p_hi])
+    assert np.allclose(F(out, 1), s(ends, 1)) and np.all(F(out, 2) == 0)
+    assert np.allclose(G(out), s(ends)) and np.all(G(out, 1) == 0)
+    inside = np.geomspace(2e-3, 4.0, 9)
+    assert np.array_equal(F(inside, 2), s(inside, 2))
