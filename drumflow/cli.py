@@ -62,8 +62,8 @@ def _add_closure_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--min-bin-cells", type=int, metavar="N", help="bins with fewer cells are left out of the smooth fits")
     g.add_argument("--threshold", type=float, metavar="X", help="phase threshold: flowing where vx > X (sqrt(g d)); "
                                                                 "default: the file's")
-    g.add_argument("--representations", nargs="+", choices=["logspline", "forms", "spline"], metavar="R",
-                   help="smooth F and G for the 2D check, first reported: logspline, forms, spline")
+    g.add_argument("--representations", nargs="+", choices=["spline", "forms", "logspline"], metavar="R",
+                   help="smooth F and G for the 2D check, first reported (default: spline forms)")
     g.add_argument("--tol", type=float, metavar="X", help="2D check: converged when relative residual <= X")
     g.add_argument("--max-iter", type=int, metavar="N", help="2D check: at most N solver steps")
     g.add_argument("--no-2d", action="store_true", help="skip the 2D consistency check")

@@ -8,8 +8,9 @@ Solver: pseudo-transient continuation (:func:`drumflow.closure.solve2d.solve_psi
 when the RMS residual is <= tol times the larger RMS of the two sides.
 
 F and G enter as smooth curves (:mod:`drumflow.closure.smooth`), one solve per representation:
-"logspline" (P-spline in log psi, F nondecreasing), "forms" (the paper's per-phase forms joined by
-the measured flowing fraction), "spline" (the smoothing spline in psi that gives F' for G).  For
+"spline" (the smoothing spline in psi, fitted even for F and odd for G about psi = 0), "forms" (the
+paper's per-phase forms joined by the measured flowing fraction), "logspline" (P-spline in log psi,
+F nondecreasing).  For
 each, G is re-binned with that representation's F' (q + K F_r'(psi) log T_ref), so that F and G
 of one solve belong together.
 """

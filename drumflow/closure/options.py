@@ -16,7 +16,7 @@ from .eos import EOSExclusion
 
 __all__ = ["ClosureOptions", "REPRESENTATIONS", "EOS_WEIGHTS"]
 
-REPRESENTATIONS = ("logspline", "forms", "spline")
+REPRESENTATIONS = ("spline", "forms", "logspline")
 EOS_WEIGHTS = ("count", "equal")
 
 
@@ -41,7 +41,7 @@ class ClosureOptions:
                                     the fields' own phase
     solve_2d                      : run the 2D consistency check
     representations               : the smooth F, G the 2D check is solved with, first = reported
-                                    under the legacy names ("logspline", "forms", "spline")
+                                    under the legacy names ("spline", "forms", "logspline")
     tol (1)                       : 2D convergence: relative residual <= tol
     max_iter (1)                  : 2D solver steps at most
     """
@@ -58,7 +58,7 @@ class ClosureOptions:
     min_bin_cells: int = 5
     threshold: float | None = None
     solve_2d: bool = True
-    representations: tuple[str, ...] = ("spline", "logspline", "forms")
+    representations: tuple[str, ...] = ("spline", "forms")
     tol: float = 1e-8
     max_iter: int = 200
 

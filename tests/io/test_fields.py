@@ -323,7 +323,7 @@ def test_a_computed_closure_keeps_every_name_of_earlier_files(tmp_path, computed
     assert not set(LEGACY_SCALARS) - scalars
     assert not set(LEGACY_ARRAYS) - arrays
     assert {"step_eos", "step_consistency_2d", "check2d_chosen", "check2d_spline_converged"} <= scalars
-    assert {"psi_pred_spline", "T_pred_forms", "F_smooth_logspline"} <= arrays
+    assert {"psi_pred_spline", "T_pred_forms", "F_smooth_forms", "G_smooth_spline"} <= arrays
     ds = xr.open_dataset(p)
     try:
         assert ds["T_pred_spline"].attrs["units"] == "g d" and ds["eos_used"].attrs["units"] == "1"

@@ -77,7 +77,7 @@ def test_psi_compare_shows_each_representation_and_no_nan(full):
     assert "nan" not in titles.lower()
     assert "rel. $L_2$ 0.000" in titles  # the value itself (1e-4 on this consistent field)
     labels = [t.get_text() for ax in fig.axes for leg in [ax.get_legend()] if leg for t in leg.get_texts()]
-    for rep in ("spline", "logspline", "forms"):
+    for rep in ("spline", "forms"):
         assert any(rep in lab for lab in labels), (rep, labels)
     cells = [c.get_text().get_text() for ax in fig.axes for tab in ax.tables for c in tab.get_celld().values()]
     assert "spline" in cells and "yes" in cells
