@@ -363,7 +363,7 @@ def is_fields_file(path) -> bool:
     try:
         with h5file(path, "r") as f:
             return "vx" in f and "x" in f and "z" in f and "h5md" not in f
-    except (OSError, ValueError):
+    except (OSError, RuntimeError, ValueError):  # RuntimeError: h5py on damaged metadata
         return False
 
 

@@ -609,7 +609,7 @@ def is_h5md(path) -> bool:
     try:
         with h5file(path, "r") as f:
             return "h5md" in f
-    except (OSError, ValueError):
+    except (OSError, RuntimeError, ValueError):  # RuntimeError: h5py on damaged metadata
         return False
 
 

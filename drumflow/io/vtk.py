@@ -33,9 +33,9 @@ from xml.sax.saxutils import escape, quoteattr
 import numpy as np
 
 from ..types import DrumflowError
-from ._common import fail, require_hdf5, write_text_atomic
-from .fields import GRID_VARIABLES, is_fields_file, read_fields
-from .h5md import is_h5md, read_trajectory
+from ._common import fail, h5file, hdf5_error, require_hdf5, write_text_atomic
+from .fields import GRID_VARIABLES, read_fields
+from .h5md import read_trajectory
 
 __all__ = ["export_vtk"]
 
@@ -170,11 +170,17 @@ def export_vtk(src_path, out_dir, *, force: bool = False, stride: int = 1) -> li
     out = Path(out_dir)
     if not src.exists():
         raise fail(src, "no such file")
-    if is_h5md(src):
-        return _export_trajectory(src, out, force, max(1, int(stride)))
-    if is_fields_file(src):
-        return _export_fields(src, out, force)
     require_hdf5(src, "an H5MD trajectory or a fields .nc file")
+    try:  # what the file is; damaged metadata is reported as corrupt, not taken for another kind of file
+        with h5file(src, "r") as f:
+            trajectory = "h5md" in f
+            fields = not trajectory and "vx" in f and "x" in f and "z" in f
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise hdf5_error(src, exc, "read the HDF5 file") from None
+    if trajectory:
+        return _export_trajectory(src, out, force, max(1, int(stride)))
+    if fields:
+        return _export_fields(src, out, force)
     raise fail(src, "neither an H5MD trajectory (no /h5md group) nor a drumflow fields file (no x, z, vx variables)")
 
 
