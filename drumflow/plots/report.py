@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from drumflow import paper
-from drumflow.io._common import atomic_output, write_text_atomic
+from drumflow._atomic import atomic_output, write_text_atomic
 from drumflow.types import STEP_NAMES, ClosureResult, DrumflowError, Fields, speed_tag
 
 from . import figures as F

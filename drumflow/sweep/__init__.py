@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Sequence
 
 from .. import pipeline
-from ..io._common import write_text_atomic
+from .._atomic import write_text_atomic
 from ..pipeline import AnalysisOptions
 from ..types import DrumflowError
 
