@@ -55,6 +55,8 @@ def _add_closure_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--eos-min-count", type=int, metavar="N", help="EOS cells with at least N samples")
     g.add_argument("--eos-min-cells", type=int, metavar="N", help="fewest cells the EOS fit accepts")
     g.add_argument("--eos-weights", choices=["count", "equal"], help="EOS weights: samples per cell, or equal")
+    g.add_argument("--eos-cells", choices=["pile", "flowing"],
+                   help="EOS cells: every pile cell past the bands (default), or the flowing phase only")
     g.add_argument("--bins", type=int, metavar="N", help="logarithmic psi bins for F and G")
     g.add_argument("--psi-range", type=float, nargs=2, metavar=("LO", "HI"), help="psi range of the bins (d sqrt(g d))")
     g.add_argument("--psi-lo-quantile", type=float, metavar="Q", help="lowest bin edge: this quantile of psi > 0")
@@ -71,7 +73,8 @@ def _add_closure_options(p: argparse.ArgumentParser) -> None:
 
 def _closure_options(args) -> dict:
     opts = {"eos_surface_d": args.eos_surface, "eos_wall_d": args.eos_wall, "eos_min_count": args.eos_min_count,
-            "eos_min_cells": args.eos_min_cells, "eos_weights": args.eos_weights, "n_bins": args.bins,
+            "eos_min_cells": args.eos_min_cells, "eos_weights": args.eos_weights,
+            "eos_cells": args.eos_cells, "n_bins": args.bins,
             "psi_range": args.psi_range, "psi_lo_quantile": args.psi_lo_quantile, "smoothing": args.smoothing,
             "min_bin_cells": args.min_bin_cells, "threshold": args.threshold,
             "representations": args.representations, "tol": args.tol, "max_iter": args.max_iter}

@@ -234,6 +234,10 @@ class EOSResult:
     n_cells (1)               : cells in the fit
     chi2_red (1)              : weighted residual variance per degree of freedom
     surface_exclusion_d (d), wall_exclusion_d (d), min_count (samples) : the cell selection
+    cells                     : "pile" (every cell past the bands) or "flowing" (flowing phase
+                                only): which selection K and nu* above come from
+    K_pile, K_pile_err, nu_star_pile, nu_star_pile_err, n_cells_pile (1) : the fit over the pile
+    K_flowing, ..., n_cells_flowing (1) : the fit over the flowing cells alone (NaN if impossible)
     used (z, x) (1)           : 1 where the cell entered the fit
     T_ref (z, x) (g d)        : T_ref = -z cos(theta)/K, NaN above the free surface
     """
@@ -250,6 +254,17 @@ class EOSResult:
     surface_exclusion_d: float = _scalar("eos_surface_exclusion_d", "d")
     wall_exclusion_d: float = _scalar("eos_wall_exclusion_d", "d")
     min_count: float = _scalar("eos_min_count", "1")
+    cells: str = _scalar("eos_cells", "", default="pile")
+    K_pile: float = _scalar("K_pile", "1")
+    K_pile_err: float = _scalar("K_pile_err", "1")
+    nu_star_pile: float = _scalar("nu_star_pile", "1")
+    nu_star_pile_err: float = _scalar("nu_star_pile_err", "1")
+    n_cells_pile: float = _scalar("eos_n_cells_pile", "1")
+    K_flowing: float = _scalar("K_flowing", "1")
+    K_flowing_err: float = _scalar("K_flowing_err", "1")
+    nu_star_flowing: float = _scalar("nu_star_flowing", "1")
+    nu_star_flowing_err: float = _scalar("nu_star_flowing_err", "1")
+    n_cells_flowing: float = _scalar("eos_n_cells_flowing", "1")
     used: np.ndarray | None = _array("eos_used", "1", ("z", "x"))
     T_ref: np.ndarray | None = _array("T_ref", "g d", ("z", "x"))
 

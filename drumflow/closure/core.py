@@ -157,7 +157,8 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
             raise ClosureStepError(f"closure step {name}: {steps[name].reason}")
         return None
 
-    eos = parts["eos"] = run("eos", (), lambda: eos_step(c, fields, opts.eos_exclusion, opts.eos_weights))
+    eos = parts["eos"] = run("eos", (), lambda: eos_step(c, fields, opts.eos_exclusion, opts.eos_weights,
+                                                                opts.eos_cells))
     fout = run("F", (), lambda: f_step(c, n_bins=opts.n_bins, psi_range=opts.psi_range,
                                         psi_lo_quantile=opts.psi_lo_quantile, smoothing=opts.smoothing,
                                         min_bin_cells=opts.min_bin_cells))

@@ -141,15 +141,21 @@ def eos_mask(fields, excl: EOSExclusion) -> np.ndarray:
     )
 
 
-def eos_step(cells, fields, excl: EOSExclusion, weights: str = "count"):
+def eos_step(cells, fields, excl: EOSExclusion, weights: str = "count", which: str = "pile"):
     """Closure step "eos": the fit over the pile cells that pass ``excl``; returns EOSResult.
 
-    weights : "count" (samples per cell) or "equal". Raises DrumflowError (one line) when the
-    fit cannot be done or gives K <= 0 (T_ref = -z cos(theta)/K would be undefined).
+    weights : "count" (samples per cell) or "equal".
+    which   : "pile" (every cell that passes ``excl``) or "flowing" (those of the flowing phase);
+              the other selection is fitted too and recorded (K_pile / K_flowing), NaN when it
+              cannot be fitted.
+    Raises DrumflowError (one line) when the chosen fit cannot be done or gives K <= 0
+    (T_ref = -z cos(theta)/K would be undefined).
     """
     from drumflow.types import EOSResult
 
-    m = eos_mask(fields, excl) & cells.pile
+    band = eos_mask(fields, excl) & cells.pile
+    masks = {"pile": band, "flowing": band & (cells.phase == 1)}
+    m = masks[which]
     if m.sum() < excl.min_cells:
         raise DrumflowError(
             f"EOS fit: {int(m.sum())} cells pass the exclusion (|z| >= {excl.surface_d:g} d, "
@@ -160,7 +166,21 @@ def eos_step(cells, fields, excl: EOSExclusion, weights: str = "count"):
     if not fit.K > 0:
         raise DrumflowError(f"EOS fit: K = {fit.K:.3g} <= 0, so T_ref = -z cos(theta)/K is undefined; check nu and T")
     T_ref = np.where(cells.Z < 0, -cells.Z * cells.cos_t / fit.K, np.nan)
+    alt = {}
+    for name, mk in masks.items():
+        try:
+            wk = cells.cnt[mk] if weights == "count" else np.ones(int(mk.sum()))
+            fk = fit_eos(cells.T[mk], cells.Z[mk], cells.nu[mk], wk, theta_deg=cells.theta_deg,
+                         min_cells=excl.min_cells)
+            alt[name] = (fk.K, fk.K_err, fk.nu_star, fk.nu_star_err, float(fk.n_cells))
+        except DrumflowError:
+            alt[name] = (np.nan, np.nan, np.nan, np.nan, float(mk.sum()))
     return EOSResult(
+        cells=which,
+        K_pile=alt["pile"][0], K_pile_err=alt["pile"][1], nu_star_pile=alt["pile"][2],
+        nu_star_pile_err=alt["pile"][3], n_cells_pile=alt["pile"][4],
+        K_flowing=alt["flowing"][0], K_flowing_err=alt["flowing"][1], nu_star_flowing=alt["flowing"][2],
+        nu_star_flowing_err=alt["flowing"][3], n_cells_flowing=alt["flowing"][4],
         K=fit.K, K_err=fit.K_err, nu_star=fit.nu_star, nu_star_err=fit.nu_star_err, slope=fit.slope,
         slope_err=fit.slope_err, cov_nu_slope=float(fit.cov[0, 1]), n_cells=float(fit.n_cells),
         chi2_red=fit.chi2_red, surface_exclusion_d=float(excl.surface_d), wall_exclusion_d=float(excl.wall_d),

@@ -14,10 +14,11 @@ from drumflow.types import DrumflowError
 
 from .eos import EOSExclusion
 
-__all__ = ["ClosureOptions", "REPRESENTATIONS", "EOS_WEIGHTS"]
+__all__ = ["ClosureOptions", "REPRESENTATIONS", "EOS_WEIGHTS", "EOS_CELLS"]
 
 REPRESENTATIONS = ("spline", "forms", "logspline")
 EOS_WEIGHTS = ("count", "equal")
+EOS_CELLS = ("pile", "flowing")
 
 
 def _bad(name, value, allowed):
@@ -32,6 +33,10 @@ class ClosureOptions:
     eos_min_count (samples)       : EOS cells with at least this many samples
     eos_min_cells (1)             : fewest cells the EOS fit accepts
     eos_weights                   : "count" (weight = samples, default) or "equal"
+    eos_cells                     : "pile" (every cell that passes the bands, default) or
+                                    "flowing" (the flowing phase only: the window where the
+                                    paper's Fig. 3 has its spread, docs/results.md); K and nu* of
+                                    both are always recorded (K_pile, K_flowing)
     n_bins (1)                    : logarithmic psi bins for F and G
     psi_range (d sqrt(g d))       : (lo, hi) of the bins, or None (psi_lo_quantile .. max)
     psi_lo_quantile (1)           : count-weighted quantile of the positive psi giving the lowest edge
@@ -51,6 +56,7 @@ class ClosureOptions:
     eos_min_count: int = 10
     eos_min_cells: int = 10
     eos_weights: str = "count"
+    eos_cells: str = "pile"
     n_bins: int = 40
     psi_range: tuple[float, float] | None = None
     psi_lo_quantile: float = 0.005
@@ -76,6 +82,8 @@ class ClosureOptions:
         finite("eos_min_cells", 3, 1e9)
         if self.eos_weights not in EOS_WEIGHTS:
             raise _bad("eos_weights", self.eos_weights, " or ".join(EOS_WEIGHTS))
+        if self.eos_cells not in EOS_CELLS:
+            raise _bad("eos_cells", self.eos_cells, " or ".join(EOS_CELLS))
         finite("n_bins", 5, 10000)
         if self.psi_range is not None:
             lo, hi = self.psi_range

@@ -467,8 +467,14 @@ def fig_K_table(items):
     ax = fig.add_subplot(gs[0])
     have = [(f, r) for f, r in items if r.eos is not None]
     om = np.array([f.omega_rpm for f, _ in have], float)
+    sel = have[0][1].eos.cells if have else "pile"
     ax.errorbar(om, [r.K for _, r in have], [r.K_err for _, r in have], fmt="o", color="k", capsize=2,
-                label="this work")
+                label=f"this work ({sel} cells)")
+    other = "flowing" if sel == "pile" else "pile"
+    ko = np.array([getattr(r.eos, f"K_{other}") for _, r in have], float)
+    if np.isfinite(ko).any():
+        ax.errorbar(om, ko, [getattr(r.eos, f"K_{other}_err") for _, r in have], fmt="o", mfc="white",
+                    color="0.45", capsize=2, label=f"this work ({other} cells)")
     ax.plot(list(paper.K_TABLE), list(paper.K_TABLE.values()), "s", mfc="none", color=FIT_COLOR,
             label="paper, Table 1")
     ax.set_xlabel(r"$\Omega$ (rpm)")

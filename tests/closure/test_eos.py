@@ -68,3 +68,36 @@ def test_closure_eos_on_fields_respects_the_exclusion():
 def test_fit_eos_rejects_too_few_cells():
     with pytest.raises(DrumflowError, match="need at least 10"):
         fit_eos(np.ones(4), -np.ones(4), np.ones(4), theta_deg=20)
+
+
+def test_eos_cells_flowing_fits_the_flowing_phase_alone():
+    """Manufactured: nu = nu* (1 + K T/(z cos theta)) with K = 1 in the flowing cells and K = 8 in
+    the static ones (a curved cloud, as measured). eos_cells = "flowing" recovers K = 1 exactly; the
+    pile fit, pulled by the static cells, does not; both are recorded whichever is chosen."""
+    from dataclasses import replace
+
+    from drumflow.closure import closure
+
+    from .manufactured import NU_STAR, exp_layer_fields
+
+    f = exp_layer_fields(K=1.0, with_snapshot=False)
+    Z = np.broadcast_to(f.z[:, None], f.T.shape)
+    cos_t = np.cos(np.deg2rad(f.theta_deg))
+    K_cell = np.where(f.phase == 1, 1.0, 8.0)
+    f = replace(f, nu=np.where(f.count > 0, NU_STAR * (1 + K_cell * f.T / (Z * cos_t)), np.nan))
+    flowing = closure(f, eos_cells="flowing", solve_2d=False)
+    pile = closure(f, solve_2d=False)
+    assert flowing.eos.cells == "flowing" and pile.eos.cells == "pile"
+    assert flowing.K == pytest.approx(1.0, rel=1e-9) and flowing.nu_star == pytest.approx(NU_STAR, rel=1e-12)
+    assert abs(pile.K - 1.0) > 0.02
+    assert pile.eos.K_flowing == pytest.approx(flowing.K, rel=1e-12)
+    assert flowing.eos.K_pile == pytest.approx(pile.K, rel=1e-12)
+    assert pile.scalars["K_flowing"] == pytest.approx(1.0, rel=1e-9)
+
+
+def test_eos_cells_option_is_checked():
+    from drumflow.closure import ClosureOptions
+    from drumflow.types import DrumflowError
+
+    with pytest.raises(DrumflowError, match="eos_cells = 'static' is out of range: allowed pile or flowing"):
+        ClosureOptions(eos_cells="static")
