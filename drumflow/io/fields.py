@@ -343,6 +343,11 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
     except (ValueError, TypeError) as exc:
         raise fail(where, f"inconsistent arrays ({exc})") from None
     encoding = {name: {"_FillValue": None} for name in coords}
+    # gzip (deflate, level 6, byte shuffle) on the grids: the cells outside the pile are NaN and compress away;
+    # every NetCDF-4 reader (xarray, netCDF4, ParaView, h5py) decompresses it transparently
+    for name, var in ds.data_vars.items():
+        if var.ndim >= 1 and var.size >= 64:
+            encoding[name] = {"zlib": True, "complevel": 6, "shuffle": True}
     tmp = temp_sibling(path)
     try:
         ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
