@@ -166,6 +166,14 @@ def _decode(value, is_json: bool):
     return value
 
 
+def _decode_attr(path, name: str, value, is_json: bool):
+    """_decode, with an attribute that is not the JSON its layout says refused in one line."""
+    try:
+        return _decode(value, is_json)
+    except ValueError as exc:  # json.JSONDecodeError: a damaged file
+        raise fail(path, f"attribute {name} is not valid JSON ({exc})") from None
+
+
 # --------------------------------------------------------------------------- writing
 
 
@@ -477,7 +485,7 @@ def _from_dataset(ds, path: Path) -> tuple[Fields, ClosureResult | None]:
         fmap = {k: k for k in attrs if k not in skip}
     for stored, key in fmap.items():
         if stored in attrs:
-            fattrs[key] = _decode(attrs[stored], stored in json_attrs)
+            fattrs[key] = _decode_attr(path, stored, attrs[stored], stored in json_attrs)
 
     fields = Fields(
         x=arr("x"),
@@ -504,7 +512,7 @@ def _from_dataset(ds, path: Path) -> tuple[Fields, ClosureResult | None]:
     scalars = {}
     for stored, key in layout.get("closure_scalars", {}).items():
         if stored in attrs:
-            scalars[key] = _decode(attrs[stored], stored in json_attrs)
+            scalars[key] = _decode_attr(path, stored, attrs[stored], stored in json_attrs)
     # a file that records the closure steps lacks the core variables of the steps that failed
     steps = {name: str(scalars.get(f"step_{name}", "ok")) for name in ("F", "G")}
     need = [n for n, step in (("psi_bin", "F"), ("F", "F"), ("F_count", "F"), ("G", "G"))

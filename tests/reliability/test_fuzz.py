@@ -160,10 +160,12 @@ def test_damaged_inputs_are_one_line_errors(inputs, tmp_path):
 
 @pytest.mark.slow
 def test_damaged_inputs_are_one_line_errors_many(inputs, tmp_path):
+    cases = []
     for seed in range(SEED + 1, SEED + 6):
         d = tmp_path / f"seed{seed}"
         d.mkdir()
-        assert_all_behave(_mutants(inputs, d, per_kind=12, seed=seed))
+        cases += _mutants(inputs, d, per_kind=12, seed=seed)
+    assert_all_behave(cases)  # 300 cases
 
 
 # --------------------------------------------------------------------------- the known leaks, as fixed cases
@@ -231,6 +233,10 @@ def test_known_leaks_and_refusals(inputs, tmp_path):
                                                            _set(f"{P}/position/value", (4, 11, 0), 0.2)),
                                        "--out", tmp_path / "h.nc"],
              words=("bead 11 lies outside the drum in frame 4", "radius 0.025 m")),
+        Case("fields file with a damaged JSON attribute",
+             ["export-vtk", _h5_copy(inputs["netcdf"], tmp_path / "json.nc",
+                                     lambda f: f.attrs.modify("analysis_options", "{,}")), "--out", tmp_path / "vj"],
+             words=("json.nc", "attribute analysis_options is not valid JSON")),
         Case("csv inf", ["import", _csv_edit(csv, tmp_path / "inf.csv", 3, 3, "inf"), *CSV_FLAGS,
                          "--out", tmp_path / "i.h5"], words=("inf.csv:", "'inf'", "not finite")),
         Case("csv negative diameter", ["import", _csv_edit(csv, tmp_path / "neg.csv", 2, 7, "-7.0"), *CSV_FLAGS,

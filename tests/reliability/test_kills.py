@@ -147,6 +147,11 @@ def test_sweep_killed_in_its_merge_and_before_sweep_json(sweep_base, tmp_path):
     assert killed(p)
     assert all(pipeline.run_is_complete(m) for m in _members(out))
     assert not (out / "fields_rpm30.nc").exists() and not (out / "sweep.json").exists()
+    # rerun, killed when the fields file is written and fsynced under its temporary name, not renamed
+    p = drumflow(*_sweep_args(sweep_base.cfg, out), kill_at="rename:1")
+    assert killed(p)
+    assert not (out / "fields_rpm30.nc").exists() and not (out / "sweep.json").exists()
+    assert len(temporaries(out)) == 1
     # rerun, killed when the fields file is complete and renamed, sweep.json written but not renamed
     p = drumflow(*_sweep_args(sweep_base.cfg, out), kill_at="rename:2")
     assert killed(p)
