@@ -175,3 +175,15 @@ def test_dask_worker_killed_mid_member_is_redone(sweep_base, tmp_path):
     statuses = [m["status"] for m in json.loads(p.stdout)["members"]]
     assert statuses == ["simulated"] * RUNS
     _exactly_once(out, sweep_base.out)
+
+
+def test_every_fault_point_is_in_the_code_and_killed_at_here():
+    import re
+
+    from drumflow._faults import POINTS
+
+    source = "\n".join(p.read_text() for p in (Path(pipeline.__file__).parent).rglob("*.py"))
+    placed = set(re.findall(r"""(?:hit|armed)\("([a-z_]+)"\)""", source))
+    assert placed == set(POINTS)
+    killed_here = {p.split(":")[0] for p in SIMULATE_KILLS} | {"replace", "import", "rename", "merge"}
+    assert killed_here == set(POINTS)
