@@ -337,6 +337,13 @@ def import_lammps(
                     _col(fr, ["radius", "diameter"], "the bead size")
                 i_w = _col(fr, ["omega" + ax[c]], "", required=False)
                 data = fr.data
+                used = [i_id, *(j for j, _, _ in pos_cols), *i_v, *(j for j in (i_r, i_d, i_w) if j is not None)]
+                bad = ~np.isfinite(data[:, used])
+                if bad.any():  # named "inf" or "nan" as in the file, with its line and column
+                    r, k = (int(v[0]) for v in np.nonzero(bad))
+                    j = used[k]
+                    raise fail(f"{path}:{fr.atoms_line + r}",
+                               f"column {j + 1} ({fr.columns[j]!r}): {float(data[r, j])!r} is not finite")
                 ids_f = data[:, i_id]
                 ids = ids_f.astype(np.int64)
                 if np.any(ids != ids_f):

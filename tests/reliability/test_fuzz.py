@@ -197,6 +197,17 @@ def _csv_edit(src: Path, dst: Path, row: int, column: int, value: str) -> Path:
     return dst
 
 
+def _dump_edit(src: Path, dst: Path, frame: int, row: int, column: int, value: str) -> tuple[Path, int]:
+    """A copy of a gzipped LAMMPS dump with one value replaced; (path, its line number)."""
+    lines = gzip.decompress(src.read_bytes()).decode().splitlines()
+    i = [k for k, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS")][frame] + 1 + row
+    cells = lines[i].split()
+    cells[column] = value
+    lines[i] = " ".join(cells)
+    dst.write_text("\n".join(lines) + "\n")
+    return dst, i + 1
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -212,11 +223,14 @@ def test_known_leaks_and_refusals(inputs, tmp_path):
     cutcsv = tmp_path / "cut.csv.gz"
     cutcsv.write_bytes(inputs["csvgz"].read_bytes()[:50000])
     toml = write(tmp_path / "preset.toml", "preset = [1]\n")
+    infdump, line = _dump_edit(inputs["dump"], tmp_path / "inf.dump", 5, 7, 2, "inf")
     cases = [
         Case("truncated .gz dump", ["import", cut, *LAMMPS_FLAGS, "--out", tmp_path / "a.h5"],
              words=("cut.dump.gz", "is corrupt", "gzip", "truncated")),
         Case("truncated .gz csv", ["import", cutcsv, *CSV_FLAGS, "--out", tmp_path / "b.h5"],
              words=("cut.csv.gz", "is corrupt", "truncated")),
+        Case("inf in a dump", ["import", infdump, *LAMMPS_FLAGS, "--out", tmp_path / "m.h5"],
+             words=(f"inf.dump:{line}: column 3 ('x'): inf is not finite",)),
         Case("preset = [1]", ["config", "--config", toml], words=("preset.toml", "preset = [1]", "quick")),
         Case("inf position", ["analyze", _h5_copy(run, tmp_path / "inf.h5", _set(f"{P}/position/value", (n - 1, 3, 0),
                                                                                 np.inf)),
@@ -257,7 +271,7 @@ def test_known_leaks_and_refusals(inputs, tmp_path):
     assert sched.seconds < 40, sched.seconds
     for c in done:  # nothing half-written under an output's name
         outs = [a for a in c.argv if isinstance(a, Path) and a.suffix in (".h5", ".nc") and a.parent == tmp_path
-                and a.name in ("a.h5", "b.h5", "c.nc", "i.h5", "j.h5", "k.h5", "l.h5")]
+                and a.name in ("a.h5", "b.h5", "c.nc", "i.h5", "j.h5", "k.h5", "l.h5", "m.h5")]
         assert not any(o.exists() for o in outs), c.name
     assert read_fields(inputs["netcdf"])[1] is not None
 
