@@ -1,19 +1,29 @@
-"""Benchmark of the NSCD solver on a settled drum just after the rotation starts.
+"""Benchmark of the NSCD solver on the steady flowing drum.
 
-Prints (and with --json writes) seconds per simulated second, ms per step,
-NLGS sweeps per step, contacts per step, ns per contact update, max overlap
-/ d, with the settings (dt, tolerance, threads) and the machine.
+By default it measures what a production run spends its time on: the drum in
+steady flow.  The first call settles the packing, rotates it for ``--spinup-turns``
+turns (one by default) and caches that state under ``--cache`` (keyed by every
+setting that changes it); later calls start from the cache.  Then it times
+``--steps`` steps after ``--warmup`` steps, and prints (and with --json writes):
 
-    python benchmarks/bench_sim.py --preset paper --json bench.json
-    python benchmarks/bench_sim.py --preset paper --threads 2 --state /tmp/paper_settled.npz
+    seconds per simulated second, ms per step, NLGS sweeps per step, contacts per
+    step, ns per contact update, max and mean overlap / d, settling and spin-up
+    wall time, the settings and the machine; with --profile the wall time of each
+    phase of a step, read by the solver's own kernels (Solver.profile).
 
-The settled packing is cached with --state (settling the paper drum takes a
-few minutes); timing starts after --warmup steps of rotation.
+    python benchmarks/bench_sim.py --preset paper --threads 2 --json bench.json
+    python benchmarks/bench_sim.py --preset paper --threads 1 --domains 1 --profile
+    python benchmarks/bench_sim.py --preset paper --scale 2 --spinup-turns 0.1   # 4x the beads
+
+``--scale s`` multiplies the drum diameter by s and the bead count by s^2 (same
+beads, same fill): the cost-growth study of docs/results.md.  Run it on an
+otherwise idle machine: a timing taken while something else runs is not a result.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import platform
@@ -22,6 +32,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+CACHE = Path(__file__).resolve().parent / ".cache"
 
 
 def machine() -> dict:
@@ -37,96 +49,6 @@ def machine() -> dict:
             "python": platform.python_version()}
 
 
-def profile(solver, cfg, steps: int) -> dict:
-    """Mean ms per step spent in each part, the kernels called one by one as run_steps does."""
-    import tempfile
-
-    from drumflow.io import TrajectoryWriter
-    from drumflow.sim import _nlgs
-    from drumflow.sim._detect import detect_contacts, warm_start
-    from drumflow.types import Drum, Frame
-
-    from drumflow.sim._detect import filter_candidates
-
-    st = solver.state
-    n = st.position.shape[0]
-    m = cfg.materials
-    h, th = solver.h, solver.theta
-    perm = solver._ordering()  # the solver's internal bead order
-    inv = np.empty(n, np.int64)
-    inv[perm] = np.arange(n)
-    V = np.zeros((n + 1, 3))
-    V[:n, :2] = st.velocity[perm]
-    V[:n, 2] = st.spin[perm]
-    rb = np.append(st.radius[perm], 0.0)
-    im, iI = np.append(solver.inv_m[perm], 0.0), np.append(solver.inv_I[perm], 0.0)
-    x = st.position[perm].copy()
-    prev = solver._relabel(*solver.contacts(), inv, n, n)
-    splits = solver._splits()
-    alert = solver._alert()
-    cell = 2.0 * float(st.radius.max()) + alert
-    t = dict(predict=0.0, detection_verlet_filter=0.0, warm_start_and_assembly=0.0, domain_reorder=0.0,
-             nlgs=0.0, update=0.0)
-    t_build = time.perf_counter()
-    cand = detect_contacts(x, rb, 0.0, 0.0, solver.R, alert + solver.skin, cell + solver.skin)
-    t_build = time.perf_counter() - t_build
-    clock = time.perf_counter
-    for _ in range(steps + 1):  # the first step compiles nothing new but warms caches; not counted
-        t0 = clock()
-        V0 = V.copy()
-        x_m = x + h * (1 - th) * V[:n, :2]
-        V[:n, 0] += h * solver.gravity[0]
-        V[:n, 1] += h * solver.gravity[1]
-        t1 = clock()
-        ci, cj, nx, nz, gap = filter_candidates(x_m, rb, 0.0, 0.0, solver.R, alert, cand[0], cand[1])
-        t2 = clock()
-        nc = ci.size
-        C = np.empty((nc, 9))
-        pn, pt = np.empty(nc), np.empty(nc)
-        warm_start(ci, cj, prev[0], prev[1], prev[2], prev[3], pn, pt)
-        _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, 0.0, 0.0, solver.omega, h, th,
-                       m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
-        C[:, 7], C[:, 8] = pn, pt
-        t3 = clock()
-        # the warm-start impulses enter the velocities (one pass over the contacts, as in run_steps)
-        px = pn * nx - pt * nz
-        pz = pn * nz + pt * nx
-        for body, sign in ((ci, 1.0), (cj, -1.0)):
-            np.add.at(V[:, 0], body, sign * im[body] * px)
-            np.add.at(V[:, 1], body, sign * im[body] * pz)
-            np.add.at(V[:, 2], body, -rb[body] * iI[body] * pt)
-        ta = clock()  # the numpy pass above stands for one numba pass in run_steps: not counted
-        if splits.size:
-            perm, starts = _nlgs.domain_order(ci, cj, x_m, splits, n)
-            Cp, cip, cjp = C[perm], ci[perm], cj[perm]
-            t4 = clock()
-            _nlgs.nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, solver.tol, solver.max_it, solver.relax)
-            C[perm] = Cp
-        else:
-            t4 = ta
-            _nlgs.nlgs(ci, cj, C, V, rb, im, iI, solver.tol, solver.max_it, solver.relax)
-        t5 = clock()
-        x = x_m + h * th * V[:n, :2]
-        prev = (ci, cj, C[:, 7].copy(), C[:, 8].copy())
-        t6 = clock()
-        if _ == 0:
-            continue
-        for key, dt in zip(t, (t1 - t0, t2 - t1, t3 - t2, t4 - ta, t5 - t4, t6 - t5)):
-            t[key] += dt
-    res = {k: 1e3 * v / steps for k, v in t.items()}
-    res["cell_list_rebuild_ms_per_chunk_of_50_steps"] = 1e3 * t_build
-    with tempfile.TemporaryDirectory() as tmp:
-        drum = Drum(radius=solver.R, omega=solver.omega)
-        with TrajectoryWriter(Path(tmp) / "p.h5", drum, 2 * st.radius) as w:
-            frame = Frame(step=0, time=0.0, position=x, velocity=V[:n, :2].copy(), angular_velocity=V[:n, 2].copy())
-            t0 = clock()
-            for k in range(20):
-                w.write(Frame(step=k, time=k * h, position=frame.position, velocity=frame.velocity,
-                              angular_velocity=frame.angular_velocity))
-            res["output_ms_per_frame"] = 1e3 * (clock() - t0) / 20
-    return res
-
-
 def _layer() -> str:
     import numba
 
@@ -136,61 +58,103 @@ def _layer() -> str:
         return "none used"
 
 
-def settled(cfg, state_path: Path | None):
-    from drumflow.sim import Simulation
+def _rss_mb() -> float:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
 
-    if state_path and state_path.exists():
-        data = np.load(state_path, allow_pickle=False)
-        arrays = {k: data[k] for k in data.files if k != "attrs"}
-        attrs = json.loads(str(data["attrs"]))
-        sim = Simulation.from_checkpoint(arrays, attrs)
-        if sim.state.position.shape[0] == cfg.beads.count:
-            return sim
+
+def flowing_state(cfg, spinup_turns: float, cache: Path, log=print):
+    """A Simulation in steady flow: settled, then rotated ``spinup_turns`` turns (cached)."""
+    from drumflow.io import read_checkpoint
+    from drumflow.sim import Simulation, with_overrides
+
+    # the state depends on everything but the solver's speed knobs: key the cache by them
+    key_cfg = json.loads(cfg.to_json())
+    for k in ("threads",):
+        key_cfg["solver"].pop(k, None)
+    key = hashlib.sha256(json.dumps([key_cfg, spinup_turns], sort_keys=True).encode()).hexdigest()[:16]
+    path = cache / f"flow_{cfg.beads.count}_{key}.npz"
+    info = {"cache": str(path)}
+    if path.exists():
+        data = np.load(path, allow_pickle=False)
+        arrays = {k: data[k] for k in data.files if k not in ("attrs", "info")}
+        sim = Simulation.from_checkpoint(arrays, json.loads(str(data["attrs"])))
+        info.update(json.loads(str(data["info"])), cached=True)
+        return sim, info
+    t0 = time.perf_counter()
     sim = Simulation(cfg)
     sim.settle()
-    if state_path:
-        arrays, attrs = sim.checkpoint()
-        np.savez(state_path, attrs=json.dumps(attrs), **arrays)
-    return sim
+    info["settle_wall_s"] = time.perf_counter() - t0
+    info["settle_simulated_s"] = sim.settle_time
+    log(f"settled {cfg.beads.count} beads in {info['settle_wall_s']:.0f} s; rotating {spinup_turns} turn(s)")
+    t0 = time.perf_counter()
+    sim.solver.omega = cfg.drum.omega
+    n = int(round(spinup_turns * sim.turn_period / cfg.solver.dt))
+    done = 0
+    while done < n:
+        k = min(500, n - done)
+        sim.solver.advance(k)
+        done += k
+    sim.phase = "record"
+    info["spinup_wall_s"] = time.perf_counter() - t0
+    info["spinup_steps"] = n
+    cache.mkdir(parents=True, exist_ok=True)
+    arrays, attrs = sim.checkpoint()
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, attrs=json.dumps(attrs), info=json.dumps(info), **arrays)
+    os.replace(tmp, path)
+    info["cached"] = False
+    return sim, info
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="paper", choices=["paper", "quick"])
     ap.add_argument("--rpm", type=float, default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scale", type=float, default=1.0, help="drum diameter x s, beads x s^2")
     ap.add_argument("--dt", type=float, default=None)
     ap.add_argument("--tolerance", type=float, default=None)
     ap.add_argument("--relaxation", type=float, default=None)
+    ap.add_argument("--order", choices=["list", "gravity"], default=None)
+    ap.add_argument("--symmetric", action="store_true", default=None)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--domains", type=int, default=None, help="NLGS domains (default: the config's)")
-    ap.add_argument("--warmup", type=int, default=200, help="rotation steps before timing")
+    ap.add_argument("--spinup-turns", type=float, default=1.0, help="turns of rotation before timing")
+    ap.add_argument("--warmup", type=int, default=50, help="steps run (not timed) from the cached state")
     ap.add_argument("--steps", type=int, default=300, help="timed steps")
-    ap.add_argument("--state", type=Path, default=None, help="cache of the settled packing (.npz)")
+    ap.add_argument("--cache", type=Path, default=CACHE, help="where flowing states are cached")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--profile", action="store_true",
-                    help="also time the parts of a step (detection, assembly, NLGS, update, output)")
+    ap.add_argument("--profile", action="store_true", help="also time each phase of a step")
     args = ap.parse_args(argv)
 
-    import numba
+    from drumflow.sim import Solver, preset, with_overrides
+    from drumflow.sim import _nlgs
 
-    from drumflow.sim import preset, with_overrides
-
-    numba.set_num_threads(max(1, args.threads))
-    cfg = with_overrides(preset(args.preset), **{"drum.rpm": args.rpm, "solver.dt": args.dt,
-                                                 "solver.tolerance": args.tolerance,
-                                                 "solver.relaxation": args.relaxation,
-                                                 "solver.threads": args.threads,
-                                                 "solver.domains": args.domains})
-    sim = settled(cfg, args.state)
-    # the cached packing may come from another dt/tolerance: rebuild the solver on this config
-    from drumflow.sim import Solver
-
+    base = preset(args.preset)
+    cfg = with_overrides(base, **{
+        "seed": args.seed, "drum.rpm": args.rpm,
+        "drum.diameter": base.drum.diameter * args.scale if args.scale != 1.0 else None,
+        "beads.count": int(round(base.beads.count * args.scale**2)) if args.scale != 1.0 else None})
+    sim, info = flowing_state(cfg, args.spinup_turns, args.cache, log=lambda m: print(m, file=sys.stderr))
+    run_cfg = with_overrides(cfg, **{"solver.dt": args.dt, "solver.tolerance": args.tolerance,
+                                     "solver.relaxation": args.relaxation, "solver.threads": args.threads,
+                                     "solver.domains": args.domains, "solver.order": args.order,
+                                     "solver.symmetric": args.symmetric})
     ci, cj, pn, pt = sim.solver.contacts()
-    solver = Solver(cfg, sim.state, omega=cfg.drum.omega)
+    solver = Solver(run_cfg, sim.state, omega=run_cfg.drum.omega)
     solver.set_contacts(ci, cj, pn, pt)
     solver.advance(args.warmup)
-    s0 = (solver.stats.steps, solver.stats.iterations, solver.stats.contacts, solver.stats.capped)
+    s0 = (solver.stats.steps, solver.stats.iterations, solver.stats.contacts, solver.stats.capped,
+          solver.stats.overlap_sum, solver.stats.overlap_count)
     solver.stats.max_overlap = 0.0
+    solver.profile = args.profile
+    solver.timers[:] = 0.0
     t0 = time.perf_counter()
     solver.advance(args.steps)
     wall = time.perf_counter() - t0
@@ -198,32 +162,36 @@ def main(argv=None) -> int:
     steps = st.steps - s0[0]
     sweeps = (st.iterations - s0[1]) / steps
     contacts = (st.contacts - s0[2]) / steps
+    n_ovl = st.overlap_count - s0[5]
     d = 2.0 * float(sim.state.radius.mean())
+    s = run_cfg.solver
     out = {
-        "preset": args.preset,
-        "beads": int(sim.state.radius.size),
-        "rpm": cfg.drum.rpm,
-        "dt_s": cfg.solver.dt,
-        "tolerance": cfg.solver.tolerance,
-        "relaxation": cfg.solver.relaxation,
-        "threads": numba.get_num_threads(),
-        "domains": cfg.solver.domains,
-        "threading_layer": _layer(),
-        "timed_steps": steps,
-        "warmup_steps": args.warmup,
+        "preset": args.preset, "scale": args.scale, "beads": int(sim.state.radius.size),
+        "drum_diameter_m": run_cfg.drum.diameter, "rpm": run_cfg.drum.rpm, "seed": args.seed,
+        "state": f"settled, then {args.spinup_turns:g} turn(s) of rotation and {args.warmup} steps",
+        "dt_s": s.dt, "tolerance": s.tolerance, "relaxation": s.relaxation, "order": s.order,
+        "symmetric": s.symmetric, "threads": args.threads, "domains": s.domains,
+        "threading_layer": _layer(), "timed_steps": steps,
         "ms_per_step": 1e3 * wall / steps,
-        "seconds_per_simulated_second": wall / (steps * cfg.solver.dt),
+        "seconds_per_simulated_second": wall / (steps * s.dt),
         "nlgs_sweeps_per_step": sweeps,
         "capped_steps": st.capped - s0[3],
         "contacts_per_step": contacts,
         "ns_per_contact_update": 1e9 * wall / (steps * sweeps * contacts),
         "max_overlap_over_d": st.max_overlap / d,
+        "mean_overlap_over_d": ((st.overlap_sum - s0[4]) / n_ovl / d) if n_ovl else 0.0,
+        "peak_rss_mb": _rss_mb(),
+        "rss_kb_per_bead": 1024.0 * _rss_mb() / sim.state.radius.size,
+        **{k: v for k, v in info.items()},
         "machine": machine(),
     }
     if args.profile:
-        out["profile_ms_per_step"] = profile(solver, cfg, steps=min(args.steps, 50))
+        prof = {name: 1e3 * t / steps for name, t in zip(_nlgs.PHASE_NAMES, solver.timers)}
+        prof["python_and_chunk_setup"] = 1e3 * wall / steps - sum(prof.values())
+        out["profile_ms_per_step"] = prof
+        out["ns_per_contact_update_nlgs_only"] = 1e9 * solver.timers[_nlgs.T_NLGS] / (steps * sweeps * contacts)
     for k, v in out.items():
-        print(f"{k:>30}: {v:.4g}" if isinstance(v, float) else f"{k:>30}: {v}")
+        print(f"{k:>34}: {v:.4g}" if isinstance(v, float) else f"{k:>34}: {v}")
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
     return 0

@@ -17,7 +17,7 @@ from .config import (
     with_overrides,
 )
 from .run import Simulation, simulate
-from .solver import BeadState, Solver
+from .solver import BeadState, SimulationDiverged, Solver
 
 __all__ = [
     "simulate",
@@ -32,5 +32,6 @@ __all__ = [
     "preset",
     "with_overrides",
     "Solver",
+    "SimulationDiverged",
     "BeadState",
 ]

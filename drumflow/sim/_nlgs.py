@@ -23,10 +23,58 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+import time
+from collections import namedtuple
+
+from numba import objmode
+
 from ._detect import candidate_pairs, filter_candidates, max_displacement, warm_start
 
+# columns of the contact table C
 NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
 N_COLS = 9
+
+# columns of the per-step statistics row written by run_steps
+(S_SWEEPS, S_RESIDUAL, S_CONTACTS, S_CLOSED, S_PERSISTED, S_MAX_OVERLAP, S_SUM_OVERLAP,
+ S_N_OVERLAP) = range(8)
+N_STATS = 8
+STAT_NAMES = ("sweeps", "residual", "contacts", "closed", "persisted", "max_overlap_m",
+              "sum_overlap_m", "n_overlap")
+
+# phases of a step timed by run_steps when StepParams.profile is set (seconds accumulated)
+(T_PREDICT, T_VERLET, T_FILTER, T_ASSEMBLE, T_ORDER, T_NLGS, T_FINISH) = range(7)
+N_PHASES = 7
+PHASE_NAMES = ("predict", "verlet_rebuild", "contact_filter", "warm_start_assembly",
+               "domain_order", "nlgs", "overlap_and_update")
+
+# sweep orders (StepParams.order)
+ORDER_LIST = 0     # each domain's contacts in list order (bead index, then partner)
+ORDER_GRAVITY = 1  # each domain's contacts from the top of the pile down (along gravity)
+
+#: Scalars of a step; one record, so that no two floats can be swapped silently.
+StepParams = namedtuple("StepParams", [
+    "gx", "gz",            # gravity (m/s^2)
+    "cx", "cz", "R",       # drum centre and radius (m)
+    "omega",               # drum angular velocity (rad/s, +CCW)
+    "h", "theta",          # time step (s), theta-method parameter
+    "e_bead", "e_wall",    # Newton restitution coefficients
+    "mu_bead", "mu_wall",  # Coulomb friction coefficients
+    "alert", "cell",       # alert distance (m), cell-list spacing (m)
+    "tol", "max_it",       # NLGS tolerance and iteration cap
+    "relax",               # over-relaxation of the local solve (1 = plain Gauss-Seidel)
+    "restore", "restore_free",  # settling only: overlap fraction removed per step, overlap left (m)
+    "skin",                # Verlet skin (m)
+    "order",               # ORDER_LIST or ORDER_GRAVITY
+    "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
+    "profile",             # 1: accumulate the wall time of each phase in the timers array
+])
+#: The beads as the kernels see them: x (N, 2) m; V (N + 1, 3) = (v_x, v_z, w), row N the wall;
+#: rb, im, iI (N + 1,) radius (m), 1/m, 1/I, zero for the wall.
+Bodies = namedtuple("Bodies", ["x", "V", "rb", "im", "iI"])
+#: A contact list sorted by (i, j), the wall as j = N, with its impulses (N s/m per unit thickness).
+ContactList = namedtuple("ContactList", ["i", "j", "pn", "pt"])
+#: Verlet list of candidate pairs built at positions x_build; state = [rebuild now, rebuilds so far].
+Verlet = namedtuple("Verlet", ["cand_i", "cand_j", "x_build", "state"])
 
 
 @njit(cache=True, fastmath=True)
@@ -105,8 +153,9 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
 
 
 @njit(cache=True, fastmath=True)
-def _sweep(lo, hi, ci, cj, C, V, rb, im, iI, relax):
-    """One Gauss-Seidel pass over contacts lo..hi-1; returns (sum |dP|^2, sum |P|^2).
+def _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax):
+    """One Gauss-Seidel pass over contacts lo..hi-1 (backwards if ``backward``);
+    returns (sum |dP|^2, sum |P|^2).
 
     Each contact's 2x2 problem is solved exactly (diagonal Delassus block):
     Pn = max(0, Pn - (u_n - target)/W_nn), then Pt = Pt - u_t/W_tt clamped to
@@ -115,7 +164,8 @@ def _sweep(lo, hi, ci, cj, C, V, rb, im, iI, relax):
     """
     num = 0.0
     den = 0.0
-    for c in range(lo, hi):
+    for a in range(hi - lo):
+        c = hi - 1 - a if backward else lo + a
         i = ci[c]
         j = cj[c]
         un, ut = _relative_velocity(C, c, i, j, V, rb)
@@ -137,46 +187,37 @@ def _sweep(lo, hi, ci, cj, C, V, rb, im, iI, relax):
     return num, den
 
 
-@njit(cache=True, fastmath=True)
-def nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax):
-    """Nonlinear Gauss-Seidel sweeps over all contacts, in list order (see :func:`_sweep`).
-
-    The impulses already in C (warm start) must already be in V.
-    Convergence: sqrt(sum |dP|^2 / sum |P|^2) < tol.  Returns (sweeps, final norm).
-    """
-    nc = ci.shape[0]
-    err = 0.0
-    it = 0
-    for it in range(1, max_it + 1):
-        num, den = _sweep(0, nc, ci, cj, C, V, rb, im, iI, relax)
-        err = np.sqrt(num / den) if den > 0.0 else 0.0
-        if err < tol:
-            break
-    return it, err
-
-
 @njit(cache=True, parallel=True)
-def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax):
+def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric):
     """NLGS with the contacts grouped by domain: contacts starts[k]..starts[k+1]-1
     of domain k (k < D) share no bead with another domain and are swept in
     parallel; the interface group (k = D, last) is swept after them.
 
     A sweep is therefore the Gauss-Seidel sweep of the ordering (domain 0, ...,
     domain D-1, interface), whatever the number of threads: results do not
-    depend on it.  Returns (sweeps, final norm) as :func:`nlgs`.
+    depend on it.  With ``symmetric`` every second sweep runs that ordering
+    backwards (interface first).  The impulses already in C (warm start) must
+    already be in V.  Convergence: sqrt(sum |dP|^2 / sum |P|^2) < tol over a sweep.
+    Returns (sweeps, final norm).
     """
     n_dom = starts.shape[0] - 2
     part = np.zeros((n_dom + 1, 2))
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
+        backward = symmetric != 0 and it % 2 == 0
+        if backward:
+            num, den = _sweep(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax)
+            part[n_dom, 0] = num
+            part[n_dom, 1] = den
         for k in prange(n_dom):
-            num, den = _sweep(starts[k], starts[k + 1], ci, cj, C, V, rb, im, iI, relax)
+            num, den = _sweep(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax)
             part[k, 0] = num
             part[k, 1] = den
-        num, den = _sweep(starts[n_dom], starts[n_dom + 1], ci, cj, C, V, rb, im, iI, relax)
-        part[n_dom, 0] = num
-        part[n_dom, 1] = den
+        if not backward:
+            num, den = _sweep(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax)
+            part[n_dom, 0] = num
+            part[n_dom, 1] = den
         num = 0.0
         den = 0.0
         for k in range(n_dom + 1):
@@ -189,10 +230,13 @@ def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax):
 
 
 @njit(cache=True)
-def domain_order(ci, cj, x_m, splits, wall):
+def domain_order(ci, cj, x_m, splits, wall, order, upx, upz):
     """Permutation grouping the contacts by domain (beads split at x = splits), interface last.
 
-    Returns (perm, starts) with starts of length D + 2.
+    Within a group the contacts keep list order (``ORDER_LIST``) or run from the
+    highest to the lowest along the up direction (upx, upz) (``ORDER_GRAVITY``, the
+    order in which the weight of the pile is passed down).  Returns (perm, starts),
+    starts of length D + 2.
     """
     nc = ci.shape[0]
     n_dom = splits.shape[0] + 1
@@ -217,82 +261,125 @@ def domain_order(ci, cj, x_m, splits, wall):
         g = group[c]
         perm[fill[g]] = c
         fill[g] += 1
+    if order == ORDER_GRAVITY:
+        for g in range(n_dom + 1):
+            seg = perm[starts[g]:starts[g + 1]].copy()
+            depth = np.empty(seg.shape[0])
+            for a in range(seg.shape[0]):
+                c = seg[a]
+                i = ci[c]
+                j = cj[c]
+                hi_ = x_m[i, 0] * upx + x_m[i, 1] * upz
+                if j != wall:
+                    hi_ = 0.5 * (hi_ + x_m[j, 0] * upx + x_m[j, 1] * upz)
+                depth[a] = -hi_
+            perm[starts[g]:starts[g + 1]] = seg[np.argsort(depth, kind="mergesort")]
     return perm, starts
 
 
-@njit(cache=True, parallel=True)
-def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
-              h, theta, e_bead, e_wall, mu_bead, mu_wall, alert, cell,
-              tol, max_it, relax, restore, restore_free, splits, prev_i, prev_j, prev_pn, prev_pt, stats,
-              skin, cand_i, cand_j, x_build, cand_state):
-    """Advance positions x (N, 2) and bodies V (N + 1, 3) in place by n_steps steps.
+@njit(cache=True)
+def _clock(profile):
+    """Wall clock (s) when profiling, else 0 (no call into Python)."""
+    t = 0.0
+    if profile:
+        with objmode(t="f8"):
+            t = time.perf_counter()
+    return t
 
-    prev_* are the contacts (sorted by (i, j)) and impulses of the step before,
-    for the warm start.  splits (D - 1,) cut the beads into D domains along x
-    for the parallel sweep (:func:`nlgs_domains`); empty: one serial sweep.
-    Contacts come from a Verlet list: the candidate pairs (cand_i, cand_j)
-    within alert + skin (m) of each other at the positions x_build, rebuilt
-    (cell list) when cand_state[0] != 0 or a bead has moved by more than
-    skin / 2 since; cand_state[1] counts the rebuilds.  Returns the last
-    step's (ci, cj, pn, pt) and the candidates.  Row k of stats (n_steps, 8)
-    receives [sweeps, final norm, contacts, contacts predicted closed,
-    contacts persisted, max overlap at the end of the step (m), sum of the
-    overlaps (m), number of overlapping contacts].
+
+@njit(cache=True, parallel=True)
+def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
+    """Advance positions and velocities (``bodies``, a :data:`Bodies`) in place by n_steps steps.
+
+    p: :data:`StepParams`.  prev: :data:`ContactList` of the step before, for the warm start.
+    splits (D - 1,) cut the beads into D domains along x for the parallel sweep
+    (:func:`nlgs_domains`); empty: one serial sweep.  Contacts come from a Verlet list
+    (:data:`Verlet`): the candidate pairs within alert + skin (m) of each other at the
+    positions x_build, rebuilt (cell list) when state[0] != 0 or a bead has moved by more
+    than skin / 2 since; state[1] counts the rebuilds.  Row k of stats (n_steps, N_STATS)
+    receives the columns S_* of step k.  With p.profile, timers (N_PHASES,) accumulates the
+    wall time (s) of each phase T_*.  Returns (the last step's ContactList, the Verlet list).
     """
+    x = bodies.x
+    V = bodies.V
+    rb = bodies.rb
+    im = bodies.im
+    iI = bodies.iI
+    h = p.h
+    theta = p.theta
     n = x.shape[0]
+    g_norm = np.sqrt(p.gx * p.gx + p.gz * p.gz)
+    upx = -p.gx / g_norm if g_norm > 0.0 else 0.0
+    upz = -p.gz / g_norm if g_norm > 0.0 else 1.0
     x_m = np.empty_like(x)
     V0 = np.empty_like(V)
-    ci = prev_i
-    cj = prev_j
-    pn_out = prev_pn
-    pt_out = prev_pt
+    cand_i = verlet.cand_i
+    cand_j = verlet.cand_j
+    x_build = verlet.x_build
+    cand_state = verlet.state
+    prev_i = prev.i
+    prev_j = prev.j
+    prev_pn = prev.pn
+    prev_pt = prev.pt
+    prof = p.profile != 0
     for k in range(n_steps):
+        t0 = _clock(prof)
         V0[:, :] = V
         for i in prange(n):
             x_m[i, 0] = x[i, 0] + h * (1.0 - theta) * V[i, 0]
             x_m[i, 1] = x[i, 1] + h * (1.0 - theta) * V[i, 1]
-            V[i, 0] += h * gx
-            V[i, 1] += h * gz
+            V[i, 0] += h * p.gx
+            V[i, 1] += h * p.gz
+        t1 = _clock(prof)
+        timers[T_PREDICT] += t1 - t0
         # Verlet list: candidates within alert + skin of each other at x_build stay valid
         # while every bead has moved less than skin / 2 from x_build
-        if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * skin:
-            cand_i, cand_j = candidate_pairs(x_m, rb, cx, cz, R, alert + skin, cell + skin)
+        if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * p.skin:
+            cand_i, cand_j = candidate_pairs(x_m, rb, p.cx, p.cz, p.R, p.alert + p.skin, p.cell + p.skin)
             x_build[:, :] = x_m
             cand_state[0] = 0
             cand_state[1] += 1
-        ci, cj, nx, nz, gap = filter_candidates(x_m, rb, cx, cz, R, alert, cand_i, cand_j)
+        t2 = _clock(prof)
+        timers[T_VERLET] += t2 - t1
+        ci, cj, nx, nz, gap = filter_candidates(x_m, rb, p.cx, p.cz, p.R, p.alert, cand_i, cand_j)
+        t3 = _clock(prof)
+        timers[T_FILTER] += t3 - t2
         nc = ci.shape[0]
-        C = np.empty((nc, 9))
+        C = np.empty((nc, N_COLS))
         pn = np.empty(nc)
         pt = np.empty(nc)
         hits = warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt)
-        n_closed = assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, cx, cz, omega, h, theta,
-                            e_bead, e_wall, mu_bead, mu_wall, restore, restore_free, C)
+        n_closed = assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, p.cx, p.cz, p.omega, h, theta,
+                            p.e_bead, p.e_wall, p.mu_bead, p.mu_wall, p.restore, p.restore_free, C)
+        # the warm-start impulses enter the velocities, in list order
         for c in range(nc):
             C[c, PN] = pn[c]
             C[c, PT] = pt[c]
             if pn[c] != 0.0 or pt[c] != 0.0:
                 _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
-        if splits.shape[0] == 0:
-            it, err = nlgs(ci, cj, C, V, rb, im, iI, tol, max_it, relax)
-        else:
-            perm, starts = domain_order(ci, cj, x_m, splits, n)
-            Cp = np.empty_like(C)
-            cip = np.empty_like(ci)
-            cjp = np.empty_like(cj)
-            for a in prange(nc):
-                Cp[a, :] = C[perm[a], :]
-                cip[a] = ci[perm[a]]
-                cjp[a] = cj[perm[a]]
-            it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, tol, max_it, relax)
-            for a in prange(nc):
-                C[perm[a], :] = Cp[a, :]
+        t4 = _clock(prof)
+        timers[T_ASSEMBLE] += t4 - t3
+        perm, starts = domain_order(ci, cj, x_m, splits, n, p.order, upx, upz)
+        Cp = np.empty_like(C)
+        cip = np.empty_like(ci)
+        cjp = np.empty_like(cj)
+        for a in prange(nc):
+            c = perm[a]
+            Cp[a, :] = C[c, :]
+            cip[a] = ci[c]
+            cjp[a] = cj[c]
+        t5 = _clock(prof)
+        timers[T_ORDER] += t5 - t4
+        it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric)
+        t6 = _clock(prof)
+        timers[T_NLGS] += t6 - t5
         overlap = np.empty(nc)
-        for c in prange(nc):
-            un, _ = _relative_velocity(C, c, ci[c], cj[c], V, rb)
+        for a in prange(nc):
+            c = perm[a]
+            un, _ = _relative_velocity(Cp, a, cip[a], cjp[a], V, rb)
             overlap[c] = max(0.0, -(gap[c] + h * theta * un))
-            pn[c] = C[c, PN]
-            pt[c] = C[c, PT]
+            pn[c] = Cp[a, PN]
+            pt[c] = Cp[a, PT]
         # reductions in a fixed order: the statistics do not depend on the thread count
         max_overlap = 0.0
         sum_overlap = 0.0
@@ -306,18 +393,17 @@ def run_steps(n_steps, x, V, rb, im, iI, gx, gz, cx, cz, R, omega,
         for i in prange(n):
             x[i, 0] = x_m[i, 0] + h * theta * V[i, 0]
             x[i, 1] = x_m[i, 1] + h * theta * V[i, 1]
-        stats[k, 0] = it
-        stats[k, 1] = err
-        stats[k, 2] = nc
-        stats[k, 3] = n_closed
-        stats[k, 4] = hits
-        stats[k, 5] = max_overlap
-        stats[k, 6] = sum_overlap
-        stats[k, 7] = n_overlap
+        timers[T_FINISH] += _clock(prof) - t6
+        stats[k, S_SWEEPS] = it
+        stats[k, S_RESIDUAL] = err
+        stats[k, S_CONTACTS] = nc
+        stats[k, S_CLOSED] = n_closed
+        stats[k, S_PERSISTED] = hits
+        stats[k, S_MAX_OVERLAP] = max_overlap
+        stats[k, S_SUM_OVERLAP] = sum_overlap
+        stats[k, S_N_OVERLAP] = n_overlap
         prev_i = ci
         prev_j = cj
         prev_pn = pn
         prev_pt = pt
-        pn_out = pn
-        pt_out = pt
-    return ci, cj, pn_out, pt_out, cand_i, cand_j
+    return ContactList(prev_i, prev_j, prev_pn, prev_pt), Verlet(cand_i, cand_j, x_build, cand_state)

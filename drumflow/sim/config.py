@@ -143,6 +143,14 @@ class SolverConfig:
                   groups after them (1 = one serial sweep).  Results depend on this number,
                   never on the number of threads.
     threads     : numba threads (0 = numba's default)
+    order       : sweep order inside each domain: "list" (bead index) or "gravity" (contacts
+                  from the top of the pile down, the way the weight is passed on)
+    symmetric   : every second sweep runs backwards (symmetric Gauss-Seidel)
+    guard_overlap : the run stops (frames so far kept) when a contact overlaps by more than
+                  this fraction of d_min at the end of a step, or a bead leaves the drum by
+                  more; NaN velocities or positions always stop it
+    guard_capped_share : the run stops when more than this share of the steps (counted
+                  after the first 200 of a phase) hit the iteration cap
     """
 
     dt: float = 1.0e-3
@@ -153,6 +161,10 @@ class SolverConfig:
     relaxation: float = 1.0
     domains: int = 2
     threads: int = 0
+    order: str = "list"
+    symmetric: bool = False
+    guard_overlap: float = 0.5
+    guard_capped_share: float = 0.9
 
     def __post_init__(self):
         _check("solver.dt", self.dt, lo=0.0, hi=0.1, lo_open=True)
@@ -163,6 +175,12 @@ class SolverConfig:
         _check("solver.relaxation", self.relaxation, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
         _check("solver.domains", self.domains, lo=1, hi=256, kind=int)
         _check("solver.threads", self.threads, lo=0, hi=1024, kind=int)
+        _check("solver.order", self.order, kind=str)
+        if self.order not in ("list", "gravity"):
+            raise DrumflowError(f"config: solver.order = {self.order!r} is not one of 'list', 'gravity'")
+        _check("solver.symmetric", self.symmetric, kind=bool)
+        _check("solver.guard_overlap", self.guard_overlap, lo=0.0, hi=1.0, lo_open=True)
+        _check("solver.guard_capped_share", self.guard_capped_share, lo=0.0, hi=1.0)
 
 
 @dataclass(frozen=True)
@@ -235,9 +253,18 @@ class SimConfig:
         for section in ("drum", "beads", "materials", "solver", "protocol"):
             lines.append(f"[{section}]")
             for f in fields(getattr(self, section)):
-                lines.append(f"{f.name} = {getattr(getattr(self, section), f.name)!r}")
+                lines.append(f"{f.name} = {_toml_value(getattr(getattr(self, section), f.name))}")
             lines.append("")
         return "\n".join(lines)
+
+
+def _toml_value(value) -> str:
+    """A config value written as TOML (booleans and strings differ from Python's repr)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    return repr(value)
 
 
 _SECTIONS = {

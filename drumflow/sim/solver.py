@@ -10,10 +10,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..types import DrumflowError
 from . import _nlgs
 from .config import SimConfig
 
-__all__ = ["BeadState", "Solver", "StepStats"]
+__all__ = ["BeadState", "Solver", "StepStats", "SimulationDiverged"]
+
+_GUARD_MIN_STEPS = 200  # steps before the share of capped steps is judged
+
+
+class SimulationDiverged(DrumflowError):
+    """The runtime guard stopped the run: NaN, a bead out of the drum, a large overlap, or the
+    iteration cap hit too often.  The message says which, where and when."""
 
 
 @dataclass
@@ -102,6 +110,12 @@ class Solver:
         self.tol = s.tolerance
         self.max_it = s.max_iterations
         self.relax = s.relaxation
+        self.order = _nlgs.ORDER_GRAVITY if s.order == "gravity" else _nlgs.ORDER_LIST
+        self.symmetric = int(s.symmetric)
+        # profile = True: self.timers accumulates the wall time (s) of each phase of a step
+        # (names in _nlgs.PHASE_NAMES); off by default (no clock is read)
+        self.profile = False
+        self.timers = np.zeros(_nlgs.N_PHASES)
         self.R = config.drum.radius
         self.center = (0.0, 0.0)
         self.gravity = (0.0, -config.gravity) if gravity is None else (float(gravity[0]), float(gravity[1]))
@@ -127,10 +141,9 @@ class Solver:
         self.restore_free = 0.005 * 2.0 * float(state.radius.mean())  # overlaps below 0.5% d are left alone
         # time = t0 + step * h: no accumulated round-off in the frame times
         self.t0 = state.time - state.step * self.h
-        if s.threads:
-            import numba
-
-            numba.set_num_threads(s.threads)
+        # numba threads of this solver's kernels (0: numba's default); applied around each
+        # advance() call and restored after it, so that no process-wide setting leaks out
+        self.threads = int(s.threads)
 
     def _splits(self) -> np.ndarray:
         """x positions cutting the beads into ``solver.domains`` groups of equal count."""
@@ -180,7 +193,21 @@ class Solver:
 
         Inside a call the beads are renumbered (:meth:`_ordering`) at the start of each
         chunk; the state, frames and contact lists outside always use the caller's order.
+        The kernels run on ``threads`` numba threads (config ``solver.threads``; numba's
+        setting is thread-local and restored on return).
         """
+        if not self.threads:
+            return self._advance(n_steps)
+        import numba
+
+        before = numba.get_num_threads()
+        numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
+        try:
+            self._advance(n_steps)
+        finally:
+            numba.set_num_threads(before)
+
+    def _advance(self, n_steps: int) -> None:
         st = self.state
         m = self.config.materials
         n = st.position.shape[0]
@@ -206,17 +233,24 @@ class Solver:
                 self._cand_state[0] = 1  # the Verlet list holds for one alert distance and numbering
                 self._cand_alert = alert
                 self._cand_perm = perm
-            rows = np.zeros((k, 8))
-            ci, cj, pn, pt, self._cand_i, self._cand_j = _nlgs.run_steps(
-                k, x, V, rb, im, iI,
-                self.gravity[0], self.gravity[1], self.center[0], self.center[1], self.R, self.omega,
-                self.h, self.theta, m.restitution_bead, m.restitution_wall,
-                m.friction_bead, m.friction_wall, alert, d_max + alert,
-                self.tol, self.max_it, self.relax, self.restore, self.restore_free, splits,
-                pi, pj, ppn, ppt, rows,
-                self.skin, self._cand_i, self._cand_j, self._x_build, self._cand_state,
-            )
-            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = self._relabel(ci, cj, pn, pt, perm, n, n)
+            rows = np.zeros((k, _nlgs.N_STATS))
+            f = float
+            params = _nlgs.StepParams(
+                gx=f(self.gravity[0]), gz=f(self.gravity[1]), cx=f(self.center[0]), cz=f(self.center[1]),
+                R=f(self.R), omega=f(self.omega), h=f(self.h), theta=f(self.theta),
+                e_bead=f(m.restitution_bead), e_wall=f(m.restitution_wall),
+                mu_bead=f(m.friction_bead), mu_wall=f(m.friction_wall),
+                alert=f(alert), cell=f(d_max + alert), tol=f(self.tol), max_it=int(self.max_it),
+                relax=f(self.relax), restore=f(self.restore), restore_free=f(self.restore_free),
+                skin=f(self.skin), order=int(self.order), symmetric=int(self.symmetric),
+                profile=int(self.profile))
+            bodies = _nlgs.Bodies(x=x, V=V, rb=rb, im=im, iI=iI)
+            verlet = _nlgs.Verlet(cand_i=self._cand_i, cand_j=self._cand_j, x_build=self._x_build,
+                                  state=self._cand_state)
+            last, verlet = _nlgs.run_steps(k, bodies, params, splits, _nlgs.ContactList(pi, pj, ppn, ppt),
+                                           rows, verlet, self.timers)
+            self._cand_i, self._cand_j = verlet.cand_i, verlet.cand_j
+            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = self._relabel(*last, perm, n, n)
             st.position[perm] = x
             st.velocity[perm] = V[:n, :2]
             st.spin[perm] = V[:n, 2]
@@ -224,25 +258,58 @@ class Solver:
                 st.step += 1
                 self._record(row)
             st.time = self.t0 + st.step * self.h
+            self._guard(rows)
             left -= k
+
+    def _guard(self, rows) -> None:
+        """Stop the run (SimulationDiverged) when the last chunk left a state not worth going on from."""
+        st = self.state
+        s = self.config.solver
+        t = f"t = {st.time:.4f} s (step {st.step})"
+        bad = ~(np.isfinite(st.position).all(axis=1) & np.isfinite(st.velocity).all(axis=1)
+                & np.isfinite(st.spin))
+        if bad.any():
+            raise SimulationDiverged(f"simulation diverged at {t}: non-finite position or velocity of "
+                                     f"bead {int(np.flatnonzero(bad)[0])}; try a smaller solver.dt")
+        d_min = 2.0 * float(st.radius.min())
+        limit = s.guard_overlap * d_min
+        out = np.hypot(st.position[:, 0] - self.center[0], st.position[:, 1] - self.center[1]) + st.radius - self.R
+        if out.max() > limit:
+            k = int(np.argmax(out))
+            raise SimulationDiverged(f"simulation diverged at {t}: bead {k} is {out[k] / d_min:.2f} d_min "
+                                     f"outside the drum wall (solver.guard_overlap = {s.guard_overlap:g}); "
+                                     "try a smaller solver.dt")
+        worst = float(rows[:, _nlgs.S_MAX_OVERLAP].max()) if rows.size else 0.0
+        if worst > limit:
+            raise SimulationDiverged(f"simulation diverged at {t}: a contact overlaps by {worst / d_min:.2f} "
+                                     f"d_min > solver.guard_overlap = {s.guard_overlap:g}; try a smaller "
+                                     "solver.dt or tolerance")
+        st_ = self.stats
+        if st_.steps >= _GUARD_MIN_STEPS and st_.capped > s.guard_capped_share * st_.steps:
+            raise SimulationDiverged(f"NLGS not converging at {t}: {st_.capped} of {st_.steps} steps hit "
+                                     f"solver.max_iterations = {self.max_it} (more than "
+                                     f"solver.guard_capped_share = {s.guard_capped_share:g}); raise "
+                                     "max_iterations or the tolerance")
 
     def _record(self, row) -> None:
         s = self.stats
-        it = int(row[0])
+        it = int(row[_nlgs.S_SWEEPS])
+        residual = float(row[_nlgs.S_RESIDUAL])
         s.steps += 1
         s.iterations += it
-        s.capped += int(it >= self.max_it and row[1] >= self.tol)
-        s.contacts += int(row[2])
-        s.active += int(row[3])
-        s.max_overlap = max(s.max_overlap, float(row[5]))
-        s.overlap_sum += float(row[6])
-        s.overlap_count += int(row[7])
+        s.capped += int(it >= self.max_it and residual >= self.tol)
+        s.contacts += int(row[_nlgs.S_CONTACTS])
+        s.active += int(row[_nlgs.S_CLOSED])
+        s.max_overlap = max(s.max_overlap, float(row[_nlgs.S_MAX_OVERLAP]))
+        s.overlap_sum += float(row[_nlgs.S_SUM_OVERLAP])
+        s.overlap_count += int(row[_nlgs.S_N_OVERLAP])
         s.last_iterations = it
-        s.last_residual = float(row[1])
-        s.last_contacts = int(row[2])
-        s.max_residual = max(s.max_residual, float(row[1]))
+        s.last_residual = residual
+        s.last_contacts = int(row[_nlgs.S_CONTACTS])
+        s.max_residual = max(s.max_residual, residual)
         if self.record_history:
-            s.history.append((self.state.step, it, float(row[1]), int(row[2]), int(row[3]), float(row[5])))
+            s.history.append((self.state.step, it, residual, int(row[_nlgs.S_CONTACTS]),
+                              int(row[_nlgs.S_CLOSED]), float(row[_nlgs.S_MAX_OVERLAP])))
 
     def contacts(self):
         """The last step's contact list: (i, j, Pn, Pt), j = N (the bead count) for the wall."""

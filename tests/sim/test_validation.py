@@ -142,3 +142,71 @@ def test_one_bead_rolls_on_the_turning_drum():
     assert np.diff(tc).mean() == pytest.approx(period, rel=0.02)
     k0, k1 = cross[0], cross[-1]
     assert spin[k0:k1].mean() == pytest.approx(omega * R0 / r, rel=0.01)
+
+
+def test_guard_stops_a_run_that_leaves_the_drum():
+    """Runtime guard: a bead placed 1 d_min through the wall (a state no converged NSCD step
+    produces; Newton's law only stops the approach, it does not push the bead back) stops the run
+    with a message naming the bead and the time."""
+    from drumflow.sim import SimulationDiverged
+
+    r = 1.5e-3
+    cfg, st = one_bead((0.0, 0.0), r=r, **{"solver.dt": 1e-3})
+    R = cfg.drum.radius
+    st.position[0] = (0.0, -(R - r + 2 * r))  # centre 2 r = 1 d_min beyond the contact position
+    with pytest.raises(SimulationDiverged, match=r"t = 0.0010 s \(step 1\): bead 0 is 1.00 d_min outside"):
+        Solver(cfg, st).advance(1)
+
+
+def test_guard_stops_on_non_finite_state():
+    from drumflow.sim import SimulationDiverged
+
+    cfg, st = one_bead((0.0, 0.0), vel=(float("nan"), 0.0))
+    with pytest.raises(SimulationDiverged, match="non-finite position or velocity of bead 0"):
+        Solver(cfg, st).advance(1)
+
+
+def test_guard_stops_when_the_cap_is_hit_too_often():
+    """A pile solved with a cap of one sweep and a tolerance no sweep reaches: every step is capped."""
+    from drumflow.sim import SimulationDiverged, simulate
+
+    cfg = with_overrides(preset("quick"), **{
+        "drum.diameter": 0.05, "beads.count": 60, "protocol.settle_time": 0.3,
+        "solver.max_iterations": 1, "solver.tolerance": 1e-12, "solver.guard_capped_share": 0.5})
+    sim = simulate(cfg)
+    with pytest.raises(SimulationDiverged, match="steps hit solver.max_iterations = 1"):
+        sim.settle()
+
+
+def test_thread_count_is_restored_after_advance():
+    import numba
+
+    before = numba.get_num_threads()
+    cfg, st = one_bead((0.0, 0.0), **{"solver.threads": 1})
+    Solver(cfg, st).advance(3)
+    assert numba.get_num_threads() == before
+
+
+@pytest.mark.parametrize("over", [{"solver.order": "gravity"}, {"solver.symmetric": True}])
+def test_sweep_variants_are_thread_independent_and_keep_the_physics(over):
+    """The sweep orders are permutations of one Gauss-Seidel sweep: results do not depend on the
+    thread count, and a free fall (no contact) is still exact to the scheme."""
+    import numba
+
+    from drumflow.sim import simulate
+
+    cfg = with_overrides(preset("quick"), **{
+        "drum.diameter": 0.05, "drum.rpm": 10.0, "beads.count": 60, "protocol.settle_time": 0.2,
+        "protocol.transient_turns": 0.05, "protocol.record_turns": 0.02, "protocol.frames": 2,
+        "solver.domains": 2, **over})
+    runs = []
+    for threads in (1, 2):
+        if threads > numba.config.NUMBA_NUM_THREADS:
+            pytest.skip("one numba thread only")
+        frames = list(simulate(with_overrides(cfg, **{"solver.threads": threads})))
+        runs.append(frames[-1])
+    np.testing.assert_array_equal(runs[0].position, runs[1].position)
+    np.testing.assert_array_equal(runs[0].velocity, runs[1].velocity)
+    c2, st = one_bead((0.0, 0.0), vel=(0.3, 0.5), **{"solver.dt": 1e-3, **over})
+    Solver(c2, st).advance(40)
+    assert st.velocity[0, 1] == pytest.approx(0.5 - G * 0.04, abs=1e-12)
