@@ -46,6 +46,13 @@ KEYS = {
     "solver.domains": "groups of equal bead count along x swept in parallel (results depend on it, not on "
                       "threads); allowed [1, 256]",
     "solver.threads": "numba threads (0 = numba's default); allowed [0, 1024]",
+    "solver.order": "sweep order inside each domain: \"list\" (bead index) or \"gravity\" (from the top of the "
+                    "pile down); allowed list, gravity",
+    "solver.symmetric": "every second NLGS sweep runs backwards (symmetric Gauss-Seidel); allowed true, false",
+    "solver.guard_overlap": "the run stops when an overlap or a bead's exit through the wall exceeds this fraction "
+                            "of d_min; allowed (0, 1]",
+    "solver.guard_capped_share": "the run stops when more than this share of the steps hit max_iterations; "
+                                 "allowed [0, 1]",
     "protocol.settle_time": "longest settling at rest (s); allowed [0, 10000]",
     "protocol.settle_speed": "settling ends when every bead is slower than this (m/s); allowed (0, inf)",
     "protocol.transient_turns": "drum turns before recording starts; allowed [0, 10000]",
@@ -62,13 +69,9 @@ def names() -> list[str]:
 
 
 def _value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    raise TypeError(f"no TOML form for {v!r}")
+    from ..sim.config import toml_value
+
+    return toml_value(v)
 
 
 def render(cfg, preset: str) -> str:
