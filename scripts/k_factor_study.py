@@ -194,6 +194,8 @@ def figures(fields, windows, residual_data, out_dir: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from drumflow import paper
+
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     fig, ax = plt.subplots(figsize=(5.2, 3.6))
@@ -202,17 +204,12 @@ def figures(fields, windows, residual_data, out_dir: Path) -> list[str]:
     ax.errorbar(mid, [r["K"] for r in rows], yerr=[r["K_err"] for r in rows], fmt="o", color="C0",
                 label="K fitted in a window of X")
     ax.set_xscale("log")
-    ax.axhline(1.1, color="k", ls="--", lw=1, label="paper, 6 rpm (K = 1.1)")
+    ax.axhline(paper.paper_K(6.0), color="k", ls="--", lw=1, label=f"paper, 6 rpm (K = {paper.paper_K(6.0)})")
     ax.set_xlabel(r"$X = -T/(z\cos\theta)$ window centre")
     ax.set_ylabel("K")
     ax.legend(frameon=False, fontsize=8)
     ax.set_title("Paper drum, 6 rpm: K depends on the window", fontsize=9)
-    fig.tight_layout()
-    for ext in ("png", "pdf"):
-        p = out_dir / f"k_vs_window_6rpm.{ext}"
-        fig.savefig(p, dpi=150)
-        written.append(str(p))
-    plt.close(fig)
+    written += _save(fig, out_dir / "k_vs_window_6rpm")
 
     X, y, w = residual_data
     A = np.column_stack([np.ones_like(X), X])
@@ -236,17 +233,23 @@ def figures(fields, windows, residual_data, out_dir: Path) -> list[str]:
     a2.set_xlabel(r"$-T/(z\cos\theta)$")
     a2.set_ylabel("residual of the linear fit")
     a2.legend(frameon=False, fontsize=8)
-    fig.tight_layout()
-    for ext in ("png", "pdf"):
-        p = out_dir / f"eos_residuals_6rpm.{ext}"
-        fig.savefig(p, dpi=150)
-        written.append(str(p))
-    plt.close(fig)
+    written += _save(fig, out_dir / "eos_residuals_6rpm")
     return written
 
 
+def _save(fig, stem: Path) -> list[str]:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    paths = [str(stem.with_suffix(f".{ext}")) for ext in ("png", "pdf")]
+    for p in paths:
+        fig.savefig(p, dpi=150)
+    plt.close(fig)
+    return paths
+
+
 def analyze(base: Path, runs: Path, json_out: Path | None, fig_dir: Path | None) -> dict:
-    from drumflow import pipeline
+    from drumflow import paper, pipeline
     from drumflow.io import read_trajectory
 
     rows = []
@@ -305,7 +308,7 @@ def analyze(base: Path, runs: Path, json_out: Path | None, fig_dir: Path | None)
     forms, residual_data = form_rows(f0)
     rows += windows + forms
     result = {"preset": "paper", "rpm": 6.0, "theta_deg": f0.theta_deg, "n_frames": f0.n_frames,
-              "paper": {"K": 1.1, "nu_star": 0.824}, "rows": rows}
+              "paper": {"K": paper.paper_K(6.0), "nu_star": paper.NU_STAR}, "rows": rows}
     if fig_dir is not None:
         result["figures"] = figures(f0, windows, residual_data, fig_dir)
     if json_out is not None:
