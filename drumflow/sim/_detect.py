@@ -88,12 +88,15 @@ def _grow(a, cap):
     return out
 
 
-@njit(cache=True)
 def detect_contacts(x, r, cx, cz, R, alert, cell):
     """Bead-bead and bead-wall contacts whose gap is below ``alert`` (m).
 
     Returns (ci, cj, nx, nz, gap), sorted by (i, j), the wall as j = N, with n
     along the line of centres from j to i (towards the drum centre for the wall).
+
+    A plain Python composition of the two kernels, on purpose: a cached non-parallel numba
+    function calling the parallel ``filter_candidates`` can crash when loaded from numba's cache
+    (numba issue 8578).
     """
     ci, cj = candidate_pairs(x, r, cx, cz, R, alert, cell)
     return filter_candidates(x, r, cx, cz, R, alert, ci, cj)
