@@ -272,7 +272,9 @@ def simulate_to_file(config, out, *, force: bool = False, resume: bool = False,
         kept = (f"the {writer.n_frames} frames written so far are kept in it" if writer.path == out
                 else "the previous file is kept")
         _drop_temporary(writer, out)
-        raise DrumflowError(f"{out}: the simulation diverged: {' '.join(str(exc).split())}; {kept}") from None
+        what = " ".join(str(exc).split())
+        what = what if "diverged" in what else f"the simulation diverged: {what}"
+        raise DrumflowError(f"{out}: {what}; {kept}") from None
     except BaseException:
         _drop_temporary(writer, out)
         raise

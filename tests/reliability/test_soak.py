@@ -81,14 +81,14 @@ def test_a_run_stopped_by_the_guard_keeps_its_frames(tmp_path, monkeypatch):
         if self.omega != 0.0:  # rotating: the recording
             calls["n"] += 1
             if calls["n"] == 30:  # in the 15th frame (each frame: spf - 1 steps, then the last one)
-                raise err("NaN velocity of bead 3 at step 999 (t = 1.0 s)")
+                raise err("simulation diverged at t = 1.0 s (step 999): NaN velocity of bead 3")
         return real(self, n, *a, **kw)
 
     monkeypatch.setattr(Solver, "advance", advance)
     with pytest.raises(DrumflowError) as info:
         pipeline.simulate_to_file(cfg, out, log=lambda m: None)
     msg = str(info.value)
-    assert "\n" not in msg and msg.startswith(f"{out}: the simulation diverged: NaN velocity of bead 3")
+    assert "\n" not in msg and msg.startswith(f"{out}: simulation diverged at t = 1.0 s (step 999): NaN velocity")
     assert "the 14 frames written so far are kept" in msg
     run = read_trajectory(out)
     assert run.n_frames == 14 and np.isfinite(run.frame(-1).position).all()
