@@ -180,6 +180,8 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="figures, summary.json and report.html from fields files")
     p.add_argument("fields", nargs="+", type=Path)
     p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--formats", nargs="+", choices=["png", "pdf", "svg"], default=["png", "pdf"],
+                   help="figure formats (default: png pdf)")
     p.add_argument("--force", action="store_true")
 
     p = sub.add_parser("sweep", help="speeds x packings, simulated and coarse-grained (dask)")
@@ -291,7 +293,7 @@ def _dispatch(args) -> int:
         print(f"wrote {args.out or args.fields}", file=sys.stderr)
         return 0
     if args.verb == "report":
-        written = pipeline.report_files(args.fields, args.out, force=args.force)
+        written = pipeline.report_files(args.fields, args.out, force=args.force, formats=tuple(args.formats))
         print(f"wrote {len(written['files'])} files into {args.out} (open {written['html']})", file=sys.stderr)
         return 0
     if args.verb in ("sweep", "reproduce"):

@@ -503,8 +503,9 @@ def closure_file(path, out=None, closure_options=None, *, force: bool = False, r
 
 
 # -- report ------------------------------------------------------------------------------------------
-def report_files(paths: Sequence, out_dir, *, force: bool = False, progress: bool = False) -> dict:
-    """Figures, summary.json and report.html for one or more fields files.
+def report_files(paths: Sequence, out_dir, *, force: bool = False, progress: bool = False,
+                 formats: Sequence[str] = ("png", "pdf")) -> dict:
+    """Figures (in ``formats``), summary.json and report.html for one or more fields files.
 
     A file whose closure is partly done is reported with what was done (the report says which
     steps were skipped and why); a file with no closure at all is refused.
@@ -524,4 +525,4 @@ def report_files(paths: Sequence, out_dir, *, force: bool = False, progress: boo
         items.append((fields, result))
     items.sort(key=lambda fr: fr[0].omega_rpm)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return report(items, out_dir, progress=progress)
+    return report(items, out_dir, progress=progress, formats=tuple(formats))

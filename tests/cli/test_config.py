@@ -85,11 +85,19 @@ def _set(key, value):
 @pytest.mark.parametrize("key", sorted(KEYS))
 def test_the_allowed_range_in_the_comment_is_the_one_enforced(key):
     m = _RANGE.search(KEYS[key])
-    if m is None:  # beads.d_max: its range is relative to other keys
-        assert key == "beads.d_max"
+    base = preset("paper")
+    if m is None and key == "beads.d_max":  # its range is relative to other keys
+        return
+    if m is None:  # a key with named choices: each is accepted, anything else refused naming the key
+        choices = re.search(r"allowed (.+)$", KEYS[key]).group(1).split(", ")
+        values = [{"true": True, "false": False}.get(c, c) for c in choices]
+        assert len(values) >= 2, key
+        for value in values:
+            config_from_dict(_set(key, value), base)
+        with pytest.raises(DrumflowError, match=re.escape(key)):
+            config_from_dict(_set(key, 3.5 if isinstance(values[0], bool) else "no such choice"), base)
         return
     lo_open, lo, hi, hi_open = m.group(1) == "(", float(m.group(2)), float(m.group(3)), m.group(4) == ")"
-    base = preset("paper")
     current = getattr(getattr(base, key.split(".")[0]), key.split(".")[1]) if "." in key else getattr(base, key)
     integer = isinstance(current, int)
     outside = []
