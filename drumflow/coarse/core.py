@@ -237,7 +237,7 @@ def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, thresh
                      snapshot_step=int(snap["step"]), snapshot_time_s=float(snap["time"]))
     return Fields(
         x=grid.x, z=grid.z, vx=vx, vz=vz, T=T, nu=nu, q=q, psi=psi, count=count, phase=phase,
-        theta_deg=float(grid.theta_deg), omega_rpm=float(grid.drum.omega) * 30.0 / np.pi,
+        theta_deg=float(grid.theta_deg), omega_rpm=grid.drum.omega_rpm,
         d_mean_m=float(d), g=float(g), n_frames=int(acc.n_frames), n_runs=int(acc.n_runs),
         threshold=float(threshold), origin_m=grid.origin_m, drum_radius_d=float(grid.radius_d),
         center_d=grid.center_d, snapshot=_snapshot(snap, grid, vx, vz, local),

@@ -479,7 +479,8 @@ def fig_K_table(items):
             label="paper, Table 1")
     ax.set_xlabel(r"$\Omega$ (rpm)")
     ax.set_ylabel(r"$K$")
-    _legend(ax, frameon=False)
+    ax.set_ylim(0, None)
+    _legend(ax, frameon=False, fontsize=6, loc="upper right")
     ax = fig.add_subplot(gs[1])
     ax.axhspan(paper.NU_STAR - paper.NU_STAR_ERR, paper.NU_STAR + paper.NU_STAR_ERR, color=FIT_COLOR,
                alpha=0.2, lw=0, label=rf"paper, ${paper.NU_STAR}\pm{paper.NU_STAR_ERR}$")
@@ -497,16 +498,19 @@ def fig_K_table(items):
     for f, r in items:
         kp = paper.paper_K(f.omega_rpm)
         if r.eos is None:
-            rows.append([f"{f.omega_rpm:g}", r.status("eos").status, "—" if kp is None else f"{kp:.1f}", "—"])
+            rows.append([f"{f.omega_rpm:.3g}", r.status("eos").status, "—", "—" if kp is None else f"{kp:.1f}", "—"])
         else:
-            rows.append([f"{f.omega_rpm:g}", f"{r.K:.2f} ± {r.K_err:.2f}", "—" if kp is None else f"{kp:.1f}",
+            ko = getattr(r.eos, f"K_{other}")
+            rows.append([f"{f.omega_rpm:.3g}", f"{r.K:.2f} ± {r.K_err:.2f}",
+                         "—" if not np.isfinite(ko) else f"{ko:.2f} ± {getattr(r.eos, f'K_{other}_err'):.2f}",
+                         "—" if kp is None else f"{kp:.1f}",
                          f"{r.nu_star:.4f} ± {r.nu_star_err:.4f}"])
-    tab = ax.table(cellText=rows, colLabels=["Ω (rpm)", "K", "K (paper)",
+    tab = ax.table(cellText=rows, colLabels=["Ω (rpm)", f"K ({sel})", f"K ({other})", "K (paper)",
                                              f"ν* (paper: {paper.NU_STAR} ± {paper.NU_STAR_ERR})"],
                    loc="center", cellLoc="center")
     tab.auto_set_font_size(False)
     tab.set_fontsize(7)
-    tab.auto_set_column_width(list(range(4)))
+    tab.auto_set_column_width(list(range(5)))
     tab.scale(1, 1.3)
     fig.suptitle(r"Equation of state $\nu=\nu_*+K\nu_*T/(z\cos\theta)$ per rotation speed")
     return fig
