@@ -11,14 +11,12 @@ import numpy as np
 from numba import njit, prange
 
 
-@njit(cache=True)
-def candidate_pairs(x, r, cx, cz, R, alert, cell):
-    """Bead-bead and bead-wall pairs whose gap is below ``alert`` (m), by a cell list.
+_PER_BEAD = 24  # candidate partners j > i a bead can hold in the parallel search (else serial)
 
-    x: (N, 2) centres, r: (N,) radii, (cx, cz): drum centre, R: drum radius,
-    cell: cell-list spacing (>= max diameter + alert).  Returns (ci, cj), sorted
-    by (i, j), the wall as j = N.
-    """
+
+@njit(cache=True)
+def _bin_beads(x, cx, cz, R, cell):
+    """Cell list: (ncx, cell_of, counts, order) with the beads of cell c at order[counts[c]:counts[c+1]]."""
     n = x.shape[0]
     x0 = cx - R - cell
     z0 = cz - R - cell
@@ -39,53 +37,82 @@ def candidate_pairs(x, r, cx, cz, R, alert, cell):
     for i in range(n):
         order[fill[cell_of[i]]] = i
         fill[cell_of[i]] += 1
+    return ncx, cell_of, counts, order
 
-    cap = 4 * n + 16
-    ci = np.empty(cap, np.int64)
-    cj = np.empty(cap, np.int64)
-    m = 0
-    buf = np.empty(64, np.int64)
-    for i in range(n):
-        k = 0
-        icx = cell_of[i] % ncx
-        icz = cell_of[i] // ncx
-        for jz in range(max(icz - 1, 0), min(icz + 2, ncz)):
-            for jx in range(max(icx - 1, 0), min(icx + 2, ncx)):
-                cc = jz * ncx + jx
-                for p in range(counts[cc], counts[cc + 1]):
-                    j = order[p]
-                    if j <= i:
-                        continue
-                    dx = x[i, 0] - x[j, 0]
-                    dz = x[i, 1] - x[j, 1]
-                    lim = r[i] + r[j] + alert
-                    if dx * dx + dz * dz < lim * lim:
-                        if k == buf.shape[0]:
-                            buf = _grow(buf, 2 * k)
-                        buf[k] = j
-                        k += 1
-        buf[:k].sort()
+
+@njit(cache=True, inline="always")
+def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
+    """Partners j > i of bead i within gap ``alert``, written sorted into out[:k]; returns k
+    (k > cap: the buffer was too small and out holds only its first cap entries, unsorted)."""
+    k = 0
+    icx = cell_of[i] % ncx
+    icz = cell_of[i] // ncx
+    for jz in range(max(icz - 1, 0), min(icz + 2, ncx)):
+        for jx in range(max(icx - 1, 0), min(icx + 2, ncx)):
+            cc = jz * ncx + jx
+            for q in range(counts[cc], counts[cc + 1]):
+                j = order[q]
+                if j <= i:
+                    continue
+                dx = x[i, 0] - x[j, 0]
+                dz = x[i, 1] - x[j, 1]
+                lim = r[i] + r[j] + alert
+                if dx * dx + dz * dz < lim * lim:
+                    if k < cap:
+                        out[k] = j
+                    k += 1
+    if k <= cap:
+        for a in range(1, k):  # insertion sort: a handful of entries
+            v = out[a]
+            b = a - 1
+            while b >= 0 and out[b] > v:
+                out[b + 1] = out[b]
+                b -= 1
+            out[b + 1] = v
+    return k
+
+
+@njit(cache=True, parallel=True)
+def candidate_pairs(x, r, cx, cz, R, alert, cell):
+    """Bead-bead and bead-wall pairs whose gap is below ``alert`` (m), by a cell list.
+
+    x: (N, 2) centres, r: (N,) radii, (cx, cz): drum centre, R: drum radius,
+    cell: cell-list spacing (>= max diameter + alert).  Returns (ci, cj), sorted
+    by (i, j), the wall as j = N.  Each bead's partners are searched in parallel
+    (the list does not depend on the thread count).
+    """
+    n = x.shape[0]
+    ncx, cell_of, counts, order = _bin_beads(x, cx, cz, R, cell)
+    part = np.empty((n, _PER_BEAD), np.int64)
+    k_of = np.empty(n, np.int64)
+    wall = np.empty(n, np.bool_)
+    for i in prange(n):
+        k_of[i] = _partners(i, x, r, alert, ncx, cell_of, counts, order, part[i], _PER_BEAD)
         dist = np.sqrt((x[i, 0] - cx) ** 2 + (x[i, 1] - cz) ** 2)
-        if m + k + 1 > cap:
-            cap = 2 * cap + k + 1
-            ci = _grow(ci, cap)
-            cj = _grow(cj, cap)
-        for a in range(k):
-            ci[m] = i
-            cj[m] = buf[a]
-            m += 1
-        if R - dist - r[i] < alert:
-            ci[m] = i
-            cj[m] = n
-            m += 1
-    return ci[:m].copy(), cj[:m].copy()
-
-
-@njit(cache=True)
-def _grow(a, cap):
-    out = np.empty(cap, np.int64)
-    out[: a.shape[0]] = a
-    return out
+        wall[i] = R - dist - r[i] < alert
+    kmax = 0
+    for i in range(n):
+        kmax = max(kmax, k_of[i])
+    if kmax > _PER_BEAD:  # crowded beads (a very wide alert): search again with room for all
+        part = np.empty((n, kmax), np.int64)
+        for i in prange(n):
+            _partners(i, x, r, alert, ncx, cell_of, counts, order, part[i], kmax)
+    start = np.empty(n + 1, np.int64)
+    start[0] = 0
+    for i in range(n):
+        start[i + 1] = start[i] + k_of[i] + (1 if wall[i] else 0)
+    m = start[n]
+    ci = np.empty(m, np.int64)
+    cj = np.empty(m, np.int64)
+    for i in prange(n):
+        o = start[i]
+        for a in range(k_of[i]):
+            ci[o + a] = i
+            cj[o + a] = part[i, a]
+        if wall[i]:
+            ci[o + k_of[i]] = i
+            cj[o + k_of[i]] = n
+    return ci, cj
 
 
 def detect_contacts(x, r, cx, cz, R, alert, cell):

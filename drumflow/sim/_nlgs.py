@@ -152,39 +152,67 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
     return n_closed
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _local_solve(c, ci, cj, C, V, rb, im, iI, relax):
+    """Solve contact c's 2x2 problem exactly (diagonal Delassus block) and apply it.
+
+    Pn = max(0, Pn - (u_n - target)/W_nn), then Pt = Pt - u_t/W_tt clamped to
+    [-mu Pn, mu Pn] (steps times ``relax``; 1 = plain Gauss-Seidel); both bodies'
+    velocities are updated at once.  Returns (|dP|^2, |P|^2) of the contact.
+    """
+    i = ci[c]
+    j = cj[c]
+    un, ut = _relative_velocity(C, c, i, j, V, rb)
+    pn_old = C[c, PN]
+    pt_old = C[c, PT]
+    pn_new = pn_old - relax * (un - C[c, TARGET]) * C[c, WNN_INV]
+    if pn_new < 0.0:
+        pn_new = 0.0
+    pt_new = pt_old - relax * ut * C[c, WTT_INV]
+    lim = C[c, MU] * pn_new
+    pt_new = min(max(pt_new, -lim), lim)
+    dpn = pn_new - pn_old
+    dpt = pt_new - pt_old
+    _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
+    C[c, PN] = pn_new
+    C[c, PT] = pt_new
+    return dpn * dpn + dpt * dpt, pn_new * pn_new + pt_new * pt_new
+
+
 @njit(cache=True, fastmath=True)
 def _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax):
-    """One Gauss-Seidel pass over contacts lo..hi-1 (backwards if ``backward``);
-    returns (sum |dP|^2, sum |P|^2).
-
-    Each contact's 2x2 problem is solved exactly (diagonal Delassus block):
-    Pn = max(0, Pn - (u_n - target)/W_nn), then Pt = Pt - u_t/W_tt clamped to
-    [-mu Pn, mu Pn] (steps times ``relax``; 1 = plain Gauss-Seidel); both
-    bodies' velocities are updated at once.
-    """
+    """One Gauss-Seidel pass (:func:`_local_solve`) over contacts lo..hi-1, backwards
+    if ``backward``; returns (sum |dP|^2, sum |P|^2)."""
     num = 0.0
     den = 0.0
-    for a in range(hi - lo):
-        c = hi - 1 - a if backward else lo + a
-        i = ci[c]
-        j = cj[c]
-        un, ut = _relative_velocity(C, c, i, j, V, rb)
-        pn_old = C[c, PN]
-        pt_old = C[c, PT]
-        pn_new = pn_old - relax * (un - C[c, TARGET]) * C[c, WNN_INV]
-        if pn_new < 0.0:
-            pn_new = 0.0
-        pt_new = pt_old - relax * ut * C[c, WTT_INV]
-        lim = C[c, MU] * pn_new
-        pt_new = min(max(pt_new, -lim), lim)
-        dpn = pn_new - pn_old
-        dpt = pt_new - pt_old
-        _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
-        C[c, PN] = pn_new
-        C[c, PT] = pt_new
-        num += dpn * dpn + dpt * dpt
-        den += pn_new * pn_new + pt_new * pt_new
+    if backward:
+        for c in range(hi - 1, lo - 1, -1):
+            dn, dd = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+            num += dn
+            den += dd
+    else:
+        for c in range(lo, hi):
+            dn, dd = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+            num += dn
+            den += dd
     return num, den
+
+
+@njit(cache=True)
+def nlgs_serial(ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric):
+    """NLGS over all contacts in list order on one thread (one domain, no reordering):
+    the same sweeps as :func:`nlgs_domains` with a single domain and an empty
+    interface, without a parallel region per sweep.  Returns (sweeps, final norm)."""
+    nc = ci.shape[0]
+    err = 0.0
+    it = 0
+    for it in range(1, max_it + 1):
+        backward = symmetric != 0 and it % 2 == 0
+        num, den = _sweep(0, nc, backward, ci, cj, C, V, rb, im, iI, relax)
+        err = np.sqrt(num / den) if den > 0.0 else 0.0
+        if err < tol:
+            break
+    return it, err
 
 
 @njit(cache=True, parallel=True)
@@ -359,27 +387,41 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
                 _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
         t4 = _clock(prof)
         timers[T_ASSEMBLE] += t4 - t3
-        perm, starts = domain_order(ci, cj, x_m, splits, n, p.order, upx, upz)
-        Cp = np.empty_like(C)
-        cip = np.empty_like(ci)
-        cjp = np.empty_like(cj)
-        for a in prange(nc):
-            c = perm[a]
-            Cp[a, :] = C[c, :]
-            cip[a] = ci[c]
-            cjp[a] = cj[c]
-        t5 = _clock(prof)
-        timers[T_ORDER] += t5 - t4
-        it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric)
-        t6 = _clock(prof)
-        timers[T_NLGS] += t6 - t5
         overlap = np.empty(nc)
-        for a in prange(nc):
-            c = perm[a]
-            un, _ = _relative_velocity(Cp, a, cip[a], cjp[a], V, rb)
-            overlap[c] = max(0.0, -(gap[c] + h * theta * un))
-            pn[c] = Cp[a, PN]
-            pt[c] = Cp[a, PT]
+        if splits.shape[0] == 0 and p.order == ORDER_LIST:
+            # one domain in list order: the identity permutation, swept in place
+            t5 = _clock(prof)
+            timers[T_ORDER] += t5 - t4
+            it, err = nlgs_serial(ci, cj, C, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric)
+            t6 = _clock(prof)
+            timers[T_NLGS] += t6 - t5
+            for c in prange(nc):
+                un, _ = _relative_velocity(C, c, ci[c], cj[c], V, rb)
+                overlap[c] = max(0.0, -(gap[c] + h * theta * un))
+                pn[c] = C[c, PN]
+                pt[c] = C[c, PT]
+        else:
+            perm, starts = domain_order(ci, cj, x_m, splits, n, p.order, upx, upz)
+            Cp = np.empty_like(C)
+            cip = np.empty_like(ci)
+            cjp = np.empty_like(cj)
+            for a in prange(nc):
+                c = perm[a]
+                Cp[a, :] = C[c, :]
+                cip[a] = ci[c]
+                cjp[a] = cj[c]
+            t5 = _clock(prof)
+            timers[T_ORDER] += t5 - t4
+            it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax,
+                                   p.symmetric)
+            t6 = _clock(prof)
+            timers[T_NLGS] += t6 - t5
+            for a in prange(nc):
+                c = perm[a]
+                un, _ = _relative_velocity(Cp, a, cip[a], cjp[a], V, rb)
+                overlap[c] = max(0.0, -(gap[c] + h * theta * un))
+                pn[c] = Cp[a, PN]
+                pt[c] = Cp[a, PT]
         # reductions in a fixed order: the statistics do not depend on the thread count
         max_overlap = 0.0
         sum_overlap = 0.0
