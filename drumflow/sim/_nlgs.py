@@ -257,7 +257,7 @@ def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric
     return it, err
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def domain_order(ci, cj, x_m, splits, wall, order, upx, upz):
     """Permutation grouping the contacts by domain (beads split at x = splits), interface last.
 
@@ -268,18 +268,18 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz):
     """
     nc = ci.shape[0]
     n_dom = splits.shape[0] + 1
+    n = x_m.shape[0]
+    dom = np.empty(n, np.int64)  # each bead's domain
+    for i in prange(n):
+        dom[i] = np.searchsorted(splits, x_m[i, 0])
     group = np.empty(nc, np.int64)
+    for c in prange(nc):
+        gi = dom[ci[c]]
+        j = cj[c]
+        group[c] = gi if j == wall or gi == dom[j] else n_dom
     counts = np.zeros(n_dom + 2, np.int64)
     for c in range(nc):
-        gi = np.searchsorted(splits, x_m[ci[c], 0])
-        j = cj[c]
-        if j == wall:
-            g = gi
-        else:
-            gj = np.searchsorted(splits, x_m[j, 0])
-            g = gi if gi == gj else n_dom
-        group[c] = g
-        counts[g + 1] += 1
+        counts[group[c] + 1] += 1
     for g in range(n_dom + 1):
         counts[g + 1] += counts[g]
     starts = counts.copy()

@@ -1,0 +1,81 @@
+"""Time N solver steps from a cached flowing state with whatever drumflow is first on the path.
+
+For before/after comparisons of two source trees on the same state, in one sitting:
+
+    python benchmarks/bench_sim.py --preset paper              # writes benchmarks/.cache/flow_*.npz
+    git archive OLD_COMMIT | tar -x -C /tmp/old
+    PYTHONPATH=/tmp/old python benchmarks/time_from_cache.py benchmarks/.cache/flow_7183_*.npz \
+        --threads 2 --domains 2
+    python benchmarks/time_from_cache.py benchmarks/.cache/flow_7183_*.npz --threads 2 --domains 2
+
+Solver keys of the cached configuration that the older tree does not know are dropped, so a
+state cached by a newer version can be timed by an older one.  Prints one JSON line: ms per
+step, sweeps per step, contacts, ns per contact update, Verlet-list rebuilds, max overlap / d.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("state", help="a flowing state cached by bench_sim.py (.npz)")
+    ap.add_argument("--steps", type=int, default=400, help="timed steps")
+    ap.add_argument("--warmup", type=int, default=50, help="steps run first (compiles), not timed")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--domains", type=int, default=1)
+    ap.add_argument("--tolerance", type=float, default=None, help="NLGS tolerance (default: the cached one)")
+    ap.add_argument("--skin", type=float, default=None, help="Verlet skin in mean diameters (default: the solver's)")
+    args = ap.parse_args(argv)
+
+    import numba
+
+    import drumflow
+    from drumflow.sim import Simulation
+    from drumflow.sim.config import SolverConfig
+
+    data = np.load(args.state, allow_pickle=False)
+    arrays = {k: data[k] for k in data.files if k not in ("attrs", "info")}
+    attrs = json.loads(str(data["attrs"]))
+    cfg = json.loads(attrs["config"])
+    known = {f.name for f in dataclasses.fields(SolverConfig)}
+    cfg["solver"] = {k: v for k, v in cfg["solver"].items() if k in known}
+    cfg["solver"].update(threads=args.threads, domains=args.domains)
+    if args.tolerance is not None:
+        cfg["solver"]["tolerance"] = args.tolerance
+    attrs["config"] = json.dumps(cfg)
+    numba.set_num_threads(args.threads)
+    sim = Simulation.from_checkpoint(arrays, attrs)
+    solver = sim.solver
+    solver.omega = sim.config.drum.omega
+    d = 2.0 * float(sim.state.radius.mean())
+    if args.skin is not None:
+        solver.skin = args.skin * d
+    solver.advance(args.warmup)
+    rebuilds0 = getattr(solver, "list_rebuilds", -1)
+    s0 = (solver.stats.steps, solver.stats.iterations, solver.stats.contacts)
+    t0 = time.perf_counter()
+    solver.advance(args.steps)
+    wall = time.perf_counter() - t0
+    n = solver.stats.steps - s0[0]
+    sweeps = (solver.stats.iterations - s0[1]) / n
+    contacts = (solver.stats.contacts - s0[2]) / n
+    print(json.dumps({
+        "source": drumflow.__file__, "threads": args.threads, "domains": args.domains,
+        "tolerance": sim.config.solver.tolerance, "skin_d": solver.skin / d,
+        "ms_per_step": 1e3 * wall / n, "sweeps": sweeps, "contacts": contacts,
+        "ns_per_update": 1e9 * wall / (n * sweeps * contacts),
+        "rebuilds": getattr(solver, "list_rebuilds", -1) - rebuilds0,
+        "max_overlap_d": solver.stats.max_overlap / d,
+    }))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
