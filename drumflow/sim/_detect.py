@@ -11,7 +11,7 @@ import numpy as np
 from numba import njit, prange
 
 
-_PER_BEAD = 24  # candidate partners j > i a bead can hold in the parallel search (else serial)
+_PER_BEAD = 24  # partners j > i per bead in the first pass (more: a second pass with a wider buffer)
 
 
 @njit(cache=True)
@@ -47,7 +47,7 @@ def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
     k = 0
     icx = cell_of[i] % ncx
     icz = cell_of[i] // ncx
-    for jz in range(max(icz - 1, 0), min(icz + 2, ncx)):
+    for jz in range(max(icz - 1, 0), min(icz + 2, ncx)):  # the grid is square: ncz = ncx
         for jx in range(max(icx - 1, 0), min(icx + 2, ncx)):
             cc = jz * ncx + jx
             for q in range(counts[cc], counts[cc + 1]):
@@ -61,7 +61,9 @@ def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
                     if k < cap:
                         out[k] = j
                     k += 1
-    if k <= cap:
+    if k > 32 and k <= cap:
+        out[:k].sort()
+    elif k <= cap:
         for a in range(1, k):  # insertion sort: a handful of entries
             v = out[a]
             b = a - 1
