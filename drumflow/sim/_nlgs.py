@@ -387,19 +387,13 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
                 _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
         t4 = _clock(prof)
         timers[T_ASSEMBLE] += t4 - t3
-        overlap = np.empty(nc)
         if splits.shape[0] == 0 and p.order == ORDER_LIST:
             # one domain in list order: the identity permutation, swept in place
+            perm = np.arange(nc)
+            Cp, cip, cjp = C, ci, cj
             t5 = _clock(prof)
             timers[T_ORDER] += t5 - t4
             it, err = nlgs_serial(ci, cj, C, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric)
-            t6 = _clock(prof)
-            timers[T_NLGS] += t6 - t5
-            for c in prange(nc):
-                un, _ = _relative_velocity(C, c, ci[c], cj[c], V, rb)
-                overlap[c] = max(0.0, -(gap[c] + h * theta * un))
-                pn[c] = C[c, PN]
-                pt[c] = C[c, PT]
         else:
             perm, starts = domain_order(ci, cj, x_m, splits, n, p.order, upx, upz)
             Cp = np.empty_like(C)
@@ -414,14 +408,16 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
             timers[T_ORDER] += t5 - t4
             it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax,
                                    p.symmetric)
-            t6 = _clock(prof)
-            timers[T_NLGS] += t6 - t5
-            for a in prange(nc):
-                c = perm[a]
-                un, _ = _relative_velocity(Cp, a, cip[a], cjp[a], V, rb)
-                overlap[c] = max(0.0, -(gap[c] + h * theta * un))
-                pn[c] = Cp[a, PN]
-                pt[c] = Cp[a, PT]
+        t6 = _clock(prof)
+        timers[T_NLGS] += t6 - t5
+        # back to list order (Cp row a is contact perm[a])
+        overlap = np.empty(nc)
+        for a in prange(nc):
+            c = perm[a]
+            un, _ = _relative_velocity(Cp, a, cip[a], cjp[a], V, rb)
+            overlap[c] = max(0.0, -(gap[c] + h * theta * un))
+            pn[c] = Cp[a, PN]
+            pt[c] = Cp[a, PT]
         # reductions in a fixed order: the statistics do not depend on the thread count
         max_overlap = 0.0
         sum_overlap = 0.0
