@@ -123,6 +123,7 @@ def main(argv=None) -> int:
     ap.add_argument("--relaxation", type=float, default=None)
     ap.add_argument("--order", choices=["list", "gravity"], default=None)
     ap.add_argument("--symmetric", action="store_true", default=None)
+    ap.add_argument("--interleave", type=int, default=None, help="solver.interleave (default: the config's)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--domains", type=int, default=None, help="NLGS domains (default: the config's)")
     ap.add_argument("--spinup-turns", type=float, default=1.0, help="turns of rotation before timing")
@@ -145,7 +146,8 @@ def main(argv=None) -> int:
     run_cfg = with_overrides(cfg, **{"solver.dt": args.dt, "solver.tolerance": args.tolerance,
                                      "solver.relaxation": args.relaxation, "solver.threads": args.threads,
                                      "solver.domains": args.domains, "solver.order": args.order,
-                                     "solver.symmetric": args.symmetric})
+                                     "solver.symmetric": args.symmetric,
+                                     "solver.interleave": args.interleave})
     ci, cj, pn, pt = sim.solver.contacts()
     solver = Solver(run_cfg, sim.state, omega=run_cfg.drum.omega)
     solver.set_contacts(ci, cj, pn, pt)
@@ -170,7 +172,7 @@ def main(argv=None) -> int:
         "drum_diameter_m": run_cfg.drum.diameter, "rpm": run_cfg.drum.rpm, "seed": args.seed,
         "state": f"settled, then {args.spinup_turns:g} turn(s) of rotation and {args.warmup} steps",
         "dt_s": s.dt, "tolerance": s.tolerance, "relaxation": s.relaxation, "order": s.order,
-        "symmetric": s.symmetric, "threads": args.threads, "domains": s.domains,
+        "symmetric": s.symmetric, "interleave": s.interleave, "threads": args.threads, "domains": s.domains,
         "threading_layer": _layer(), "timed_steps": steps,
         "ms_per_step": 1e3 * wall / steps,
         "seconds_per_simulated_second": wall / (steps * s.dt),

@@ -10,7 +10,9 @@ For before/after comparisons of two source trees on the same state, in one sitti
 
 Solver keys of the cached configuration that the older tree does not know are dropped, so a
 state cached by a newer version can be timed by an older one.  Prints one JSON line: ms per
-step, sweeps per step, contacts, ns per contact update, Verlet-list rebuilds, max overlap / d.
+step (the median of --repeat runs, and the best), sweeps per step, contacts, ns per contact update,
+Verlet-list rebuilds, max overlap / d.  This machine's timings vary by up to 30 % from run to run
+(other tenants), so compare medians of several repeats taken in one sitting.
 """
 
 from __future__ import annotations
@@ -27,10 +29,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("state", help="a flowing state cached by bench_sim.py (.npz)")
     ap.add_argument("--steps", type=int, default=400, help="timed steps")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="time the same steps this many times from the cached state; ms_per_step is the median")
     ap.add_argument("--warmup", type=int, default=50, help="steps run first (compiles), not timed")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--domains", type=int, default=1)
     ap.add_argument("--tolerance", type=float, default=None, help="NLGS tolerance (default: the cached one)")
+    ap.add_argument("--interleave", type=int, default=None,
+                    help="stretches each domain's sweep alternates between (default: the solver's)")
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin in mean diameters (default: the solver's)")
     args = ap.parse_args(argv)
 
@@ -49,27 +55,37 @@ def main(argv=None) -> int:
     cfg["solver"].update(threads=args.threads, domains=args.domains)
     if args.tolerance is not None:
         cfg["solver"]["tolerance"] = args.tolerance
+    if args.interleave is not None:
+        if "interleave" not in known:
+            raise SystemExit("--interleave: this source tree's solver has no interleave setting")
+        cfg["solver"]["interleave"] = args.interleave
     attrs["config"] = json.dumps(cfg)
     numba.set_num_threads(args.threads)
-    sim = Simulation.from_checkpoint(arrays, attrs)
-    solver = sim.solver
-    solver.omega = sim.config.drum.omega
-    d = 2.0 * float(sim.state.radius.mean())
-    if args.skin is not None:
-        solver.skin = args.skin * d
-    solver.advance(args.warmup)
-    rebuilds0 = getattr(solver, "list_rebuilds", -1)
-    s0 = (solver.stats.steps, solver.stats.iterations, solver.stats.contacts)
-    t0 = time.perf_counter()
-    solver.advance(args.steps)
-    wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(args.repeat):  # each repeat starts again from the cached state: the same work
+        sim = Simulation.from_checkpoint(arrays, attrs)
+        solver = sim.solver
+        solver.omega = sim.config.drum.omega
+        d = 2.0 * float(sim.state.radius.mean())
+        if args.skin is not None:
+            solver.skin = args.skin * d
+        solver.advance(args.warmup)
+        rebuilds0 = getattr(solver, "list_rebuilds", -1)
+        s0 = (solver.stats.steps, solver.stats.iterations, solver.stats.contacts)
+        t0 = time.perf_counter()
+        solver.advance(args.steps)
+        walls.append(time.perf_counter() - t0)
     n = solver.stats.steps - s0[0]
+    wall = float(np.median(walls))
     sweeps = (solver.stats.iterations - s0[1]) / n
     contacts = (solver.stats.contacts - s0[2]) / n
     print(json.dumps({
         "source": drumflow.__file__, "threads": args.threads, "domains": args.domains,
-        "tolerance": sim.config.solver.tolerance, "skin_d": solver.skin / d,
-        "ms_per_step": 1e3 * wall / n, "sweeps": sweeps, "contacts": contacts,
+        "tolerance": sim.config.solver.tolerance,
+        "interleave": getattr(sim.config.solver, "interleave", 1), "skin_d": solver.skin / d,
+        "ms_per_step": 1e3 * wall / n, "ms_per_step_best": 1e3 * min(walls) / n,
+        "ms_per_step_runs": [round(1e3 * w / n, 3) for w in walls],
+        "sweeps": sweeps, "contacts": contacts,
         "ns_per_update": 1e9 * wall / (n * sweeps * contacts),
         "rebuilds": getattr(solver, "list_rebuilds", -1) - rebuilds0,
         "max_overlap_d": solver.stats.max_overlap / d,

@@ -61,7 +61,9 @@ def run_one(cfg, path: Path) -> dict:
     out = observables(fields)
     sim_time = summary["steps"] * summary["dt"]
     out.update({
-        "dt": cfg.solver.dt, "tolerance": cfg.solver.tolerance, "seed": cfg.seed,
+        "dt": cfg.solver.dt, "seed": cfg.seed, "criterion": cfg.solver.criterion,
+        "tolerance": cfg.solver.velocity_tolerance if cfg.solver.criterion == "velocity" else cfg.solver.tolerance,
+        "domains": cfg.solver.domains, "interleave": cfg.solver.interleave,
         "mean_sweeps": summary["mean_iterations"], "capped_steps": summary["capped_steps"],
         "max_overlap_over_d": summary["max_overlap_over_d"],
         "mean_overlap_over_d": summary.get("mean_overlap_over_d"),
@@ -83,6 +85,9 @@ def main(argv=None) -> int:
     ap.add_argument("--record-turns", type=float, default=None)
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--interleave", type=int, default=None, help="solver.interleave (default: the preset's)")
+    ap.add_argument("--criterion", choices=["impulse", "velocity"], default="impulse",
+                    help="NLGS stopping rule; with 'velocity' the settings' tolerance is solver.velocity_tolerance")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
 
@@ -91,7 +96,8 @@ def main(argv=None) -> int:
     base = with_overrides(preset(args.preset), **{
         "drum.rpm": args.rpm, "protocol.transient_turns": args.transient_turns,
         "protocol.record_turns": args.record_turns, "protocol.frames": args.frames,
-        "solver.threads": args.threads, "solver.domains": args.domains})
+        "solver.threads": args.threads, "solver.domains": args.domains,
+        "solver.interleave": args.interleave})
     try:
         settings = [(float(a), float(b), int(c)) for a, b, c in (x.split(",") for x in args.settings)]
     except ValueError:
@@ -99,8 +105,11 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for dt, tol, seed in settings:
-        cfg = with_overrides(base, **{"solver.dt": dt, "solver.tolerance": tol, "seed": seed})
-        path = args.out / f"{args.preset}_rpm{args.rpm:g}_dt{dt:g}_tol{tol:g}_seed{seed}.h5"
+        tol_key = "solver.velocity_tolerance" if args.criterion == "velocity" else "solver.tolerance"
+        cfg = with_overrides(base, **{"solver.dt": dt, tol_key: tol, "solver.criterion": args.criterion,
+                                      "seed": seed})
+        tag = "vtol" if args.criterion == "velocity" else "tol"
+        path = args.out / f"{args.preset}_rpm{args.rpm:g}_dt{dt:g}_{tag}{tol:g}_seed{seed}.h5"
         print(f"== dt {dt:g} s, tolerance {tol:g}, seed {seed}: {path}", file=sys.stderr, flush=True)
         rows.append(run_one(cfg, path))
         (args.out / "study.json").write_text(json.dumps({"preset": args.preset, "rpm": args.rpm,

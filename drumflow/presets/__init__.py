@@ -40,6 +40,10 @@ KEYS = {
     "solver.theta": "theta of the theta-method; allowed (0, 1]",
     "solver.tolerance": "NLGS stops when the RMS impulse change between sweeps over the RMS impulse is below it; "
                         "allowed (0, 1]",
+    "solver.criterion": "NLGS stopping rule: \"impulse\" (tolerance) or \"velocity\" (velocity_tolerance); "
+                        "allowed impulse, velocity",
+    "solver.velocity_tolerance": "velocity rule: stop when the RMS change of the contacts' relative velocities "
+                                 "over a sweep is below this, in sqrt(g d_mean); allowed (0, 1]",
     "solver.max_iterations": "NLGS sweep cap per step (steps that hit it are counted); allowed [1, 10000000]",
     "solver.alert": "contact detection distance, as a fraction of d_min; allowed (0, 1]",
     "solver.relaxation": "over-relaxation of the local update; allowed (0, 2)",
@@ -49,6 +53,8 @@ KEYS = {
     "solver.order": "sweep order inside each domain: \"list\" (bead index) or \"gravity\" (from the top of the "
                     "pile down); allowed list, gravity",
     "solver.symmetric": "every second NLGS sweep runs backwards (symmetric Gauss-Seidel); allowed true, false",
+    "solver.interleave": "each domain's sweep takes its contacts from this many stretches of the order in turn "
+                         "(1 = straight through; 4 is about 30 % faster); allowed [1, 64]",
     "solver.guard_overlap": "the run stops when an overlap or a bead's exit through the wall exceeds this fraction "
                             "of d_min; allowed (0, 1]",
     "solver.guard_capped_share": "the run stops when more than this share of the steps hit max_iterations; "

@@ -47,6 +47,11 @@ N_PHASES = 7
 PHASE_NAMES = ("predict", "verlet_rebuild", "contact_filter", "warm_start_assembly",
                "domain_order", "nlgs", "overlap_and_update")
 
+# stopping rules (StepParams.criterion): the relative impulse change of a sweep, or the RMS change
+# of the contacts' relative velocities over StepParams.v_ref (LMGC90 offers both kinds)
+CRIT_IMPULSE = 0
+CRIT_VELOCITY = 1
+
 # sweep orders (StepParams.order)
 ORDER_LIST = 0     # each domain's contacts in list order (bead index, then partner)
 ORDER_GRAVITY = 1  # each domain's contacts from the top of the pile down (along gravity)
@@ -61,11 +66,14 @@ StepParams = namedtuple("StepParams", [
     "mu_bead", "mu_wall",  # Coulomb friction coefficients
     "alert", "cell",       # alert distance (m), cell-list spacing (m)
     "tol", "max_it",       # NLGS tolerance and iteration cap
+    "criterion", "v_ref",  # CRIT_IMPULSE or CRIT_VELOCITY; the velocity scale (m/s) of the latter
     "relax",               # over-relaxation of the local solve (1 = plain Gauss-Seidel)
     "restore", "restore_free",  # settling only: overlap fraction removed per step, overlap left (m)
     "skin",                # Verlet skin (m)
     "order",               # ORDER_LIST or ORDER_GRAVITY
     "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
+    "interleave",          # K: each domain's sweep takes its contacts from K stretches in turn
+    "min_stretch",         # ... but from no more stretches than leave each this many contacts
     "profile",             # 1: accumulate the wall time of each phase in the timers array
 ])
 #: The beads as the kernels see them: x (N, 2) m; V (N + 1, 3) = (v_x, v_z, w), row N the wall;
@@ -153,12 +161,13 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _local_solve(c, ci, cj, C, V, rb, im, iI, relax):
+def _local_solve(c, ci, cj, C, V, rb, im, iI, relax, velocity):
     """Solve contact c's 2x2 problem exactly (diagonal Delassus block) and apply it.
 
     Pn = max(0, Pn - (u_n - target)/W_nn), then Pt = Pt - u_t/W_tt clamped to
     [-mu Pn, mu Pn] (steps times ``relax``; 1 = plain Gauss-Seidel); both bodies'
-    velocities are updated at once.  Returns (|dP|^2, |P|^2) of the contact.
+    velocities are updated at once.  Returns (|dP|^2, |P|^2, |du|^2) of the contact,
+    du = (W_nn dPn, W_tt dPt) the change of its relative velocity (0 unless ``velocity``).
     """
     i = ci[c]
     j = cj[c]
@@ -176,47 +185,65 @@ def _local_solve(c, ci, cj, C, V, rb, im, iI, relax):
     _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
     C[c, PN] = pn_new
     C[c, PT] = pt_new
-    return dpn * dpn + dpt * dpt, pn_new * pn_new + pt_new * pt_new
+    du2 = 0.0
+    if velocity:
+        dun = dpn / C[c, WNN_INV]
+        dut = dpt / C[c, WTT_INV]
+        du2 = dun * dun + dut * dut
+    return dpn * dpn + dpt * dpt, pn_new * pn_new + pt_new * pt_new, du2
 
 
 @njit(cache=True, fastmath=True)
-def _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax):
+def _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, velocity):
     """One Gauss-Seidel pass (:func:`_local_solve`) over contacts lo..hi-1, backwards
-    if ``backward``; returns (sum |dP|^2, sum |P|^2)."""
+    if ``backward``; returns (sum |dP|^2, sum |P|^2, sum |du|^2)."""
     num = 0.0
     den = 0.0
+    dv = 0.0
     if backward:
         for c in range(hi - 1, lo - 1, -1):
-            dn, dd = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+            dn, dd, du = _local_solve(c, ci, cj, C, V, rb, im, iI, relax, velocity)
             num += dn
             den += dd
+            dv += du
     else:
         for c in range(lo, hi):
-            dn, dd = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+            dn, dd, du = _local_solve(c, ci, cj, C, V, rb, im, iI, relax, velocity)
             num += dn
             den += dd
-    return num, den
+            dv += du
+    return num, den, dv
+
+
+@njit(cache=True, inline="always")
+def _criterion(num, den, dv, nc, criterion, v_ref):
+    """The stopping measure of a sweep: sqrt(sum |dP|^2 / sum |P|^2) (``CRIT_IMPULSE``) or
+    the RMS change of the contacts' relative velocities over v_ref (``CRIT_VELOCITY``)."""
+    if criterion == CRIT_VELOCITY:
+        return np.sqrt(dv / nc) / v_ref if nc > 0 else 0.0
+    return np.sqrt(num / den) if den > 0.0 else 0.0
 
 
 @njit(cache=True)
-def nlgs_serial(ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric):
+def nlgs_serial(ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric, criterion, v_ref):
     """NLGS over all contacts in list order on one thread (one domain, no reordering):
     the same sweeps as :func:`nlgs_domains` with a single domain and an empty
     interface, without a parallel region per sweep.  Returns (sweeps, final norm)."""
     nc = ci.shape[0]
+    velocity = criterion == CRIT_VELOCITY
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
-        num, den = _sweep(0, nc, backward, ci, cj, C, V, rb, im, iI, relax)
-        err = np.sqrt(num / den) if den > 0.0 else 0.0
+        num, den, dv = _sweep(0, nc, backward, ci, cj, C, V, rb, im, iI, relax, velocity)
+        err = _criterion(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
 
 
 @njit(cache=True, parallel=True)
-def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric):
+def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric, criterion, v_ref):
     """NLGS with the contacts grouped by domain: contacts starts[k]..starts[k+1]-1
     of domain k (k < D) share no bead with another domain and are swept in
     parallel; the interface group (k = D, last) is swept after them.
@@ -225,46 +252,57 @@ def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric
     domain D-1, interface), whatever the number of threads: results do not
     depend on it.  With ``symmetric`` every second sweep runs that ordering
     backwards (interface first).  The impulses already in C (warm start) must
-    already be in V.  Convergence: sqrt(sum |dP|^2 / sum |P|^2) < tol over a sweep.
+    already be in V.  Convergence: :func:`_criterion` < tol over a sweep.
     Returns (sweeps, final norm).
     """
     n_dom = starts.shape[0] - 2
-    part = np.zeros((n_dom + 1, 2))
+    nc = starts[n_dom + 1]
+    velocity = criterion == CRIT_VELOCITY
+    part = np.zeros((n_dom + 1, 3))
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
         if backward:
-            num, den = _sweep(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax)
+            num, den, dv = _sweep(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax,
+                                  velocity)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
+            part[n_dom, 2] = dv
         for k in prange(n_dom):
-            num, den = _sweep(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax)
+            num, den, dv = _sweep(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax, velocity)
             part[k, 0] = num
             part[k, 1] = den
+            part[k, 2] = dv
         if not backward:
-            num, den = _sweep(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax)
+            num, den, dv = _sweep(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax,
+                                  velocity)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
+            part[n_dom, 2] = dv
         num = 0.0
         den = 0.0
+        dv = 0.0
         for k in range(n_dom + 1):
             num += part[k, 0]
             den += part[k, 1]
-        err = np.sqrt(num / den) if den > 0.0 else 0.0
+            dv += part[k, 2]
+        err = _criterion(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
 
 
 @njit(cache=True, parallel=True)
-def domain_order(ci, cj, x_m, splits, wall, order, upx, upz):
+def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch):
     """Permutation grouping the contacts by domain (beads split at x = splits), interface last.
 
     Within a group the contacts keep list order (``ORDER_LIST``) or run from the
     highest to the lowest along the up direction (upx, upz) (``ORDER_GRAVITY``, the
-    order in which the weight of the pile is passed down).  Returns (perm, starts),
-    starts of length D + 2.
+    order in which the weight of the pile is passed down).  With interleave = K > 1
+    that order is then cut into equal stretches, taken one contact from each in turn
+    (:func:`_interleave`): K of them, or fewer where a stretch would hold less than
+    min_stretch contacts.  Returns (perm, starts), starts of length D + 2.
     """
     nc = ci.shape[0]
     n_dom = splits.shape[0] + 1
@@ -302,7 +340,35 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz):
                     hi_ = 0.5 * (hi_ + x_m[j, 0] * upx + x_m[j, 1] * upz)
                 depth[a] = -hi_
             perm[starts[g]:starts[g + 1]] = seg[np.argsort(depth, kind="mergesort")]
+    if interleave > 1:
+        for g in prange(n_dom + 1):
+            k = min(interleave, (starts[g + 1] - starts[g]) // max(min_stretch, 1))
+            if k > 1:
+                _interleave(perm[starts[g]:starts[g + 1]], k)
     return perm, starts
+
+
+@njit(cache=True)
+def _interleave(seg, k):
+    """Reorder seg in place as its k equal stretches taken one entry from each in turn:
+    seg[0], seg[L], seg[2L], ..., seg[1], seg[L + 1], ... (L = ceil(len / k)).
+
+    In list order consecutive contacts share a bead, and each update must wait for the
+    one before it; entries a stretch apart share none, so the CPU runs several at once.
+    Still one Gauss-Seidel sweep, of another order: the sweep count barely changes.
+    """
+    n = seg.shape[0]
+    if n <= k:
+        return
+    src = seg.copy()
+    stretch = (n + k - 1) // k
+    pos = 0
+    for b in range(stretch):
+        for q in range(k):
+            a = q * stretch + b
+            if a < n:
+                seg[pos] = src[a]
+                pos += 1
 
 
 @njit(cache=True)
@@ -387,15 +453,18 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
                 _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
         t4 = _clock(prof)
         timers[T_ASSEMBLE] += t4 - t3
-        if splits.shape[0] == 0 and p.order == ORDER_LIST:
+        straight = p.interleave <= 1 or nc < 2 * p.min_stretch  # no stretches to interleave
+        if splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
             # one domain in list order: the identity permutation, swept in place
             perm = np.arange(nc)
             Cp, cip, cjp = C, ci, cj
             t5 = _clock(prof)
             timers[T_ORDER] += t5 - t4
-            it, err = nlgs_serial(ci, cj, C, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric)
+            it, err = nlgs_serial(ci, cj, C, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric,
+                                  p.criterion, p.v_ref)
         else:
-            perm, starts = domain_order(ci, cj, x_m, splits, n, p.order, upx, upz)
+            perm, starts = domain_order(ci, cj, x_m, splits, n, p.order, upx, upz, p.interleave,
+                                        p.min_stretch)
             Cp = np.empty_like(C)
             cip = np.empty_like(ci)
             cjp = np.empty_like(cj)
@@ -406,8 +475,12 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
                 cjp[a] = cj[c]
             t5 = _clock(prof)
             timers[T_ORDER] += t5 - t4
-            it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax,
-                                   p.symmetric)
+            if splits.shape[0] == 0:  # one domain: the same sweeps without a parallel region each
+                it, err = nlgs_serial(cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric,
+                                      p.criterion, p.v_ref)
+            else:
+                it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax,
+                                       p.symmetric, p.criterion, p.v_ref)
         t6 = _clock(prof)
         timers[T_NLGS] += t6 - t5
         # back to list order (Cp row a is contact perm[a])

@@ -135,6 +135,13 @@ class SolverConfig:
                   relative to the quadratic mean of the impulses, falls below it; 1e-3 from
                   the convergence study (LMGC90's 1.666e-4 costs 7x the sweeps and changes
                   slope, surface speed and T by less than their noise)
+    criterion   : the stopping rule: "impulse" (``tolerance`` above) or "velocity": stop when
+                  the RMS change of the contacts' relative velocities over a sweep, in
+                  sqrt(g d_mean), falls below ``velocity_tolerance``.  For a given impulse
+                  tolerance the velocity measure is 2.4x it on a 1.4k-bead drum, 6x on the
+                  paper drum and 8x on a 28k-bead one (docs/results.md, section 2c): the
+                  velocity rule asks deeper piles for more sweeps
+    velocity_tolerance : the velocity rule's tolerance (6e-3 is the paper drum's impulse 1e-3)
     max_iterations : iteration cap per step (steps that hit it are counted)
     alert       : alert distance for contact detection, as a fraction of d_min
     relaxation  : over-relaxation factor of the local update, in (0, 2)
@@ -146,6 +153,13 @@ class SolverConfig:
     order       : sweep order inside each domain: "list" (bead index) or "gravity" (contacts
                   from the top of the pile down, the way the weight is passed on)
     symmetric   : every second sweep runs backwards (symmetric Gauss-Seidel)
+    interleave  : each domain's sweep takes its contacts from this many equal stretches of
+                  the order in turn (1 = straight through).  Consecutive updates then touch
+                  distant beads, so the CPU overlaps them instead of waiting for the previous
+                  update of the same bead: 4 makes a sweep about 30 % cheaper for the same
+                  sweep count (docs/results.md, section 3).  Stretches keep at least 1024
+                  contacts, so drums of fewer than about 700 beads per domain are swept
+                  straight through
     guard_overlap : the run stops (frames so far kept) when a contact overlaps by more than
                   this fraction of d_min at the end of a step, or a bead leaves the drum by
                   more; NaN velocities or positions always stop it
@@ -156,6 +170,8 @@ class SolverConfig:
     dt: float = 1.0e-3
     theta: float = 0.5
     tolerance: float = 1.0e-3
+    criterion: str = "impulse"
+    velocity_tolerance: float = 6.0e-3
     max_iterations: int = 1000
     alert: float = 0.2
     relaxation: float = 1.0
@@ -163,6 +179,7 @@ class SolverConfig:
     threads: int = 0
     order: str = "list"
     symmetric: bool = False
+    interleave: int = 4
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
 
@@ -170,6 +187,10 @@ class SolverConfig:
         _check("solver.dt", self.dt, lo=0.0, hi=0.1, lo_open=True)
         _check("solver.theta", self.theta, lo=0.0, hi=1.0, lo_open=True)
         _check("solver.tolerance", self.tolerance, lo=0.0, hi=1.0, lo_open=True)
+        _check("solver.criterion", self.criterion, kind=str)
+        if self.criterion not in ("impulse", "velocity"):
+            raise DrumflowError(f"config: solver.criterion = {self.criterion!r} is not one of 'impulse', 'velocity'")
+        _check("solver.velocity_tolerance", self.velocity_tolerance, lo=0.0, hi=1.0, lo_open=True)
         _check("solver.max_iterations", self.max_iterations, lo=1, hi=10_000_000, kind=int)
         _check("solver.alert", self.alert, lo=0.0, hi=1.0, lo_open=True)
         _check("solver.relaxation", self.relaxation, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
@@ -179,6 +200,7 @@ class SolverConfig:
         if self.order not in ("list", "gravity"):
             raise DrumflowError(f"config: solver.order = {self.order!r} is not one of 'list', 'gravity'")
         _check("solver.symmetric", self.symmetric, kind=bool)
+        _check("solver.interleave", self.interleave, lo=1, hi=64, kind=int)
         _check("solver.guard_overlap", self.guard_overlap, lo=0.0, hi=1.0, lo_open=True)
         _check("solver.guard_capped_share", self.guard_capped_share, lo=0.0, hi=1.0)
 

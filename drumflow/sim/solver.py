@@ -97,6 +97,10 @@ class Solver:
     """
 
     CHUNK = 50  # steps per numba call; the alert distance is updated between calls
+    # solver.interleave cuts a domain's sweep into stretches of at least this many contacts:
+    # in a 120-bead pile, stretches of 75 contacts let the settled pile jitter more
+    # (docs/results.md, section 3), and small drums gain little
+    MIN_STRETCH = 1024
 
     def __init__(self, config: SimConfig, state: BeadState, *, omega: float = 0.0,
                  gravity: tuple[float, float] | None = None, record_history: bool = False):
@@ -107,11 +111,15 @@ class Solver:
         s = config.solver
         self.h = s.dt
         self.theta = s.theta
-        self.tol = s.tolerance
+        # stopping rule: the relative impulse change, or the RMS velocity change in sqrt(g d)
+        self.criterion = _nlgs.CRIT_VELOCITY if s.criterion == "velocity" else _nlgs.CRIT_IMPULSE
+        self.tol = s.velocity_tolerance if s.criterion == "velocity" else s.tolerance
+        self.v_ref = float(np.sqrt(config.gravity * 2.0 * float(state.radius.mean())))
         self.max_it = s.max_iterations
         self.relax = s.relaxation
         self.order = _nlgs.ORDER_GRAVITY if s.order == "gravity" else _nlgs.ORDER_LIST
         self.symmetric = int(s.symmetric)
+        self.interleave = int(s.interleave)
         # profile = True: self.timers accumulates the wall time (s) of each phase of a step
         # (names in _nlgs.PHASE_NAMES); off by default (no clock is read)
         self.profile = False
@@ -241,8 +249,10 @@ class Solver:
                 e_bead=f(m.restitution_bead), e_wall=f(m.restitution_wall),
                 mu_bead=f(m.friction_bead), mu_wall=f(m.friction_wall),
                 alert=f(alert), cell=f(d_max + alert), tol=f(self.tol), max_it=int(self.max_it),
+                criterion=int(self.criterion), v_ref=f(self.v_ref),
                 relax=f(self.relax), restore=f(self.restore), restore_free=f(self.restore_free),
                 skin=f(self.skin), order=int(self.order), symmetric=int(self.symmetric),
+                interleave=int(self.interleave), min_stretch=int(self.MIN_STRETCH),
                 profile=int(self.profile))
             bodies = _nlgs.Bodies(x=x, V=V, rb=rb, im=im, iI=iI)
             verlet = _nlgs.Verlet(cand_i=self._cand_i, cand_j=self._cand_j, x_build=self._x_build,

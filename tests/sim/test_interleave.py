@@ -1,0 +1,89 @@
+"""The interleaved sweep (solver.interleave): a reordering of one Gauss-Seidel sweep.
+
+It must visit every contact once per sweep, give results independent of the thread count,
+and converge to the same solution as the straight sweep where that solution is unique.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
+
+from drumflow.sim import BeadState, Solver, preset, simulate, with_overrides
+from drumflow.sim._nlgs import _interleave
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=hs.integers(0, 500), k=hs.integers(1, 16))
+def test_interleave_is_a_permutation_taking_one_entry_per_stretch_in_turn(n, k):
+    seg = np.arange(n, dtype=np.int64) * 7 + 3
+    out = seg.copy()
+    _interleave(out, k)
+    assert sorted(out.tolist()) == seg.tolist()
+    if n > k:
+        stretch = -(-n // k)
+        # the first k entries are the heads of the k stretches (as far as they exist)
+        heads = [seg[q * stretch] for q in range(k) if q * stretch < n]
+        assert out[:len(heads)].tolist() == heads
+        # each stretch keeps its own order
+        pos = {v: p for p, v in enumerate(out.tolist())}
+        for q in range(k):
+            part = [pos[v] for v in seg[q * stretch:(q + 1) * stretch].tolist()]
+            assert part == sorted(part)
+
+
+def _pile(**over):
+    return with_overrides(preset("quick"), **{
+        "drum.diameter": 0.05, "drum.rpm": 10.0, "beads.count": 120, "protocol.settle_time": 0.2,
+        "protocol.transient_turns": 0.05, "protocol.record_turns": 0.02, "protocol.frames": 2,
+        "solver.domains": 2, **over})
+
+
+@pytest.fixture
+def short_stretches(monkeypatch):
+    """Let a small drum's sweep be interleaved (it is not with the default stretch floor)."""
+    monkeypatch.setattr(Solver, "MIN_STRETCH", 16)
+
+
+def test_interleaved_sweep_is_thread_independent_and_changes_the_order(short_stretches):
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one numba thread only")
+    runs = {}
+    for k, threads in ((4, 1), (4, 2), (1, 2)):
+        frames = list(simulate(_pile(**{"solver.interleave": k, "solver.threads": threads})))
+        runs[k, threads] = frames[-1]
+    np.testing.assert_array_equal(runs[4, 1].position, runs[4, 2].position)
+    np.testing.assert_array_equal(runs[4, 1].velocity, runs[4, 2].velocity)
+    # the option is active: another sweep order gives another (equally valid) trajectory
+    assert not np.array_equal(runs[4, 2].position, runs[1, 2].position)
+
+
+@pytest.mark.parametrize("domains", [1, 2])
+def test_interleaved_and_straight_sweeps_reach_the_same_frictionless_solution(short_stretches, domains):
+    """Without friction one step's contact problem is a strictly convex quadratic program in the
+    velocities (kinetic energy of v - v_free under u_n >= target), so its solution is unique:
+    any Gauss-Seidel order converged tightly must give the same velocities."""
+    sim = simulate(_pile(**{"materials.friction_bead": 0.0, "materials.friction_wall": 0.0,
+                            "solver.domains": domains}))
+    sim.settle()
+    state0 = sim.state
+    sim.solver.omega = sim.config.drum.omega
+    sim.solver.advance(20)  # a few steps of rotation: contacts with impulses to start from
+    ci, cj, pn, pt = sim.solver.contacts()
+    out = []
+    for k in (1, 4):
+        st = BeadState(state0.position.copy(), state0.velocity.copy(), state0.spin.copy(),
+                       state0.radius.copy(), state0.density, state0.time, state0.step)
+        cfg = with_overrides(sim.config, **{"solver.interleave": k, "solver.tolerance": 1e-12,
+                                            "solver.max_iterations": 200_000})
+        solver = Solver(cfg, st, omega=cfg.drum.omega)
+        solver.set_contacts(ci, cj, pn, pt)
+        solver.advance(1)
+        assert solver.stats.capped == 0
+        out.append(st)
+    scale = float(np.abs(out[0].velocity).max()) + 1e-3
+    np.testing.assert_allclose(out[1].velocity, out[0].velocity, rtol=0, atol=1e-7 * scale)
+    np.testing.assert_allclose(out[1].spin * state0.radius, out[0].spin * state0.radius, rtol=0,
+                               atol=1e-7 * scale)
