@@ -161,13 +161,12 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _local_solve(c, ci, cj, C, V, rb, im, iI, relax, velocity):
+def _local_solve(c, ci, cj, C, V, rb, im, iI, relax):
     """Solve contact c's 2x2 problem exactly (diagonal Delassus block) and apply it.
 
     Pn = max(0, Pn - (u_n - target)/W_nn), then Pt = Pt - u_t/W_tt clamped to
     [-mu Pn, mu Pn] (steps times ``relax``; 1 = plain Gauss-Seidel); both bodies'
-    velocities are updated at once.  Returns (|dP|^2, |P|^2, |du|^2) of the contact,
-    du = (W_nn dPn, W_tt dPt) the change of its relative velocity (0 unless ``velocity``).
+    velocities are updated at once.  Returns (dPn, dPt, Pn, Pt) of the contact.
     """
     i = ci[c]
     j = cj[c]
@@ -185,34 +184,54 @@ def _local_solve(c, ci, cj, C, V, rb, im, iI, relax, velocity):
     _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
     C[c, PN] = pn_new
     C[c, PT] = pt_new
-    du2 = 0.0
-    if velocity:
-        dun = dpn / C[c, WNN_INV]
-        dut = dpt / C[c, WTT_INV]
-        du2 = dun * dun + dut * dut
-    return dpn * dpn + dpt * dpt, pn_new * pn_new + pt_new * pt_new, du2
+    return dpn, dpt, pn_new, pt_new
 
 
 @njit(cache=True, fastmath=True)
-def _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, velocity):
+def _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax):
     """One Gauss-Seidel pass (:func:`_local_solve`) over contacts lo..hi-1, backwards
-    if ``backward``; returns (sum |dP|^2, sum |P|^2, sum |du|^2)."""
+    if ``backward``; returns (sum |dP|^2, sum |P|^2, 0)."""
+    num = 0.0
+    den = 0.0
+    if backward:
+        for c in range(hi - 1, lo - 1, -1):
+            dpn, dpt, pn, pt = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+            num += dpn * dpn + dpt * dpt
+            den += pn * pn + pt * pt
+    else:
+        for c in range(lo, hi):
+            dpn, dpt, pn, pt = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+            num += dpn * dpn + dpt * dpt
+            den += pn * pn + pt * pt
+    return num, den, 0.0
+
+
+@njit(cache=True, fastmath=True)
+def _sweep_velocity(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax):
+    """:func:`_sweep` that also sums |du|^2, du = (W_nn dPn, W_tt dPt) the change of each
+    contact's relative velocity (a separate loop: the two divisions would slow the other)."""
     num = 0.0
     den = 0.0
     dv = 0.0
-    if backward:
-        for c in range(hi - 1, lo - 1, -1):
-            dn, dd, du = _local_solve(c, ci, cj, C, V, rb, im, iI, relax, velocity)
-            num += dn
-            den += dd
-            dv += du
-    else:
-        for c in range(lo, hi):
-            dn, dd, du = _local_solve(c, ci, cj, C, V, rb, im, iI, relax, velocity)
-            num += dn
-            den += dd
-            dv += du
+    step = -1 if backward else 1
+    first = hi - 1 if backward else lo
+    for a in range(hi - lo):
+        c = first + step * a
+        dpn, dpt, pn, pt = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+        num += dpn * dpn + dpt * dpt
+        den += pn * pn + pt * pt
+        dun = dpn / C[c, WNN_INV]
+        dut = dpt / C[c, WTT_INV]
+        dv += dun * dun + dut * dut
     return num, den, dv
+
+
+@njit(cache=True, inline="always")
+def _sweep_any(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, velocity):
+    """:func:`_sweep_velocity` when ``velocity``, else :func:`_sweep`."""
+    if velocity:
+        return _sweep_velocity(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax)
+    return _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax)
 
 
 @njit(cache=True, inline="always")
@@ -226,16 +245,16 @@ def _criterion(num, den, dv, nc, criterion, v_ref):
 
 @njit(cache=True)
 def nlgs_serial(ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric, criterion, v_ref):
-    """NLGS over all contacts in list order on one thread (one domain, no reordering):
-    the same sweeps as :func:`nlgs_domains` with a single domain and an empty
-    interface, without a parallel region per sweep.  Returns (sweeps, final norm)."""
+    """NLGS over all contacts in the order given, on one thread (one domain): the same
+    sweeps as :func:`nlgs_domains` with a single domain and an empty interface, without
+    a parallel region per sweep.  Returns (sweeps, final norm)."""
     nc = ci.shape[0]
     velocity = criterion == CRIT_VELOCITY
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
-        num, den, dv = _sweep(0, nc, backward, ci, cj, C, V, rb, im, iI, relax, velocity)
+        num, den, dv = _sweep_any(0, nc, backward, ci, cj, C, V, rb, im, iI, relax, velocity)
         err = _criterion(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
@@ -264,18 +283,19 @@ def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
         if backward:
-            num, den, dv = _sweep(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax,
+            num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax,
                                   velocity)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
             part[n_dom, 2] = dv
         for k in prange(n_dom):
-            num, den, dv = _sweep(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax, velocity)
+            num, den, dv = _sweep_any(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+                                      velocity)
             part[k, 0] = num
             part[k, 1] = den
             part[k, 2] = dv
         if not backward:
-            num, den, dv = _sweep(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax,
+            num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax,
                                   velocity)
             part[n_dom, 0] = num
             part[n_dom, 1] = den

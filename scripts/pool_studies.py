@@ -1,0 +1,91 @@
+"""Pool the runs of several convergence studies (scripts/convergence_study.py) by setting.
+
+Groups the rows of the given study.json files by (criterion, dt, tolerance, domains, interleave)
+and prints, per group, the mean and standard deviation over packings of the slope, flowing-layer
+thickness, surface speed and flowing T.  Settings named by --same (e.g. every sweep order at the
+default tolerance) are then tested for a common mean (one-way ANOVA, scipy.stats.f_oneway) and
+pooled into one reference whose per-run standard deviation is the noise; every other group is
+shown against that reference in units of the noise of one run and of the standard error of its
+mean.
+
+    python scripts/pool_studies.py docs/figures/convergence_tol_paper6.json runs/*/study.json \\
+        --same "impulse,0.001,0.001,*,*"
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+KEYS = ("theta_deg", "flowing_thickness_d", "max_surface_speed", "mean_T_flowing")
+
+
+def _group(row) -> str:
+    return ",".join(str(x) for x in (row.get("criterion", "impulse"), row["dt"], row["tolerance"],
+                                      row.get("domains", 1), row.get("interleave", 1)))
+
+
+def main(argv=None) -> int:
+    from scipy.stats import f_oneway
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("studies", nargs="+", type=Path)
+    ap.add_argument("--same", default="impulse,0.001,0.001,*,*",
+                    help="glob over 'criterion,dt,tolerance,domains,interleave' of the groups to pool")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+
+    groups: dict[str, list[dict]] = {}
+    for path in args.studies:
+        for row in json.loads(path.read_text())["rows"]:
+            row.setdefault("domains", 1)  # studies written before the field was recorded ran 1 domain
+            groups.setdefault(_group(row), []).append(row)
+    print("group (criterion,dt,tol,domains,interleave) | runs | " + " | ".join(KEYS))
+    for g, rows in sorted(groups.items()):
+        cells = []
+        for k in KEYS:
+            v = np.array([r[k] for r in rows])
+            cells.append(f"{v.mean():.4g} +- {v.std(ddof=1):.2g}" if v.size > 1 else f"{v.mean():.4g}")
+        print(f"{g} | {len(rows)} | " + " | ".join(cells))
+    same = [g for g in groups if fnmatch.fnmatch(g, args.same)]
+    if not same:
+        print(f"no group matches --same {args.same}", file=sys.stderr)
+        return 2
+    out = {"pooled_groups": same, "anova_p": {}, "reference": {}, "others": {}}
+    print(f"\npooled reference: {', '.join(same)}")
+    pooled = [r for g in same for r in groups[g]]
+    for k in KEYS:
+        samples = [np.array([r[k] for r in groups[g]]) for g in same if len(groups[g]) > 1]
+        p = float(f_oneway(*samples).pvalue) if len(samples) > 1 else float("nan")
+        v = np.array([r[k] for r in pooled])
+        out["anova_p"][k] = p
+        out["reference"][k] = {"mean": float(v.mean()), "sd": float(v.std(ddof=1)), "runs": int(v.size)}
+        print(f"  {k}: mean {v.mean():.4g}, noise of one run {v.std(ddof=1):.3g} ({v.size} runs); "
+              f"common mean across the pooled groups: ANOVA p = {p:.2f}")
+    for g, rows in sorted(groups.items()):
+        if g in same:
+            continue
+        cells = {}
+        for k in KEYS:
+            v = np.array([r[k] for r in rows])
+            ref = out["reference"][k]
+            diff = v.mean() - ref["mean"]
+            se = ref["sd"] * np.sqrt(1.0 / v.size + 1.0 / ref["runs"])
+            cells[k] = {"difference": float(diff), "in_noise_of_one_run": float(diff / ref["sd"]),
+                        "in_standard_errors": float(diff / se), "runs": int(v.size)}
+        out["others"][g] = cells
+        print(f"{g} ({len(rows)} runs) minus the reference: " + ", ".join(
+            f"{k} {c['difference']:+.3g} ({c['in_noise_of_one_run']:+.1f} noise, {c['in_standard_errors']:+.1f} s.e.)"
+            for k, c in cells.items()))
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
