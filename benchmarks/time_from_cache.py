@@ -37,6 +37,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tolerance", type=float, default=None, help="NLGS tolerance (default: the cached one)")
     ap.add_argument("--interleave", type=int, default=None,
                     help="stretches each domain's sweep alternates between (default: the solver's)")
+    ap.add_argument("--profile", action="store_true", help="also report the solver's phase timers (ms per step)")
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin in mean diameters (default: the solver's)")
     args = ap.parse_args(argv)
 
@@ -70,6 +71,8 @@ def main(argv=None) -> int:
         if args.skin is not None:
             solver.skin = args.skin * d
         solver.advance(args.warmup)
+        solver.profile = args.profile
+        solver.timers[:] = 0.0
         rebuilds0 = getattr(solver, "list_rebuilds", -1)
         s0 = (solver.stats.steps, solver.stats.iterations, solver.stats.contacts)
         t0 = time.perf_counter()
@@ -79,6 +82,12 @@ def main(argv=None) -> int:
     wall = float(np.median(walls))
     sweeps = (solver.stats.iterations - s0[1]) / n
     contacts = (solver.stats.contacts - s0[2]) / n
+    phases = {}
+    if args.profile:
+        from drumflow.sim import _nlgs
+
+        phases = {"profile_ms_per_step_last_run": {k: 1e3 * float(v) / n for k, v in
+                                                   zip(_nlgs.PHASE_NAMES, solver.timers)}}
     print(json.dumps({
         "source": drumflow.__file__, "threads": args.threads, "domains": args.domains,
         "tolerance": sim.config.solver.tolerance,
@@ -88,7 +97,7 @@ def main(argv=None) -> int:
         "sweeps": sweeps, "contacts": contacts,
         "ns_per_update": 1e9 * wall / (n * sweeps * contacts),
         "rebuilds": getattr(solver, "list_rebuilds", -1) - rebuilds0,
-        "max_overlap_d": solver.stats.max_overlap / d,
+        "max_overlap_d": solver.stats.max_overlap / d, **phases,
     }))
     return 0
 
