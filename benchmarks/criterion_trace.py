@@ -53,8 +53,17 @@ def _traced_sweep(ci, cj, C, V, rb, im, iI):
     return np.sqrt(num / den), dv_max, np.sqrt(dv_sq / max(ci.shape[0], 1))
 
 
-def one_step_problem(state_file):
-    """(ci, cj, C, V, rb, im, iI, d) of the first step after the cached state, warm start applied."""
+def rebuild_step(state_file, steps_before=50):
+    """One step's contact problem after a cached state, with the solver's own kernels.
+
+    Runs ``steps_before`` solver steps from the state (contacts with impulses), then rebuilds the
+    next step up to the sweeps: prediction, contact search, assembly.  Returns a namespace with
+    the solver, the internal numbering (perm, inv), the kernels' arrays (ci, cj, C without
+    impulses, V after gravity, rb, im, iI), the mean diameter d, and the caller-numbered contact
+    lists of the last two steps (last, older) for the warm start.
+    """
+    from types import SimpleNamespace
+
     from drumflow.sim import Simulation
     from drumflow.sim import _detect, _nlgs
 
@@ -63,41 +72,63 @@ def one_step_problem(state_file):
     sim = Simulation.from_checkpoint(arrays, json.loads(str(data["attrs"])))
     s = sim.solver
     s.omega = sim.config.drum.omega
-    s.advance(50)  # contacts with impulses from the solver itself
+    s.advance(steps_before - 1)
+    older = s.contacts()
+    s.advance(1)
+    last = s.contacts()
     st = s.state
     n = st.position.shape[0]
-    perm = s._ordering()
-    inv = np.empty(n, np.int64)
-    inv[perm] = np.arange(n)
-    x = st.position[perm]
-    V = np.zeros((n + 1, 3))
-    V[:n, :2] = st.velocity[perm]
-    V[:n, 2] = st.spin[perm]
-    rb = np.append(st.radius[perm], 0.0)
-    im = np.append(s.inv_m[perm], 0.0)
-    iI = np.append(s.inv_I[perm], 0.0)
-    pi, pj, ppn, ppt = s._relabel(s.prev_i, s.prev_j, s.prev_pn, s.prev_pt, inv, n, n)
-    x_m = np.ascontiguousarray(x + s.h * (1.0 - s.theta) * V[:n, :2])
+    perm, inv, b = s._packed()
+    V = b.V
+    x_m = np.ascontiguousarray(b.x + s.h * (1.0 - s.theta) * V[:n, :2])
     V0 = V.copy()
     V[:n, 0] += s.h * s.gravity[0]
     V[:n, 1] += s.h * s.gravity[1]
     alert = s._alert()
     d_max = 2.0 * float(st.radius.max())
-    ci_, cj_ = _detect.candidate_pairs(x_m, rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin)
-    ci, cj, nx, nz, gap = _detect.filter_candidates(x_m, rb, 0.0, 0.0, s.R, alert, ci_, cj_)
-    nc = ci.shape[0]
-    pn = np.empty(nc)
-    pt = np.empty(nc)
-    _detect.warm_start(ci, cj, pi, pj, ppn, ppt, pn, pt)
+    ci_, cj_ = _detect.candidate_pairs(x_m, b.rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin)
+    ci, cj, nx, nz, gap = _detect.filter_candidates(x_m, b.rb, 0.0, 0.0, s.R, alert, ci_, cj_)
     m = sim.config.materials
-    C = np.empty((nc, _nlgs.N_COLS))
-    _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, 0.0, 0.0, s.omega, s.h, s.theta,
+    C = np.empty((ci.shape[0], _nlgs.N_COLS))
+    _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, b.rb, b.im, b.iI, 0.0, 0.0, s.omega, s.h, s.theta,
                    m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
+    C[:, _nlgs.PN] = 0.0
+    C[:, _nlgs.PT] = 0.0
+    return SimpleNamespace(sim=sim, solver=s, n=n, perm=perm, inv=inv, ci=ci, cj=cj, C=C, V=V, rb=b.rb,
+                           im=b.im, iI=b.iI, d=2.0 * float(st.radius.mean()), last=last, older=older)
+
+
+def warm_impulses(p, contacts):
+    """(Pn, Pt, found) of p's contacts from a caller-numbered contact list (0 where absent)."""
+    from drumflow.sim import _detect
+
+    nc = p.ci.shape[0]
+    pi, pj, ppn, ppt = p.solver._relabel(*contacts, p.inv, p.n, p.n)
+    pn, pt, found, _ = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
+    _detect.warm_start(p.ci, p.cj, pi, pj, ppn, ppt, pn, pt)
+    _detect.warm_start(p.ci, p.cj, pi, pj, np.ones(pi.size), np.ones(pi.size), found, _)
+    return pn, pt, found > 0
+
+
+def with_warm_start(p, pn, pt):
+    """(C, V) of problem p with the impulses (pn, pt) in the table and applied to the bodies."""
+    from drumflow.sim import _nlgs
+
+    C = p.C.copy()
+    V = p.V.copy()
     C[:, _nlgs.PN] = pn
     C[:, _nlgs.PT] = pt
-    for c in range(nc):
-        _nlgs._apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
-    return ci, cj, C, V, rb, im, iI, 2.0 * float(st.radius.mean())
+    for c in range(C.shape[0]):
+        _nlgs._apply(C, c, p.ci[c], p.cj[c], pn[c], pt[c], V, p.rb, p.im, p.iI)
+    return C, V
+
+
+def one_step_problem(state_file):
+    """(ci, cj, C, V, rb, im, iI, d) of the step after the cached state, warm start applied."""
+    p = rebuild_step(state_file)
+    pn, pt, _ = warm_impulses(p, p.last)
+    C, V = with_warm_start(p, pn, pt)
+    return p.ci, p.cj, C, V, p.rb, p.im, p.iI, p.d
 
 
 def main(argv=None) -> int:

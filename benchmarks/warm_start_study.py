@@ -23,65 +23,24 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
 
-    from drumflow.sim import Simulation, _detect, _nlgs
+    from criterion_trace import rebuild_step, warm_impulses, with_warm_start
 
-    data = np.load(args.state, allow_pickle=False)
-    arrays = {k: data[k] for k in data.files if k not in ("attrs", "info")}
-    sim = Simulation.from_checkpoint(arrays, json.loads(str(data["attrs"])))
-    s = sim.solver
-    s.omega = sim.config.drum.omega
-    s.advance(49)
-    older = s.contacts()
-    s.advance(1)
-    last = s.contacts()
-    st = s.state
-    n = st.position.shape[0]
-    perm = s._ordering()
-    inv = np.empty(n, np.int64)
-    inv[perm] = np.arange(n)
-    V = np.zeros((n + 1, 3))
-    V[:n, :2] = st.velocity[perm]
-    V[:n, 2] = st.spin[perm]
-    rb = np.append(st.radius[perm], 0.0)
-    im = np.append(s.inv_m[perm], 0.0)
-    iI = np.append(s.inv_I[perm], 0.0)
-    x_m = np.ascontiguousarray(st.position[perm] + s.h * (1.0 - s.theta) * V[:n, :2])
-    V0 = V.copy()
-    V[:n, 0] += s.h * s.gravity[0]
-    V[:n, 1] += s.h * s.gravity[1]
-    alert = s._alert()
-    d_max = 2.0 * float(st.radius.max())
-    ci_, cj_ = _detect.candidate_pairs(x_m, rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin)
-    ci, cj, nx, nz, gap = _detect.filter_candidates(x_m, rb, 0.0, 0.0, s.R, alert, ci_, cj_)
-    nc = ci.shape[0]
-    m = sim.config.materials
-    C = np.empty((nc, _nlgs.N_COLS))
-    _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, 0.0, 0.0, s.omega, s.h, s.theta,
-                   m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
+    from drumflow.sim import _nlgs
 
-    def impulses(contacts):
-        pi, pj, ppn, ppt = s._relabel(*contacts, inv, n, n)
-        pn, pt, known, _ = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
-        _detect.warm_start(ci, cj, pi, pj, ppn, ppt, pn, pt)
-        _detect.warm_start(ci, cj, pi, pj, np.ones(pi.size), np.ones(pi.size), known, _)
-        return pn, pt, known > 0
-
-    pn1, pt1, in1 = impulses(last)
-    pn2, pt2, in2 = impulses(older)
+    p = rebuild_step(args.state)
+    n, nc, C = p.n, p.ci.shape[0], p.C
+    pn1, pt1, in1 = warm_impulses(p, p.last)
+    pn2, pt2, in2 = warm_impulses(p, p.older)
     both = in1 & in2
 
     def solve(pn, pt, tol, sweeps):
-        Cq = C.copy()
-        Cq[:, _nlgs.PN] = pn
-        Cq[:, _nlgs.PT] = pt
-        Vq = V.copy()
-        for c in range(nc):
-            _nlgs._apply(Cq, c, ci[c], cj[c], pn[c], pt[c], Vq, rb, im, iI)
-        it, _ = _nlgs.nlgs_serial(ci, cj, Cq, Vq, rb, im, iI, tol, sweeps, 1.0, 0, _nlgs.CRIT_IMPULSE, 1.0)
+        Cq, Vq = with_warm_start(p, pn, pt)
+        it, _ = _nlgs.nlgs_serial(p.ci, p.cj, Cq, Vq, p.rb, p.im, p.iI, tol, sweeps, 1.0, 0, _nlgs.CRIT_IMPULSE,
+                                  1.0)
         return it, Vq
 
     _, v_best = solve(pn1, pt1, 1e-9, 20000)
-    v_ref = np.sqrt(sim.config.gravity * 2.0 * float(st.radius.mean()))
+    v_ref = np.sqrt(p.sim.config.gravity * p.d)
 
     def error(Vq):
         return float(np.sqrt(((Vq[:n, :2] - v_best[:n, :2]) ** 2).sum(axis=1).mean()) / v_ref)

@@ -215,6 +215,25 @@ class Solver:
         finally:
             numba.set_num_threads(before)
 
+    def _packed(self):
+        """The beads in the internal numbering (:meth:`_ordering`), as the kernels take them.
+
+        Returns (perm, inv, bodies): perm maps internal to caller's index, inv the reverse,
+        bodies a :data:`_nlgs.Bodies` with (v_x, v_z, w) per bead and the wall as body N
+        (infinite mass, zero radius)."""
+        st = self.state
+        n = st.position.shape[0]
+        perm = self._ordering()
+        inv = np.empty(n, np.int64)
+        inv[perm] = np.arange(n)
+        V = np.zeros((n + 1, 3))
+        V[:n, :2] = st.velocity[perm]
+        V[:n, 2] = st.spin[perm]
+        bodies = _nlgs.Bodies(x=np.ascontiguousarray(st.position[perm]), V=V,
+                              rb=np.append(st.radius[perm], 0.0), im=np.append(self.inv_m[perm], 0.0),
+                              iI=np.append(self.inv_I[perm], 0.0))
+        return perm, inv, bodies
+
     def _advance(self, n_steps: int) -> None:
         st = self.state
         m = self.config.materials
@@ -225,17 +244,8 @@ class Solver:
             k = min(left, self.CHUNK)
             alert = self._alert()
             splits = self._splits()
-            perm = self._ordering()                 # internal index -> caller's index
-            inv = np.empty(n, np.int64)
-            inv[perm] = np.arange(n)               # caller's index -> internal index
-            x = np.ascontiguousarray(st.position[perm])
-            # packed bodies: (v_x, v_z, w) per bead, and the wall as body N (infinite mass)
-            V = np.zeros((n + 1, 3))
-            V[:n, :2] = st.velocity[perm]
-            V[:n, 2] = st.spin[perm]
-            rb = np.append(st.radius[perm], 0.0)
-            im = np.append(self.inv_m[perm], 0.0)
-            iI = np.append(self.inv_I[perm], 0.0)
+            perm, inv, bodies = self._packed()
+            x, V = bodies.x, bodies.V
             pi, pj, ppn, ppt = self._relabel(self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, inv, n, n)
             if alert != self._cand_alert or not np.array_equal(perm, self._cand_perm):
                 self._cand_state[0] = 1  # the Verlet list holds for one alert distance and numbering
@@ -254,7 +264,6 @@ class Solver:
                 skin=f(self.skin), order=int(self.order), symmetric=int(self.symmetric),
                 interleave=int(self.interleave), min_stretch=int(self.MIN_STRETCH),
                 profile=int(self.profile))
-            bodies = _nlgs.Bodies(x=x, V=V, rb=rb, im=im, iI=iI)
             verlet = _nlgs.Verlet(cand_i=self._cand_i, cand_j=self._cand_j, x_build=self._x_build,
                                   state=self._cand_state)
             last, verlet = _nlgs.run_steps(k, bodies, params, splits, _nlgs.ContactList(pi, pj, ppn, ppt),
