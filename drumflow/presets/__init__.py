@@ -54,7 +54,8 @@ KEYS = {
                     "pile down); allowed list, gravity",
     "solver.symmetric": "every second NLGS sweep runs backwards (symmetric Gauss-Seidel); allowed true, false",
     "solver.interleave": "each domain's sweep takes its contacts from this many stretches of the order in turn "
-                         "(1 = straight through; 4 is about 30 % faster); allowed [1, 64]",
+                         "(1 = straight through; 4 is about 26 % faster per sweep, see docs/results.md 2c); "
+                         "allowed [1, 64]",
     "solver.guard_overlap": "the run stops when an overlap or a bead's exit through the wall exceeds this fraction "
                             "of d_min; allowed (0, 1]",
     "solver.guard_capped_share": "the run stops when more than this share of the steps hit max_iterations; "

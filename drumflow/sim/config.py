@@ -154,12 +154,14 @@ class SolverConfig:
                   from the top of the pile down, the way the weight is passed on)
     symmetric   : every second sweep runs backwards (symmetric Gauss-Seidel)
     interleave  : each domain's sweep takes its contacts from this many equal stretches of
-                  the order in turn (1 = straight through).  Consecutive updates then touch
-                  distant beads, so the CPU overlaps them instead of waiting for the previous
-                  update of the same bead: 4 makes a sweep about 30 % cheaper for the same
-                  sweep count (docs/results.md, section 3).  Stretches keep at least 1024
-                  contacts, so drums of fewer than about 700 beads per domain are swept
-                  straight through
+                  the order in turn (1 = straight through, the default).  Consecutive updates
+                  then touch distant beads, so the CPU overlaps them instead of waiting for the
+                  previous update of the same bead: 4 makes a sweep about 26 % cheaper for the
+                  same sweep count and the same solution per step; but over 8-9 packings of the
+                  paper drum on 2 domains it gave a slope about 0.3 deg lower than the straight
+                  sweep (docs/results.md, section 2c), so it is not the default.  Stretches keep
+                  at least 1024 contacts: drums of fewer than about 700 beads per domain are
+                  swept straight through whatever the setting
     guard_overlap : the run stops (frames so far kept) when a contact overlaps by more than
                   this fraction of d_min at the end of a step, or a bead leaves the drum by
                   more; NaN velocities or positions always stop it
@@ -179,7 +181,7 @@ class SolverConfig:
     threads: int = 0
     order: str = "list"
     symmetric: bool = False
-    interleave: int = 4
+    interleave: int = 1
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
 
