@@ -284,7 +284,7 @@ def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric
         backward = symmetric != 0 and it % 2 == 0
         if backward:
             num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax,
-                                  velocity)
+                                      velocity)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
             part[n_dom, 2] = dv
@@ -296,7 +296,7 @@ def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric
             part[k, 2] = dv
         if not backward:
             num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax,
-                                  velocity)
+                                      velocity)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
             part[n_dom, 2] = dv
@@ -362,10 +362,17 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_str
             perm[starts[g]:starts[g + 1]] = seg[np.argsort(depth, kind="mergesort")]
     if interleave > 1:
         for g in prange(n_dom + 1):
-            k = min(interleave, (starts[g + 1] - starts[g]) // max(min_stretch, 1))
+            k = _stretches(starts[g + 1] - starts[g], interleave, min_stretch)
             if k > 1:
                 _interleave(perm[starts[g]:starts[g + 1]], k)
     return perm, starts
+
+
+@njit(cache=True, inline="always")
+def _stretches(n, interleave, min_stretch):
+    """How many stretches a group of n contacts is interleaved from: ``interleave``, but none
+    shorter than min_stretch contacts (1: swept straight through)."""
+    return max(1, min(interleave, n // max(min_stretch, 1)))
 
 
 @njit(cache=True)
@@ -473,7 +480,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
                 _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
         t4 = _clock(prof)
         timers[T_ASSEMBLE] += t4 - t3
-        straight = p.interleave <= 1 or nc < 2 * p.min_stretch  # no stretches to interleave
+        straight = _stretches(nc, p.interleave, p.min_stretch) == 1
         if splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
             # one domain in list order: the identity permutation, swept in place
             perm = np.arange(nc)
