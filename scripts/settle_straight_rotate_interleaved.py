@@ -11,6 +11,7 @@ per packing on 2 threads.
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -25,8 +26,9 @@ ROTATION_INTERLEAVE = 4
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    out = Path(argv[0] if argv else "study_settle_straight")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", nargs="?", type=Path, default=Path("study_settle_straight"))
+    out = ap.parse_args(argv).out
     out.mkdir(parents=True, exist_ok=True)
     settle = Simulation.settle
 
