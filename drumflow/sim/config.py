@@ -63,6 +63,14 @@ def _check(key: str, value: Any, *, lo=None, hi=None, lo_open=False, hi_open=Fal
             )
 
 
+def _check_choice(key: str, value: Any, choices: tuple[str, ...]) -> None:
+    """Refuse a value that is not a string or not one of ``choices`` with a one-line message."""
+    _check(key, value, kind=str)
+    if value not in choices:
+        allowed = ", ".join(repr(c) for c in choices)
+        raise DrumflowError(f"config: {key} = {value!r} is not one of {allowed}")
+
+
 @dataclass(frozen=True)
 class DrumConfig:
     """The drum: inner diameter (m) and rotation speed (rpm, + counter-clockwise)."""
@@ -189,18 +197,14 @@ class SolverConfig:
         _check("solver.dt", self.dt, lo=0.0, hi=0.1, lo_open=True)
         _check("solver.theta", self.theta, lo=0.0, hi=1.0, lo_open=True)
         _check("solver.tolerance", self.tolerance, lo=0.0, hi=1.0, lo_open=True)
-        _check("solver.criterion", self.criterion, kind=str)
-        if self.criterion not in ("impulse", "velocity"):
-            raise DrumflowError(f"config: solver.criterion = {self.criterion!r} is not one of 'impulse', 'velocity'")
+        _check_choice("solver.criterion", self.criterion, ("impulse", "velocity"))
         _check("solver.velocity_tolerance", self.velocity_tolerance, lo=0.0, hi=1.0, lo_open=True)
         _check("solver.max_iterations", self.max_iterations, lo=1, hi=10_000_000, kind=int)
         _check("solver.alert", self.alert, lo=0.0, hi=1.0, lo_open=True)
         _check("solver.relaxation", self.relaxation, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
         _check("solver.domains", self.domains, lo=1, hi=256, kind=int)
         _check("solver.threads", self.threads, lo=0, hi=1024, kind=int)
-        _check("solver.order", self.order, kind=str)
-        if self.order not in ("list", "gravity"):
-            raise DrumflowError(f"config: solver.order = {self.order!r} is not one of 'list', 'gravity'")
+        _check_choice("solver.order", self.order, ("list", "gravity"))
         _check("solver.symmetric", self.symmetric, kind=bool)
         _check("solver.interleave", self.interleave, lo=1, hi=64, kind=int)
         _check("solver.guard_overlap", self.guard_overlap, lo=0.0, hi=1.0, lo_open=True)

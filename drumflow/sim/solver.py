@@ -99,7 +99,7 @@ class Solver:
     CHUNK = 50  # steps per numba call; the alert distance is updated between calls
     # solver.interleave cuts a domain's sweep into stretches of at least this many contacts:
     # in a 120-bead pile, stretches of 75 contacts let the settled pile jitter more
-    # (docs/results.md, section 3), and small drums gain little
+    # (docs/method.md, "Interleaved sweep"), and small drums gain little
     MIN_STRETCH = 1024
 
     def __init__(self, config: SimConfig, state: BeadState, *, omega: float = 0.0,

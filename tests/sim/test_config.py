@@ -43,6 +43,11 @@ def test_toml_on_top_of_preset(tmp_path):
         ({"solver": {"speed": 1}}, ["solver.speed", "unknown key"]),
         ({"colour": 1}, ["colour", "unknown key"]),
         ({"beads": {"d_min": 4e-3}}, ["beads.d_max", "beads.d_min"]),
+        ({"solver": {"order": "random"}}, ["solver.order", "'random'", "'list', 'gravity'"]),
+        ({"solver": {"criterion": "force"}}, ["solver.criterion", "'force'", "'impulse', 'velocity'"]),
+        ({"solver": {"criterion": 1}}, ["solver.criterion", "wrong type", "str"]),
+        ({"solver": {"interleave": 0}}, ["solver.interleave", "[1, 64]"]),
+        ({"solver": {"velocity_tolerance": 0.0}}, ["solver.velocity_tolerance", "(0, 1]"]),
     ],
 )
 def test_bad_values_refused_with_one_line_message(data, words):
