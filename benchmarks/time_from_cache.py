@@ -86,8 +86,10 @@ def main(argv=None) -> int:
     if args.profile:
         from drumflow.sim import _nlgs
 
-        phases = {"profile_ms_per_step_last_run": {k: 1e3 * float(v) / n for k, v in
-                                                   zip(_nlgs.PHASE_NAMES, solver.timers)}}
+        prof = {k: 1e3 * float(v) / n for k, v in zip(_nlgs.PHASE_NAMES, solver.timers)}
+        # "other": the Python layer between the numba calls (the last run's wall time minus the phases)
+        prof["other"] = 1e3 * walls[-1] / n - sum(prof.values())
+        phases = {"profile_ms_per_step_last_run": {k: round(v, 4) for k, v in prof.items()}}
     print(json.dumps({
         "source": drumflow.__file__, "threads": args.threads, "domains": args.domains,
         "tolerance": sim.config.solver.tolerance,

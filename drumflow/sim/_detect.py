@@ -43,7 +43,8 @@ def _bin_beads(x, cx, cz, R, cell):
 @njit(cache=True, inline="always")
 def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
     """Partners j > i of bead i within gap ``alert``, written sorted into out[:k]; returns k
-    (k > cap: the buffer was too small and out holds only its first cap entries, unsorted)."""
+    (k > cap: the buffer was too small and out holds only its first cap entries, unsorted).
+    out has cap + 1 entries: the last one takes the writes of the non-partners."""
     k = 0
     icx = cell_of[i] % ncx
     icz = cell_of[i] // ncx
@@ -52,15 +53,13 @@ def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
             cc = jz * ncx + jx
             for q in range(counts[cc], counts[cc + 1]):
                 j = order[q]
-                if j <= i:
-                    continue
                 dx = x[i, 0] - x[j, 0]
                 dz = x[i, 1] - x[j, 1]
                 lim = r[i] + r[j] + alert
-                if dx * dx + dz * dz < lim * lim:
-                    if k < cap:
-                        out[k] = j
-                    k += 1
+                # without branches (whether j > i is a coin toss for the branch predictor): j is
+                # written to the next free slot, which is kept only when j is a partner
+                out[min(k, cap)] = j
+                k += (j > i) & (dx * dx + dz * dz < lim * lim)
     if k > 32 and k <= cap:
         out[:k].sort()
     elif k <= cap:
@@ -85,7 +84,7 @@ def candidate_pairs(x, r, cx, cz, R, alert, cell):
     """
     n = x.shape[0]
     ncx, cell_of, counts, order = _bin_beads(x, cx, cz, R, cell)
-    part = np.empty((n, _PER_BEAD), np.int64)
+    part = np.empty((n, _PER_BEAD + 1), np.int64)
     k_of = np.empty(n, np.int64)
     wall = np.empty(n, np.bool_)
     for i in prange(n):
@@ -96,7 +95,7 @@ def candidate_pairs(x, r, cx, cz, R, alert, cell):
     for i in range(n):
         kmax = max(kmax, k_of[i])
     if kmax > _PER_BEAD:  # crowded beads (a very wide alert): search again with room for all
-        part = np.empty((n, kmax), np.int64)
+        part = np.empty((n, kmax + 1), np.int64)
         for i in prange(n):
             _partners(i, x, r, alert, ncx, cell_of, counts, order, part[i], kmax)
     start = np.empty(n + 1, np.int64)
@@ -131,79 +130,115 @@ def detect_contacts(x, r, cx, cz, R, alert, cell):
     return filter_candidates(x, r, cx, cz, R, alert, ci, cj)
 
 
-@njit(cache=True)
-def warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt):
-    """Copy the previous impulses of persisting contacts (both lists sorted by (i, j)).
+_CHUNK = 4096  # list entries per task of the chunked parallel loops (the result does not depend on it)
 
-    Returns the number of contacts that persisted.
-    """
-    a = 0
-    b = 0
-    na = ci.shape[0]
-    nb = prev_i.shape[0]
-    hits = 0
-    while a < na:
-        pn[a] = 0.0
-        pt[a] = 0.0
-        while b < nb and (prev_i[b] < ci[a] or (prev_i[b] == ci[a] and prev_j[b] < cj[a])):
-            b += 1
-        if b < nb and prev_i[b] == ci[a] and prev_j[b] == cj[a]:
-            pn[a] = prev_pn[b]
-            pt[a] = prev_pt[b]
-            hits += 1
-        a += 1
-    return hits
+
+@njit(cache=True, inline="always")
+def _before(i, j, i2, j2):
+    """(i, j) < (i2, j2) in the lists' order."""
+    return i < i2 or (i == i2 and j < j2)
 
 
 @njit(cache=True, parallel=True)
+def warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt):
+    """Copy the previous impulses of persisting contacts (both lists sorted by (i, j)).
+
+    A merge of the two lists, in chunks of the new one run in parallel (each chunk finds its
+    place in the old list by bisection).  Returns the number of contacts that persisted.
+    """
+    na = ci.shape[0]
+    nb = prev_i.shape[0]
+    n_chunks = (na + _CHUNK - 1) // _CHUNK
+    hits = np.zeros(n_chunks, np.int64)
+    for q in prange(n_chunks):
+        a0 = q * _CHUNK
+        a1 = min(na, a0 + _CHUNK)
+        lo = 0  # first entry of the old list not before the chunk's first contact
+        hi = nb
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if _before(prev_i[mid], prev_j[mid], ci[a0], cj[a0]):
+                lo = mid + 1
+            else:
+                hi = mid
+        b = lo
+        k = 0
+        for a in range(a0, a1):
+            pn[a] = 0.0
+            pt[a] = 0.0
+            while b < nb and _before(prev_i[b], prev_j[b], ci[a], cj[a]):
+                b += 1
+            if b < nb and prev_i[b] == ci[a] and prev_j[b] == cj[a]:
+                pn[a] = prev_pn[b]
+                pt[a] = prev_pt[b]
+                k += 1
+        hits[q] = k
+    return hits.sum()
+
+
 def filter_candidates(x, r, cx, cz, R, alert, cand_i, cand_j):
     """The contacts (gap < alert) among candidate pairs (sorted by (i, j), e.g. from
     :func:`candidate_pairs` with a wider alert): (ci, cj, nx, nz, gap) in the same order,
     n from j to i, towards the drum centre for the wall (j = N).
     """
+    m_all = cand_i.shape[0]
+    work = [np.empty(m_all) for _ in range(3)]
+    ci = np.empty(m_all, np.int64)
+    cj = np.empty(m_all, np.int64)
+    out = [np.empty(m_all) for _ in range(3)]
+    m = filter_into(x, r, cx, cz, R, alert, cand_i, cand_j, *work, ci, cj, *out)
+    return (ci[:m].copy(), cj[:m].copy()) + tuple(a[:m].copy() for a in out)
+
+
+@njit(cache=True, parallel=True)
+def filter_into(x, r, cx, cz, R, alert, cand_i, cand_j, g_all, nx_all, nz_all, ci, cj, nx, nz, gap):
+    """:func:`filter_candidates` into given arrays: g_all, nx_all, nz_all are scratch, and the
+    contacts go to ci, cj, nx, nz, gap[:m] (all at least as long as cand_i); returns m.
+
+    Chunks of the candidates are measured and counted in parallel, then each copies its
+    contacts to its place in the output (the order of the candidates is kept).
+    """
     n = x.shape[0]
     m_all = cand_i.shape[0]
-    g_all = np.empty(m_all)
-    nx_all = np.empty(m_all)
-    nz_all = np.empty(m_all)
-    for a in prange(m_all):
-        i = cand_i[a]
-        j = cand_j[a]
-        if j == n:  # the wall: normal towards the drum centre
-            dx = cx - x[i, 0]
-            dz = cz - x[i, 1]
-            dist = np.sqrt(dx * dx + dz * dz)
-            g_all[a] = R - dist - r[i]
-        else:  # a bead pair: normal from j to i
-            dx = x[i, 0] - x[j, 0]
-            dz = x[i, 1] - x[j, 1]
-            dist = np.sqrt(dx * dx + dz * dz)
-            g_all[a] = dist - r[i] - r[j]
-        if dist > 0.0:
-            nx_all[a] = dx / dist
-            nz_all[a] = dz / dist
-        else:
-            nx_all[a] = 0.0
-            nz_all[a] = 1.0
-    m = 0
-    for a in range(m_all):
-        if g_all[a] < alert:
-            m += 1
-    ci = np.empty(m, np.int64)
-    cj = np.empty(m, np.int64)
-    nx = np.empty(m)
-    nz = np.empty(m)
-    gap = np.empty(m)
-    m = 0
-    for a in range(m_all):
-        if g_all[a] < alert:
-            ci[m] = cand_i[a]
-            cj[m] = cand_j[a]
-            nx[m] = nx_all[a]
-            nz[m] = nz_all[a]
-            gap[m] = g_all[a]
-            m += 1
-    return ci, cj, nx, nz, gap
+    n_chunks = (m_all + _CHUNK - 1) // _CHUNK
+    first = np.zeros(n_chunks + 1, np.int64)
+    for q in prange(n_chunks):
+        k = 0
+        for a in range(q * _CHUNK, min(m_all, (q + 1) * _CHUNK)):
+            i = cand_i[a]
+            j = cand_j[a]
+            if j == n:  # the wall: normal towards the drum centre
+                dx = cx - x[i, 0]
+                dz = cz - x[i, 1]
+                dist = np.sqrt(dx * dx + dz * dz)
+                g_all[a] = R - dist - r[i]
+            else:  # a bead pair: normal from j to i
+                dx = x[i, 0] - x[j, 0]
+                dz = x[i, 1] - x[j, 1]
+                dist = np.sqrt(dx * dx + dz * dz)
+                g_all[a] = dist - r[i] - r[j]
+            if dist > 0.0:
+                nx_all[a] = dx / dist
+                nz_all[a] = dz / dist
+            else:
+                nx_all[a] = 0.0
+                nz_all[a] = 1.0
+            if g_all[a] < alert:
+                k += 1
+        first[q + 1] = k
+    for q in range(n_chunks):
+        first[q + 1] += first[q]
+    for q in prange(n_chunks):
+        m = first[q]
+        for a in range(q * _CHUNK, min(m_all, (q + 1) * _CHUNK)):
+            if g_all[a] < alert:
+                ci[m] = cand_i[a]
+                cj[m] = cand_j[a]
+                nx[m] = nx_all[a]
+                nz[m] = nz_all[a]
+                gap[m] = g_all[a]
+                m += 1
+    return first[n_chunks]
 
 
 @njit(cache=True)

@@ -28,7 +28,7 @@ from collections import namedtuple
 
 from numba import objmode
 
-from ._detect import candidate_pairs, filter_candidates, max_displacement, warm_start
+from ._detect import _CHUNK, candidate_pairs, filter_into, max_displacement, warm_start
 
 # columns of the contact table C
 NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
@@ -42,10 +42,11 @@ STAT_NAMES = ("sweeps", "residual", "contacts", "closed", "persisted", "max_over
               "sum_overlap_m", "n_overlap")
 
 # phases of a step timed by run_steps when StepParams.profile is set (seconds accumulated)
-(T_PREDICT, T_VERLET, T_FILTER, T_ASSEMBLE, T_ORDER, T_NLGS, T_FINISH) = range(7)
-N_PHASES = 7
-PHASE_NAMES = ("predict", "verlet_rebuild", "contact_filter", "warm_start_assembly",
-               "domain_order", "nlgs", "overlap_and_update")
+(T_PREDICT, T_VERLET, T_FILTER, T_WARM, T_ASSEMBLE, T_APPLY, T_ORDER, T_GATHER, T_NLGS,
+ T_FINISH) = range(10)
+N_PHASES = 10
+PHASE_NAMES = ("predict", "verlet_rebuild", "contact_filter", "warm_start_match", "assembly",
+               "warm_start_apply", "domain_order", "reorder", "nlgs", "overlap_and_update")
 
 # stopping rules (StepParams.criterion): the relative impulse change of a sweep, or the RMS change
 # of the contacts' relative velocities over StepParams.v_ref (LMGC90 offers both kinds)
@@ -313,7 +314,6 @@ def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric
     return it, err
 
 
-@njit(cache=True, parallel=True)
 def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch):
     """Permutation grouping the contacts by domain (beads split at x = splits), interface last.
 
@@ -325,28 +325,48 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_str
     min_stretch contacts.  Returns (perm, starts), starts of length D + 2.
     """
     nc = ci.shape[0]
+    perm = np.empty(nc, np.int64)
+    starts = domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch,
+                               np.empty(x_m.shape[0], np.int64), np.empty(nc, np.int64), perm)
+    return perm, starts
+
+
+@njit(cache=True, parallel=True)
+def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, dom, group, perm):
+    """:func:`domain_order` into given arrays: dom (beads) and group (contacts) are scratch,
+    the permutation goes to perm (as long as ci); returns starts.
+
+    The contacts are counted per group in chunks in parallel, and each chunk writes its
+    contacts to its place in every group (list order is kept within a group).
+    """
+    nc = ci.shape[0]
     n_dom = splits.shape[0] + 1
     n = x_m.shape[0]
-    dom = np.empty(n, np.int64)  # each bead's domain
-    for i in prange(n):
+    for i in prange(n):  # each bead's domain
         dom[i] = np.searchsorted(splits, x_m[i, 0])
-    group = np.empty(nc, np.int64)
-    for c in prange(nc):
-        gi = dom[ci[c]]
-        j = cj[c]
-        group[c] = gi if j == wall or gi == dom[j] else n_dom
-    counts = np.zeros(n_dom + 2, np.int64)
-    for c in range(nc):
-        counts[group[c] + 1] += 1
+    n_chunks = (nc + _CHUNK - 1) // _CHUNK
+    place = np.zeros((n_chunks, n_dom + 1), np.int64)  # count, then first slot, per chunk and group
+    for q in prange(n_chunks):
+        for c in range(q * _CHUNK, min(nc, (q + 1) * _CHUNK)):
+            gi = dom[ci[c]]
+            j = cj[c]
+            g = gi if j == wall or gi == dom[j] else n_dom
+            group[c] = g
+            place[q, g] += 1
+    starts = np.zeros(n_dom + 2, np.int64)
+    slot = 0
     for g in range(n_dom + 1):
-        counts[g + 1] += counts[g]
-    starts = counts.copy()
-    fill = counts[:-1].copy()
-    perm = np.empty(nc, np.int64)
-    for c in range(nc):
-        g = group[c]
-        perm[fill[g]] = c
-        fill[g] += 1
+        starts[g] = slot
+        for q in range(n_chunks):
+            count = place[q, g]
+            place[q, g] = slot
+            slot += count
+    starts[n_dom + 1] = slot
+    for q in prange(n_chunks):
+        for c in range(q * _CHUNK, min(nc, (q + 1) * _CHUNK)):
+            g = group[c]
+            perm[place[q, g]] = c
+            place[q, g] += 1
     if order == ORDER_GRAVITY:
         for g in range(n_dom + 1):
             seg = perm[starts[g]:starts[g + 1]].copy()
@@ -365,7 +385,7 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_str
             k = _stretches(starts[g + 1] - starts[g], interleave, min_stretch)
             if k > 1:
                 _interleave(perm[starts[g]:starts[g + 1]], k)
-    return perm, starts
+    return starts
 
 
 @njit(cache=True, inline="always")
@@ -396,6 +416,86 @@ def _interleave(seg, k):
             if a < n:
                 seg[pos] = src[a]
                 pos += 1
+
+
+@njit(cache=True, parallel=True)
+def predict(x, V, x_m, V0, h, theta, gx, gz):
+    """Start of a Moreau-Jean step: V0 = V, the intermediate positions
+    x_m = x + h (1 - theta) V, and V += h g (the free velocity of the beads)."""
+    V0[:, :] = V
+    for i in prange(x.shape[0]):
+        x_m[i, 0] = x[i, 0] + h * (1.0 - theta) * V[i, 0]
+        x_m[i, 1] = x[i, 1] + h * (1.0 - theta) * V[i, 1]
+        V[i, 0] += h * gx
+        V[i, 1] += h * gz
+
+
+@njit(cache=True)
+def apply_warm_start(C, ci, cj, pn, pt, V, rb, im, iI):
+    """Put the warm-start impulses (pn, pt) in the table C and into the velocities V, in
+    list order (so that the sums do not depend on the thread count)."""
+    for c in range(ci.shape[0]):
+        C[c, PN] = pn[c]
+        C[c, PT] = pt[c]
+        if pn[c] != 0.0 or pt[c] != 0.0:
+            _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
+
+
+@njit(cache=True, parallel=True)
+def gather(perm, C, ci, cj, Cp, cip, cjp):
+    """Rows of (C, ci, cj) in the order perm, into (Cp, cip, cjp): row a is row perm[a]."""
+    for a in prange(perm.shape[0]):
+        c = perm[a]
+        Cp[a, :] = C[c, :]
+        cip[a] = ci[c]
+        cjp[a] = cj[c]
+
+
+@njit(cache=True, parallel=True)
+def finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn, pt, x, x_m, overlap):
+    """End of a step: the impulses back in list order (pn, pt; Cp row a is contact perm[a]),
+    the new positions x = x_m + h theta V, and the overlaps left at the end of the step
+    (into the scratch array overlap).  Returns (max overlap, sum of overlaps, number
+    overlapping), summed in list order."""
+    nc = perm.shape[0]
+    for a in prange(nc):
+        c = perm[a]
+        un, _ = _relative_velocity(Cp, a, cip[a], cjp[a], V, rb)
+        overlap[c] = max(0.0, -(gap[c] + h * theta * un))
+        pn[c] = Cp[a, PN]
+        pt[c] = Cp[a, PT]
+    # reductions in a fixed order: the statistics do not depend on the thread count
+    max_overlap = 0.0
+    sum_overlap = 0.0
+    n_overlap = 0
+    for c in range(nc):
+        if overlap[c] > 0.0:
+            sum_overlap += overlap[c]
+            n_overlap += 1
+            if overlap[c] > max_overlap:
+                max_overlap = overlap[c]
+    for i in prange(x.shape[0]):
+        x[i, 0] = x_m[i, 0] + h * theta * V[i, 0]
+        x[i, 1] = x_m[i, 1] + h * theta * V[i, 1]
+    return max_overlap, sum_overlap, n_overlap
+
+
+@njit(cache=True)
+def _scratch(cap):
+    """The scratch arrays of :func:`run_steps` for up to cap contacts (see there)."""
+    f = [np.empty(cap) for _ in range(6)]
+    C = np.empty((cap, N_COLS))
+    Cp = np.empty((cap, N_COLS))
+    g = [np.empty(cap, np.int64) for _ in range(4)]
+    return (f[0], f[1], f[2], f[3], f[4], f[5], C, Cp, g[0], g[1], g[2], g[3], np.empty(cap),
+            np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap), np.empty(cap),
+            np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap), np.empty(cap))
+
+
+@njit(cache=True, parallel=True)
+def _identity(perm):
+    for a in prange(perm.shape[0]):
+        perm[a] = a
 
 
 @njit(cache=True)
@@ -434,6 +534,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
     upz = -p.gz / g_norm if g_norm > 0.0 else 1.0
     x_m = np.empty_like(x)
     V0 = np.empty_like(V)
+    dom = np.empty(n, np.int64)
     cand_i = verlet.cand_i
     cand_j = verlet.cand_j
     x_build = verlet.x_build
@@ -443,14 +544,15 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
     prev_pn = prev.pn
     prev_pt = prev.pt
     prof = p.profile != 0
+    # the per-contact arrays of a step live in scratch arrays reused from step to step (fresh
+    # ones cost a page fault per 4 kB, about 0.6 ms per step on the paper drum); the contact
+    # list and impulses alternate between two sets, one of them the previous step's
+    cap = 0
+    (g_all, nx_all, nz_all, nx_, nz_, gap_, C_, Cp_, cip_, cjp_, perm_, group_, overlap_, ci_, cj_, pn_,
+     pt_, ci_2, cj_2, pn_2, pt_2) = _scratch(cap)
     for k in range(n_steps):
         t0 = _clock(prof)
-        V0[:, :] = V
-        for i in prange(n):
-            x_m[i, 0] = x[i, 0] + h * (1.0 - theta) * V[i, 0]
-            x_m[i, 1] = x[i, 1] + h * (1.0 - theta) * V[i, 1]
-            V[i, 0] += h * p.gx
-            V[i, 1] += h * p.gz
+        predict(x, V, x_m, V0, h, theta, p.gx, p.gz)
         t1 = _clock(prof)
         timers[T_PREDICT] += t1 - t0
         # Verlet list: candidates within alert + skin of each other at x_build stay valid
@@ -462,46 +564,51 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
             cand_state[1] += 1
         t2 = _clock(prof)
         timers[T_VERLET] += t2 - t1
-        ci, cj, nx, nz, gap = filter_candidates(x_m, rb, p.cx, p.cz, p.R, p.alert, cand_i, cand_j)
+        if cand_i.shape[0] > cap:  # room for every candidate (the previous step's list is kept)
+            cap = cand_i.shape[0] + cand_i.shape[0] // 4 + 1024
+            (g_all, nx_all, nz_all, nx_, nz_, gap_, C_, Cp_, cip_, cjp_, perm_, group_, overlap_, ci_, cj_,
+             pn_, pt_, ci_2, cj_2, pn_2, pt_2) = _scratch(cap)
+        nc = filter_into(x_m, rb, p.cx, p.cz, p.R, p.alert, cand_i, cand_j, g_all, nx_all, nz_all, ci_, cj_,
+                         nx_, nz_, gap_)
+        ci = ci_[:nc]
+        cj = cj_[:nc]
+        gap = gap_[:nc]
         t3 = _clock(prof)
         timers[T_FILTER] += t3 - t2
-        nc = ci.shape[0]
-        C = np.empty((nc, N_COLS))
-        pn = np.empty(nc)
-        pt = np.empty(nc)
+        C = C_[:nc]
+        pn = pn_[:nc]
+        pt = pt_[:nc]
         hits = warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt)
-        n_closed = assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, im, iI, p.cx, p.cz, p.omega, h, theta,
-                            p.e_bead, p.e_wall, p.mu_bead, p.mu_wall, p.restore, p.restore_free, C)
-        # the warm-start impulses enter the velocities, in list order
-        for c in range(nc):
-            C[c, PN] = pn[c]
-            C[c, PT] = pt[c]
-            if pn[c] != 0.0 or pt[c] != 0.0:
-                _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
+        t31 = _clock(prof)
+        timers[T_WARM] += t31 - t3
+        n_closed = assemble(ci, cj, nx_[:nc], nz_[:nc], gap, x_m, V0, V, rb, im, iI, p.cx, p.cz, p.omega, h,
+                            theta, p.e_bead, p.e_wall, p.mu_bead, p.mu_wall, p.restore, p.restore_free, C)
+        t32 = _clock(prof)
+        timers[T_ASSEMBLE] += t32 - t31
+        apply_warm_start(C, ci, cj, pn, pt, V, rb, im, iI)
         t4 = _clock(prof)
-        timers[T_ASSEMBLE] += t4 - t3
+        timers[T_APPLY] += t4 - t32
+        perm = perm_[:nc]
         straight = _stretches(nc, p.interleave, p.min_stretch) == 1
         if splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
             # one domain in list order: the identity permutation, swept in place
-            perm = np.arange(nc)
+            _identity(perm)
             Cp, cip, cjp = C, ci, cj
             t5 = _clock(prof)
             timers[T_ORDER] += t5 - t4
             it, err = nlgs_serial(ci, cj, C, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric,
                                   p.criterion, p.v_ref)
         else:
-            perm, starts = domain_order(ci, cj, x_m, splits, n, p.order, upx, upz, p.interleave,
-                                        p.min_stretch)
-            Cp = np.empty_like(C)
-            cip = np.empty_like(ci)
-            cjp = np.empty_like(cj)
-            for a in prange(nc):
-                c = perm[a]
-                Cp[a, :] = C[c, :]
-                cip[a] = ci[c]
-                cjp[a] = cj[c]
+            starts = domain_order_into(ci, cj, x_m, splits, n, p.order, upx, upz, p.interleave, p.min_stretch,
+                                       dom, group_[:nc], perm)
+            t41 = _clock(prof)
+            timers[T_ORDER] += t41 - t4
+            Cp = Cp_[:nc]
+            cip = cip_[:nc]
+            cjp = cjp_[:nc]
+            gather(perm, C, ci, cj, Cp, cip, cjp)
             t5 = _clock(prof)
-            timers[T_ORDER] += t5 - t4
+            timers[T_GATHER] += t5 - t41
             if splits.shape[0] == 0:  # one domain: the same sweeps without a parallel region each
                 it, err = nlgs_serial(cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric,
                                       p.criterion, p.v_ref)
@@ -510,27 +617,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
                                        p.symmetric, p.criterion, p.v_ref)
         t6 = _clock(prof)
         timers[T_NLGS] += t6 - t5
-        # back to list order (Cp row a is contact perm[a])
-        overlap = np.empty(nc)
-        for a in prange(nc):
-            c = perm[a]
-            un, _ = _relative_velocity(Cp, a, cip[a], cjp[a], V, rb)
-            overlap[c] = max(0.0, -(gap[c] + h * theta * un))
-            pn[c] = Cp[a, PN]
-            pt[c] = Cp[a, PT]
-        # reductions in a fixed order: the statistics do not depend on the thread count
-        max_overlap = 0.0
-        sum_overlap = 0.0
-        n_overlap = 0
-        for c in range(nc):
-            if overlap[c] > 0.0:
-                sum_overlap += overlap[c]
-                n_overlap += 1
-                if overlap[c] > max_overlap:
-                    max_overlap = overlap[c]
-        for i in prange(n):
-            x[i, 0] = x_m[i, 0] + h * theta * V[i, 0]
-            x[i, 1] = x_m[i, 1] + h * theta * V[i, 1]
+        max_overlap, sum_overlap, n_overlap = finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn, pt, x, x_m,
+                                                     overlap_[:nc])
         timers[T_FINISH] += _clock(prof) - t6
         stats[k, S_SWEEPS] = it
         stats[k, S_RESIDUAL] = err
@@ -544,4 +632,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
         prev_j = cj
         prev_pn = pn
         prev_pt = pt
+        ci_, ci_2 = ci_2, ci_  # the next step writes the other set
+        cj_, cj_2 = cj_2, cj_
+        pn_, pn_2 = pn_2, pn_
+        pt_, pt_2 = pt_2, pt_
     return ContactList(prev_i, prev_j, prev_pn, prev_pt), Verlet(cand_i, cand_j, x_build, cand_state)

@@ -78,3 +78,61 @@ def test_detection_with_a_wide_alert_keeps_every_neighbour():
     expect = brute(x, r, R, alert)
     assert max(np.bincount(ci)) > 64
     assert list(zip(ci.tolist(), cj.tolist())) == sorted(expect)
+
+
+def _sorted_pairs(rng, n_beads, size):
+    """`size` distinct (i, j) pairs, i < j <= n_beads (j = n_beads: the wall), sorted by (i, j)."""
+    i = rng.integers(0, n_beads, 3 * size)
+    j = i + rng.integers(1, 12, 3 * size)
+    j = np.minimum(j, n_beads)
+    pairs = np.unique(np.column_stack([i, j]), axis=0)
+    pairs = pairs[np.sort(rng.choice(len(pairs), min(size, len(pairs)), replace=False))]
+    return np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_new=st.integers(4000, 14000), n_old=st.integers(0, 14000))
+def test_warm_start_in_parallel_chunks_matches_a_lookup(seed, n_new, n_old):
+    """Lists longer than one chunk of the parallel merge (_detect._CHUNK entries): every chunk
+    finds its place in the old list, including chunks that start between or after old entries."""
+    rng = np.random.default_rng(seed)
+    ci, cj = _sorted_pairs(rng, 3000, n_new)
+    pi, pj = _sorted_pairs(rng, 3000, n_old)
+    ppn = rng.uniform(0.1, 1.0, pi.size)
+    ppt = rng.uniform(-1.0, 1.0, pi.size)
+    pn = np.full(ci.size, np.nan)
+    pt = np.full(ci.size, np.nan)
+    hits = warm_start(ci, cj, pi, pj, ppn, ppt, pn, pt)
+    lookup = {(a, b): (u, v) for a, b, u, v in zip(pi.tolist(), pj.tolist(), ppn.tolist(), ppt.tolist())}
+    want = [lookup.get(k, (0.0, 0.0)) for k in zip(ci.tolist(), cj.tolist())]
+    assert hits == sum(k in lookup for k in zip(ci.tolist(), cj.tolist()))
+    np.testing.assert_array_equal(pn, [w[0] for w in want])
+    np.testing.assert_array_equal(pt, [w[1] for w in want])
+
+
+def test_filter_keeps_the_candidates_order_across_chunks():
+    """The contact filter's parallel compaction (chunks of _detect._CHUNK candidates) returns
+    exactly the candidates with gap < alert, in their order, with their gaps and normals."""
+    from drumflow.sim._detect import _CHUNK, candidate_pairs, filter_candidates
+
+    rng = np.random.default_rng(3)
+    R = 0.12
+    k = np.arange(-40, 41) * 3.05e-3
+    x = np.array([(a, b) for a in k for b in k if np.hypot(a, b) < R - 2e-3])
+    x += rng.uniform(-2e-4, 2e-4, x.shape)
+    r = rng.uniform(1.4e-3, 1.5e-3, len(x))
+    n = len(x)
+    cand_i, cand_j = candidate_pairs(x, r, 0.0, 0.0, R, 2e-3, 2 * r.max() + 2e-3)
+    assert cand_i.size > 3 * _CHUNK
+    alert = 4e-4
+    ci, cj, nx, nz, gap = filter_candidates(x, r, 0.0, 0.0, R, alert, cand_i, cand_j)
+    wall = cand_j == n
+    pj = np.where(wall, 0, cand_j)
+    d = np.where(wall, R - np.hypot(*x[cand_i].T) - r[cand_i],
+                 np.hypot(*(x[cand_i] - x[pj]).T) - r[cand_i] - r[pj])
+    keep = d < alert
+    assert 0 < keep.sum() < cand_i.size
+    np.testing.assert_array_equal(ci, cand_i[keep])
+    np.testing.assert_array_equal(cj, cand_j[keep])
+    np.testing.assert_allclose(gap, d[keep], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.hypot(nx, nz), 1.0, atol=1e-12)

@@ -87,3 +87,25 @@ def test_interleaved_and_straight_sweeps_reach_the_same_frictionless_solution(sh
     np.testing.assert_allclose(out[1].velocity, out[0].velocity, rtol=0, atol=1e-7 * scale)
     np.testing.assert_allclose(out[1].spin * state0.radius, out[0].spin * state0.radius, rtol=0,
                                atol=1e-7 * scale)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=hs.integers(0, 2**31 - 1), n_dom=hs.integers(1, 5), nc=hs.integers(0, 20000))
+def test_domain_grouping_is_a_stable_partition(seed, n_dom, nc):
+    """domain_order (counted and filled in parallel chunks) puts each domain's contacts, then the
+    interface's, in list order: the stable sort of the contacts by group."""
+    from drumflow.sim._nlgs import ORDER_LIST, domain_order
+
+    rng = np.random.default_rng(seed)
+    n = 5000
+    x = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)])
+    ci = np.sort(rng.integers(0, n, nc))
+    cj = np.where(rng.uniform(size=nc) < 0.1, n, rng.integers(0, n, nc))
+    splits = np.sort(rng.uniform(-1, 1, n_dom - 1))
+    perm, starts = domain_order(ci, cj, x, splits, n, ORDER_LIST, 0.0, 1.0, 1, 1)
+    dom = np.searchsorted(splits, x[:, 0])
+    di = dom[ci]
+    dj = np.where(cj == n, di, dom[np.minimum(cj, n - 1)])
+    group = np.where(di == dj, di, n_dom)
+    np.testing.assert_array_equal(perm, np.argsort(group, kind="stable"))
+    np.testing.assert_array_equal(starts, np.concatenate([[0], np.cumsum(np.bincount(group, minlength=n_dom + 1))]))
