@@ -82,9 +82,15 @@ def candidate_pairs(x, r, cx, cz, R, alert, cell):
     by (i, j), the wall as j = N.  Each bead's partners are searched in parallel
     (the list does not depend on the thread count).
     """
+    return candidate_pairs_into(x, r, cx, cz, R, alert, cell, np.empty((x.shape[0], _PER_BEAD + 1), np.int64))
+
+
+@njit(cache=True, parallel=True)
+def candidate_pairs_into(x, r, cx, cz, R, alert, cell, part):
+    """:func:`candidate_pairs` with the scratch array part (N, _PER_BEAD + 1) given (it is reused
+    from one search to the next instead of allocated each time)."""
     n = x.shape[0]
     ncx, cell_of, counts, order = _bin_beads(x, cx, cz, R, cell)
-    part = np.empty((n, _PER_BEAD + 1), np.int64)
     k_of = np.empty(n, np.int64)
     wall = np.empty(n, np.bool_)
     for i in prange(n):

@@ -28,7 +28,7 @@ from collections import namedtuple
 
 from numba import objmode
 
-from ._detect import _CHUNK, candidate_pairs, filter_into, max_displacement, warm_start
+from ._detect import _CHUNK, _PER_BEAD, candidate_pairs_into, filter_into, max_displacement, warm_start
 
 # columns of the contact table C
 NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
@@ -535,6 +535,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
     x_m = np.empty_like(x)
     V0 = np.empty_like(V)
     dom = np.empty(n, np.int64)
+    part = np.empty((n, _PER_BEAD + 1), np.int64)  # scratch of the candidate search
     cand_i = verlet.cand_i
     cand_j = verlet.cand_j
     x_build = verlet.x_build
@@ -558,7 +559,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
         # Verlet list: candidates within alert + skin of each other at x_build stay valid
         # while every bead has moved less than skin / 2 from x_build
         if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * p.skin:
-            cand_i, cand_j = candidate_pairs(x_m, rb, p.cx, p.cz, p.R, p.alert + p.skin, p.cell + p.skin)
+            cand_i, cand_j = candidate_pairs_into(x_m, rb, p.cx, p.cz, p.R, p.alert + p.skin, p.cell + p.skin,
+                                                  part)
             x_build[:, :] = x_m
             cand_state[0] = 0
             cand_state[1] += 1

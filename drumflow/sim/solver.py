@@ -192,7 +192,9 @@ class Solver:
         b = np.where(cj == wall_old, wall_new, new_of_old[np.minimum(cj, wall_old - 1)])
         i = np.minimum(a, b)
         j = np.maximum(a, b)
-        order = np.lexsort((j, i))
+        # the pairs are distinct, so sorting one key (i, j) -> i (N + 1) + j gives the order of
+        # np.lexsort((j, i)), ten times faster
+        order = np.argsort(i * (wall_new + 1) + j)
         return (np.ascontiguousarray(i[order]), np.ascontiguousarray(j[order]),
                 np.ascontiguousarray(pn[order]), np.ascontiguousarray(pt[order]))
 
