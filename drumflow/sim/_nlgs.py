@@ -481,15 +481,22 @@ def finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn, pt, x, x_m, overlap):
 
 
 @njit(cache=True)
-def _scratch(cap):
-    """The scratch arrays of :func:`run_steps` for up to cap contacts (see there)."""
+def _candidate_scratch(cap):
+    """Scratch of :func:`run_steps` for up to cap candidate pairs: the filter's work arrays and its
+    output (g_all, nx_all, nz_all, nx, nz, gap, ci, cj), and a second (ci, cj)."""
     f = [np.empty(cap) for _ in range(6)]
-    C = np.empty((cap, N_COLS))
-    Cp = np.empty((cap, N_COLS))
     g = [np.empty(cap, np.int64) for _ in range(4)]
-    return (f[0], f[1], f[2], f[3], f[4], f[5], C, Cp, g[0], g[1], g[2], g[3], np.empty(cap),
-            np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap), np.empty(cap),
-            np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap), np.empty(cap))
+    return f[0], f[1], f[2], f[3], f[4], f[5], g[0], g[1], g[2], g[3]
+
+
+@njit(cache=True)
+def _contact_scratch(cap):
+    """Scratch of :func:`run_steps` for up to cap contacts: (C, Cp, cip, cjp, perm, group,
+    overlap, pn, pt) and a second (pn, pt)."""
+    g = [np.empty(cap, np.int64) for _ in range(4)]
+    f = [np.empty(cap) for _ in range(5)]
+    return (np.empty((cap, N_COLS)), np.empty((cap, N_COLS)), g[0], g[1], g[2], g[3], f[0], f[1], f[2], f[3],
+            f[4])
 
 
 @njit(cache=True, parallel=True)
@@ -548,9 +555,10 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
     # the per-contact arrays of a step live in scratch arrays reused from step to step (fresh
     # ones cost a page fault per 4 kB, about 0.6 ms per step on the paper drum); the contact
     # list and impulses alternate between two sets, one of them the previous step's
-    cap = 0
-    (g_all, nx_all, nz_all, nx_, nz_, gap_, C_, Cp_, cip_, cjp_, perm_, group_, overlap_, ci_, cj_, pn_,
-     pt_, ci_2, cj_2, pn_2, pt_2) = _scratch(cap)
+    cand_cap = 0
+    g_all, nx_all, nz_all, nx_, nz_, gap_, ci_, cj_, ci_2, cj_2 = _candidate_scratch(0)
+    contact_cap = 0
+    C_, Cp_, cip_, cjp_, perm_, group_, overlap_, pn_, pt_, pn_2, pt_2 = _contact_scratch(0)
     for k in range(n_steps):
         t0 = _clock(prof)
         predict(x, V, x_m, V0, h, theta, p.gx, p.gz)
@@ -566,10 +574,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
             cand_state[1] += 1
         t2 = _clock(prof)
         timers[T_VERLET] += t2 - t1
-        if cand_i.shape[0] > cap:  # room for every candidate (the previous step's list is kept)
-            cap = cand_i.shape[0] + cand_i.shape[0] // 4 + 1024
-            (g_all, nx_all, nz_all, nx_, nz_, gap_, C_, Cp_, cip_, cjp_, perm_, group_, overlap_, ci_, cj_,
-             pn_, pt_, ci_2, cj_2, pn_2, pt_2) = _scratch(cap)
+        if cand_i.shape[0] > cand_cap:  # grown with room to spare (the previous step's list is kept)
+            cand_cap = cand_i.shape[0] + cand_i.shape[0] // 4 + 1024
+            g_all, nx_all, nz_all, nx_, nz_, gap_, ci_, cj_, ci_2, cj_2 = _candidate_scratch(cand_cap)
         nc = filter_into(x_m, rb, p.cx, p.cz, p.R, p.alert, cand_i, cand_j, g_all, nx_all, nz_all, ci_, cj_,
                          nx_, nz_, gap_)
         ci = ci_[:nc]
@@ -577,6 +584,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
         gap = gap_[:nc]
         t3 = _clock(prof)
         timers[T_FILTER] += t3 - t2
+        if nc > contact_cap:
+            contact_cap = nc + nc // 4 + 1024
+            C_, Cp_, cip_, cjp_, perm_, group_, overlap_, pn_, pt_, pn_2, pt_2 = _contact_scratch(contact_cap)
         C = C_[:nc]
         pn = pn_[:nc]
         pt = pt_[:nc]
