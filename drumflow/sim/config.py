@@ -165,9 +165,11 @@ class SolverConfig:
                   the order in turn (1 = straight through, the default).  Consecutive updates
                   then touch distant beads, so the CPU overlaps them instead of waiting for the
                   previous update of the same bead: 4 makes a sweep about 26 % cheaper for the
-                  same sweep count and the same solution per step; but over 8-9 packings of the
-                  paper drum on 2 domains it gave a slope about 0.3 deg lower than the straight
-                  sweep (docs/results.md, section 2c), so it is not the default.  Stretches keep
+                  same sweep count and the same solution per step; but over 15 packings of the
+                  paper drum on 2 domains it gave a slope 0.2 deg lower than the straight sweep
+                  (p = 0.02; within the seed noise of a tolerance-5e-4 reference, where the
+                  straight sweep is closer: docs/results.md, section 2c), so it is not the
+                  default.  Stretches keep
                   at least 1024 contacts: drums of fewer than about 700 beads per domain are
                   swept straight through whatever the setting
     guard_overlap : the run stops (frames so far kept) when a contact overlaps by more than
