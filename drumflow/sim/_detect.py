@@ -73,7 +73,6 @@ def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
     return k
 
 
-@njit(cache=True, parallel=True)
 def candidate_pairs(x, r, cx, cz, R, alert, cell):
     """Bead-bead and bead-wall pairs whose gap is below ``alert`` (m), by a cell list.
 
