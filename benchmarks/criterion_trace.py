@@ -60,7 +60,9 @@ def rebuild_step(state_file, steps_before=50):
     next step up to the sweeps: prediction, contact search, assembly.  Returns a namespace with
     the solver, the internal numbering (perm, inv), the kernels' arrays (ci, cj, C without
     impulses, V after gravity, rb, im, iI), the mean diameter d, and the caller-numbered contact
-    lists of the last two steps (last, older) for the warm start.
+    lists of the last two steps (last, older) for the warm start; and the step's inputs to the
+    kernels: positions x, intermediate positions x_m, velocities V0 at the start of the step, the
+    alert distance, the Verlet candidates (cand_i, cand_j) and the contacts' nx, nz, gap.
     """
     from types import SimpleNamespace
 
@@ -95,7 +97,8 @@ def rebuild_step(state_file, steps_before=50):
     C[:, _nlgs.PN] = 0.0
     C[:, _nlgs.PT] = 0.0
     return SimpleNamespace(sim=sim, solver=s, n=n, perm=perm, inv=inv, ci=ci, cj=cj, C=C, V=V, rb=b.rb,
-                           im=b.im, iI=b.iI, d=2.0 * float(st.radius.mean()), last=last, older=older)
+                           im=b.im, iI=b.iI, d=2.0 * float(st.radius.mean()), last=last, older=older,
+                           x=b.x, x_m=x_m, V0=V0, alert=alert, cand_i=ci_, cand_j=cj_, nx=nx, nz=nz, gap=gap)
 
 
 def warm_impulses(p, contacts):
@@ -116,10 +119,7 @@ def with_warm_start(p, pn, pt):
 
     C = p.C.copy()
     V = p.V.copy()
-    C[:, _nlgs.PN] = pn
-    C[:, _nlgs.PT] = pt
-    for c in range(C.shape[0]):
-        _nlgs._apply(C, c, p.ci[c], p.cj[c], pn[c], pt[c], V, p.rb, p.im, p.iI)
+    _nlgs.apply_warm_start(C, p.ci, p.cj, pn, pt, V, p.rb, p.im, p.iI)
     return C, V
 
 

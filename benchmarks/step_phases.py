@@ -50,21 +50,16 @@ def main(argv=None) -> int:
 
     p = rebuild_step(args.state)
     s = p.solver
-    st = s.state
     n = p.n
-    _, inv, b = s._packed()
-    x = b.x
-    V = b.V
-    x_m = np.empty_like(x)
-    V0 = np.empty_like(V)
+    x, x_m, V0, V, rb = p.x, p.x_m, p.V0, p.V, p.rb
     h, theta = s.h, s.theta
     gx, gz = s.gravity
-    alert = s._alert()
-    d_max = 2.0 * float(st.radius.max())
-    _nlgs.predict(x, V, x_m, V0, h, theta, gx, gz)
-    cand_i, cand_j = _detect.candidate_pairs(x_m, b.rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin)
-    ci, cj, nx, nz, gap = _detect.filter_candidates(x_m, b.rb, 0.0, 0.0, s.R, alert, cand_i, cand_j)
+    alert = p.alert
+    d_max = 2.0 * float(s.state.radius.max())
+    cand_i, cand_j = p.cand_i, p.cand_j
+    ci, cj, nx, nz, gap = p.ci, p.cj, p.nx, p.nz, p.gap
     nc = ci.shape[0]
+    inv = p.inv
     prev = s._relabel(*p.last, inv, n, n)
     pn = np.empty(nc)
     pt = np.empty(nc)
@@ -75,7 +70,7 @@ def main(argv=None) -> int:
     splits = np.ascontiguousarray(np.quantile(x[:, 0], q)) if s_dom > 1 else np.empty(0)
 
     def assemble():
-        _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, b.rb, b.im, b.iI, 0.0, 0.0, s.omega, h, theta,
+        _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, p.im, p.iI, 0.0, 0.0, s.omega, h, theta,
                        m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
 
     _detect.warm_start(ci, cj, *prev, pn, pt)
@@ -90,15 +85,15 @@ def main(argv=None) -> int:
         "predict": lambda: _nlgs.predict(x.copy(), V.copy(), x_m.copy(), V0, h, theta, gx, gz),
         "max_displacement": lambda: _detect.max_displacement(x_m, x),
         "candidate_pairs (one rebuild)": lambda: _detect.candidate_pairs(
-            x_m, b.rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin),
-        "filter_candidates": lambda: _detect.filter_candidates(x_m, b.rb, 0.0, 0.0, s.R, alert, cand_i, cand_j),
+            x_m, rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin),
+        "filter_candidates": lambda: _detect.filter_candidates(x_m, rb, 0.0, 0.0, s.R, alert, cand_i, cand_j),
         "warm_start (match)": lambda: _detect.warm_start(ci, cj, *prev, pn, pt),
         "assemble": assemble,
-        "apply_warm_start": lambda: _nlgs.apply_warm_start(C, ci, cj, pn, pt, V.copy(), b.rb, b.im, b.iI),
+        "apply_warm_start": lambda: _nlgs.apply_warm_start(C, ci, cj, pn, pt, V.copy(), rb, p.im, p.iI),
         "domain_order": lambda: _nlgs.domain_order(ci, cj, x_m, splits, n, _nlgs.ORDER_LIST, 0.0, 1.0,
                                                    args.interleave, s.MIN_STRETCH),
         "gather": lambda: _nlgs.gather(perm, C, ci, cj, Cp, cip, cjp),
-        "finish": lambda: _nlgs.finish(perm, Cp, cip, cjp, V, b.rb, gap, h, theta, pn.copy(), pt.copy(),
+        "finish": lambda: _nlgs.finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn.copy(), pt.copy(),
                                        x_out, x_m, overlap),
     }
 
