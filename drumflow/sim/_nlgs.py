@@ -86,6 +86,12 @@ ContactList = namedtuple("ContactList", ["i", "j", "pn", "pt"])
 Verlet = namedtuple("Verlet", ["cand_i", "cand_j", "x_build", "state"])
 
 
+#: Index type of the sweep: numba adds negative-index wraparound code to every access through a
+#: signed index, and the sweep makes about 25 of them per contact; unsigned indices skip it (15-20 %
+#: less time per contact update, the same arithmetic; benchmarks/sweep_kernel.py).
+_U = np.uint64
+
+
 @njit(cache=True, fastmath=True)
 def _relative_velocity(C, c, i, j, V, rb):
     nx = C[c, NX]
@@ -169,8 +175,8 @@ def _local_solve(c, ci, cj, C, V, rb, im, iI, relax):
     [-mu Pn, mu Pn] (steps times ``relax``; 1 = plain Gauss-Seidel); both bodies'
     velocities are updated at once.  Returns (dPn, dPt, Pn, Pt) of the contact.
     """
-    i = ci[c]
-    j = cj[c]
+    i = _U(ci[c])
+    j = _U(cj[c])
     un, ut = _relative_velocity(C, c, i, j, V, rb)
     pn_old = C[c, PN]
     pt_old = C[c, PT]
@@ -195,13 +201,13 @@ def _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax):
     num = 0.0
     den = 0.0
     if backward:
-        for c in range(hi - 1, lo - 1, -1):
-            dpn, dpt, pn, pt = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+        for a in range(hi - lo):
+            dpn, dpt, pn, pt = _local_solve(_U(hi - 1 - a), ci, cj, C, V, rb, im, iI, relax)
             num += dpn * dpn + dpt * dpt
             den += pn * pn + pt * pt
     else:
-        for c in range(lo, hi):
-            dpn, dpt, pn, pt = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
+        for a in range(hi - lo):
+            dpn, dpt, pn, pt = _local_solve(_U(lo + a), ci, cj, C, V, rb, im, iI, relax)
             num += dpn * dpn + dpt * dpt
             den += pn * pn + pt * pt
     return num, den, 0.0
@@ -217,7 +223,7 @@ def _sweep_velocity(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax):
     step = -1 if backward else 1
     first = hi - 1 if backward else lo
     for a in range(hi - lo):
-        c = first + step * a
+        c = _U(first + step * a)
         dpn, dpt, pn, pt = _local_solve(c, ci, cj, C, V, rb, im, iI, relax)
         num += dpn * dpn + dpt * dpt
         den += pn * pn + pt * pt
@@ -434,18 +440,19 @@ def predict(x, V, x_m, V0, h, theta, gx, gz):
 def apply_warm_start(C, ci, cj, pn, pt, V, rb, im, iI):
     """Put the warm-start impulses (pn, pt) in the table C and into the velocities V, in
     list order (so that the sums do not depend on the thread count)."""
-    for c in range(ci.shape[0]):
+    for a in range(ci.shape[0]):
+        c = _U(a)
         C[c, PN] = pn[c]
         C[c, PT] = pt[c]
         if pn[c] != 0.0 or pt[c] != 0.0:
-            _apply(C, c, ci[c], cj[c], pn[c], pt[c], V, rb, im, iI)
+            _apply(C, c, _U(ci[c]), _U(cj[c]), pn[c], pt[c], V, rb, im, iI)
 
 
 @njit(cache=True, parallel=True)
 def gather(perm, C, ci, cj, Cp, cip, cjp):
     """Rows of (C, ci, cj) in the order perm, into (Cp, cip, cjp): row a is row perm[a]."""
     for a in prange(perm.shape[0]):
-        c = perm[a]
+        c = _U(perm[a])
         Cp[a, :] = C[c, :]
         cip[a] = ci[c]
         cjp[a] = cj[c]
@@ -459,8 +466,8 @@ def finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn, pt, x, x_m, overlap):
     overlapping), summed in list order."""
     nc = perm.shape[0]
     for a in prange(nc):
-        c = perm[a]
-        un, _ = _relative_velocity(Cp, a, cip[a], cjp[a], V, rb)
+        c = _U(perm[a])
+        un, _ = _relative_velocity(Cp, a, _U(cip[a]), _U(cjp[a]), V, rb)
         overlap[c] = max(0.0, -(gap[c] + h * theta * un))
         pn[c] = Cp[a, PN]
         pt[c] = Cp[a, PT]
