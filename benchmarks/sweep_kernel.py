@@ -47,9 +47,12 @@ def main(argv=None) -> int:
     from drumflow.sim import _nlgs
 
     @njit
-    def sweeps(n, ci, cj, C, V, rb, im, iI):
+    def sweeps(n, lo, ci, cj, C, V, rb, im, iI, relax):
+        # lo and relax are arguments, as in the solver: passed as literals, numba inlines the kernel
+        # here when it was compiled in this process (not when loaded from its cache) and LLVM folds
+        # relax = 1, which changes the rounding of the result and the timing
         for _ in range(n):
-            _nlgs._sweep(0, ci.shape[0], False, ci, cj, C, V, rb, im, iI, 1.0)
+            _nlgs._sweep(lo, ci.shape[0], False, ci, cj, C, V, rb, im, iI, relax)
 
     numba.set_num_threads(1)
     p = rebuild_step(args.state)
@@ -65,7 +68,7 @@ def main(argv=None) -> int:
         for r in range(args.repeat + 1):
             C, V = Cp.copy(), V0.copy()
             t0 = time.perf_counter()
-            sweeps(args.sweeps, cip, cjp, C, V, p.rb, p.im, p.iI)
+            sweeps(args.sweeps, 0, cip, cjp, C, V, p.rb, p.im, p.iI, 1.0)
             if r:  # the first call compiles
                 t.append(time.perf_counter() - t0)
         updates = args.sweeps * cip.shape[0]

@@ -53,9 +53,10 @@ def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
             cc = jz * ncx + jx
             for q in range(counts[cc], counts[cc + 1]):
                 j = order[q]
-                dx = x[i, 0] - x[j, 0]
-                dz = x[i, 1] - x[j, 1]
-                lim = r[i] + r[j] + alert
+                ju = np.uint64(j)  # unsigned: no negative-index wraparound code (see _nlgs._U)
+                dx = x[i, 0] - x[ju, 0]
+                dz = x[i, 1] - x[ju, 1]
+                lim = r[i] + r[ju] + alert
                 # without branches (whether j > i is a coin toss for the branch predictor): j is
                 # written to the next free slot, which is kept only when j is a partner
                 out[min(k, cap)] = j
@@ -210,9 +211,9 @@ def filter_into(x, r, cx, cz, R, alert, cand_i, cand_j, g_all, nx_all, nz_all, c
     for q in prange(n_chunks):
         k = 0
         for a in range(q * _CHUNK, min(m_all, (q + 1) * _CHUNK)):
-            i = cand_i[a]
-            j = cand_j[a]
-            if j == n:  # the wall: normal towards the drum centre
+            i = np.uint64(cand_i[a])  # unsigned: no negative-index wraparound code (see _nlgs._U)
+            j = np.uint64(cand_j[a])
+            if j == np.uint64(n):  # the wall: normal towards the drum centre
                 dx = cx - x[i, 0]
                 dz = cz - x[i, 1]
                 dist = np.sqrt(dx * dx + dz * dz)

@@ -136,11 +136,11 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
     wall = V0.shape[0] - 1
     n_closed = 0
     for c in prange(nc):
-        i = ci[c]
-        j = cj[c]
+        i = _U(ci[c])
+        j = _U(cj[c])
         C[c, NX] = nx[c]
         C[c, NZ] = nz[c]
-        if j == wall:
+        if j == _U(wall):
             dx = x_m[i, 0] - cx
             dz = x_m[i, 1] - cz
             C[c, WUT] = -omega * (np.sqrt(dx * dx + dz * dz) + rb[i])
@@ -354,9 +354,9 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
     place = np.zeros((n_chunks, n_dom + 1), np.int64)  # count, then first slot, per chunk and group
     for q in prange(n_chunks):
         for c in range(q * _CHUNK, min(nc, (q + 1) * _CHUNK)):
-            gi = dom[ci[c]]
-            j = cj[c]
-            g = gi if j == wall or gi == dom[j] else n_dom
+            gi = dom[_U(ci[c])]
+            j = _U(cj[c])
+            g = gi if j == _U(wall) or gi == dom[j] else n_dom
             group[c] = g
             place[q, g] += 1
     starts = np.zeros(n_dom + 2, np.int64)
