@@ -10,6 +10,8 @@ mean.
 
     python scripts/pool_studies.py docs/figures/convergence_tol_paper6.json runs/*/study.json \\
         --same "impulse,0.001,0.001,*,*"
+
+``--paired A B`` also compares two groups seed by seed (the same packings run both ways).
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ def main(argv=None) -> int:
     ap.add_argument("studies", nargs="+", type=Path)
     ap.add_argument("--same", default="impulse,0.001,0.001,*,*",
                     help="glob over 'criterion,dt,tolerance,domains,interleave' of the groups to pool")
+    ap.add_argument("--paired", nargs=2, metavar=("A", "B"), default=None,
+                    help="two groups (e.g. 'impulse,0.001,0.001,2,1' 'impulse,0.001,0.001,2,4') compared seed by "
+                         "seed: mean of B - A over the seeds both ran, paired t-test and Welch's test")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
 
@@ -82,9 +87,39 @@ def main(argv=None) -> int:
         print(f"{g} ({len(rows)} runs) minus the reference: " + ", ".join(
             f"{k} {c['difference']:+.3g} ({c['in_noise_of_one_run']:+.1f} noise, {c['in_standard_errors']:+.1f} s.e.)"
             for k, c in cells.items()))
+    if args.paired:
+        out["paired"] = _paired(groups, *args.paired)
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
     return 0
+
+
+def _paired(groups: dict, a: str, b: str) -> dict:
+    """Group b minus group a over the seeds both ran: the packing (seed) is shared, so a paired
+    test removes the packing-to-packing part of the noise that the pooled comparison carries."""
+    from scipy.stats import ttest_ind, ttest_rel
+
+    for g in (a, b):
+        if g not in groups:
+            raise SystemExit(f"pool_studies: error: --paired: no group {g!r} (groups: {', '.join(sorted(groups))})")
+    by_a = {r["seed"]: r for r in groups[a]}
+    by_b = {r["seed"]: r for r in groups[b]}
+    seeds = sorted(set(by_a) & set(by_b))
+    if len(seeds) < 2:
+        raise SystemExit(f"pool_studies: error: --paired: groups {a!r} and {b!r} share {len(seeds)} seed(s), need 2")
+    res = {"a": a, "b": b, "seeds": seeds, "keys": {}}
+    print(f"\n{b} minus {a}, seed by seed ({len(seeds)} seeds):")
+    for k in KEYS:
+        va = np.array([by_a[s][k] for s in seeds])
+        vb = np.array([by_b[s][k] for s in seeds])
+        d = vb - va
+        se = float(d.std(ddof=1) / np.sqrt(d.size))
+        p_paired = float(ttest_rel(vb, va).pvalue)
+        p_welch = float(ttest_ind(vb, va, equal_var=False).pvalue)
+        res["keys"][k] = {"difference": float(d.mean()), "standard_error": se, "paired_p": p_paired,
+                          "welch_p": p_welch, "correlation_by_seed": float(np.corrcoef(va, vb)[0, 1])}
+        print(f"  {k}: {d.mean():+.4g} +- {se:.2g} (paired t-test p = {p_paired:.3f}; Welch p = {p_welch:.3f})")
+    return res
 
 
 if __name__ == "__main__":

@@ -1,0 +1,60 @@
+"""scripts/pool_studies.py: pooling convergence-study rows by setting, and the seed-by-seed comparison."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "pool_studies.py"
+KEYS = ("theta_deg", "flowing_thickness_d", "max_surface_speed", "mean_T_flowing")
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("pool_studies", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _study(path: Path, interleave: int, values: dict[str, np.ndarray], seeds) -> Path:
+    rows = [dict({k: float(values[k][a]) for k in KEYS}, dt=0.001, tolerance=0.001, seed=int(s), domains=2,
+                 interleave=interleave) for a, s in enumerate(seeds)]
+    path.write_text(json.dumps({"preset": "paper", "rpm": 6, "rows": rows}))
+    return path
+
+
+def test_paired_difference_removes_the_packing_noise(tmp_path):
+    """B = A + 0.1 + small noise on the same seeds, A spread 10x wider across seeds: the paired
+    difference is 0.1 to within its standard error and significant, while Welch's test, blind to
+    the pairing, is not."""
+    rng = np.random.default_rng(3)
+    seeds = range(12)
+    a = {k: 19.0 + rng.normal(0.0, 1.0, 12) for k in KEYS}
+    b = {k: a[k] + 0.1 + rng.normal(0.0, 0.01, 12) for k in KEYS}
+    fa = _study(tmp_path / "a.json", 1, a, seeds)
+    fb = _study(tmp_path / "b.json", 4, b, seeds)
+    out = tmp_path / "out.json"
+    assert _load().main([str(fa), str(fb), "--same", "impulse,0.001,0.001,2,1", "--json", str(out),
+                         "--paired", "impulse,0.001,0.001,2,1", "impulse,0.001,0.001,2,4"]) == 0
+    res = json.loads(out.read_text())["paired"]
+    assert res["seeds"] == list(seeds)
+    for k in KEYS:
+        r = res["keys"][k]
+        want = float(np.mean(b[k] - a[k]))
+        assert r["difference"] == pytest.approx(want, rel=1e-12)
+        assert abs(r["difference"] - 0.1) < 4 * r["standard_error"]
+        assert r["paired_p"] < 1e-6 and r["welch_p"] > 0.05
+
+
+def test_paired_needs_shared_seeds(tmp_path):
+    vals = {k: np.array([19.0, 19.5]) for k in KEYS}
+    fa = _study(tmp_path / "a.json", 1, vals, [0, 1])
+    fb = _study(tmp_path / "b.json", 4, vals, [2, 3])
+    with pytest.raises(SystemExit, match="share 0 seed"):
+        _load().main([str(fa), str(fb), "--paired", "impulse,0.001,0.001,2,1", "impulse,0.001,0.001,2,4"])
+    with pytest.raises(SystemExit, match="no group 'impulse,0.001,0.001,2,8'"):
+        _load().main([str(fa), str(fb), "--paired", "impulse,0.001,0.001,2,1", "impulse,0.001,0.001,2,8"])
