@@ -87,7 +87,7 @@ Verlet = namedtuple("Verlet", ["cand_i", "cand_j", "x_build", "state"])
 
 
 #: Index type of the sweep: numba adds negative-index wraparound code to every access through a
-#: signed index, and the sweep makes about 25 of them per contact; unsigned indices skip it (15-20 %
+#: signed index, and the sweep makes about 25 of them per contact; unsigned indices skip it (15-25 %
 #: less time per contact update, the same arithmetic; benchmarks/sweep_kernel.py).
 _U = np.uint64
 

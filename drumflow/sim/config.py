@@ -164,12 +164,12 @@ class SolverConfig:
     interleave  : each domain's sweep takes its contacts from this many equal stretches of
                   the order in turn (1 = straight through, the default).  Consecutive updates
                   then touch distant beads, so the CPU overlaps them instead of waiting for the
-                  previous update of the same bead: 4 makes a sweep about 26 % cheaper for the
-                  same sweep count and the same solution per step; but over 15 packings of the
-                  paper drum on 2 domains it gave a slope 0.2 deg lower than the straight sweep
-                  (p = 0.02; within the seed noise of a tolerance-5e-4 reference, where the
-                  straight sweep is closer: docs/results.md, section 2c), so it is not the
-                  default.  Stretches keep
+                  previous update of the same bead: 4 makes a sweep about 35 % cheaper for the
+                  same sweep count and the same solution per step; but over 30 packings of the
+                  paper drum on 2 domains it gave a slope 0.13 +- 0.06 deg lower than the
+                  straight sweep (p = 0.047; within the seed noise of a tolerance-5e-4
+                  reference, where the straight sweep is closer: docs/results.md, section 2c),
+                  so it is not the default.  Stretches keep
                   at least 1024 contacts: drums of fewer than about 700 beads per domain are
                   swept straight through whatever the setting
     guard_overlap : the run stops (frames so far kept) when a contact overlaps by more than
