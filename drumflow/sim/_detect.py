@@ -13,6 +13,12 @@ from numba import njit, prange
 
 _PER_BEAD = 24  # partners j > i per bead in the first pass (more: a second pass with a wider buffer)
 
+#: Index type of the kernels (here and in _nlgs): numba adds negative-index wraparound code to every
+#: access through a signed index, and a contact update of the sweep makes about 25 of them;
+#: unsigned indices skip it (15-25 % less time per contact update, the same arithmetic;
+#: benchmarks/sweep_kernel.py).
+_U = np.uint64
+
 
 @njit(cache=True)
 def _bin_beads(x, cx, cz, R, cell):
@@ -53,7 +59,7 @@ def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
             cc = jz * ncx + jx
             for q in range(counts[cc], counts[cc + 1]):
                 j = order[q]
-                ju = np.uint64(j)  # unsigned: no negative-index wraparound code (see _nlgs._U)
+                ju = _U(j)
                 dx = x[i, 0] - x[ju, 0]
                 dz = x[i, 1] - x[ju, 1]
                 lim = r[i] + r[ju] + alert
@@ -211,9 +217,9 @@ def filter_into(x, r, cx, cz, R, alert, cand_i, cand_j, g_all, nx_all, nz_all, c
     for q in prange(n_chunks):
         k = 0
         for a in range(q * _CHUNK, min(m_all, (q + 1) * _CHUNK)):
-            i = np.uint64(cand_i[a])  # unsigned: no negative-index wraparound code (see _nlgs._U)
-            j = np.uint64(cand_j[a])
-            if j == np.uint64(n):  # the wall: normal towards the drum centre
+            i = _U(cand_i[a])
+            j = _U(cand_j[a])
+            if j == _U(n):  # the wall: normal towards the drum centre
                 dx = cx - x[i, 0]
                 dz = cz - x[i, 1]
                 dist = np.sqrt(dx * dx + dz * dz)

@@ -28,7 +28,7 @@ from collections import namedtuple
 
 from numba import objmode
 
-from ._detect import _CHUNK, _PER_BEAD, candidate_pairs_into, filter_into, max_displacement, warm_start
+from ._detect import _CHUNK, _PER_BEAD, _U, candidate_pairs_into, filter_into, max_displacement, warm_start
 
 # columns of the contact table C
 NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
@@ -84,12 +84,6 @@ Bodies = namedtuple("Bodies", ["x", "V", "rb", "im", "iI"])
 ContactList = namedtuple("ContactList", ["i", "j", "pn", "pt"])
 #: Verlet list of candidate pairs built at positions x_build; state = [rebuild now, rebuilds so far].
 Verlet = namedtuple("Verlet", ["cand_i", "cand_j", "x_build", "state"])
-
-
-#: Index type of the sweep: numba adds negative-index wraparound code to every access through a
-#: signed index, and the sweep makes about 25 of them per contact; unsigned indices skip it (15-25 %
-#: less time per contact update, the same arithmetic; benchmarks/sweep_kernel.py).
-_U = np.uint64
 
 
 @njit(cache=True, fastmath=True)
