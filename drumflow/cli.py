@@ -42,6 +42,9 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
                    help="paper: cell mean velocity subtracted; local: mean velocity interpolated at the bead")
     p.add_argument("--velocity", choices=["end", "step_mean"], default="end",
                    help="bead velocity of a frame: end of the time step, or displacement over the step / dt")
+    p.add_argument("--time-blocks", type=int, default=8, metavar="N",
+                   help="one trajectory: error bars from a jackknife over N consecutive blocks of its frames "
+                        "(0: none); several: over the trajectories")
 
 
 EXIT_CLOSURE_INCOMPLETE = 3  # docs/formats.md, section 8
@@ -143,7 +146,7 @@ def _analysis(args):
     from .pipeline import AnalysisOptions
 
     return AnalysisOptions(theta_deg=args.theta, threshold=args.threshold, cell=args.cell,
-                           temperature=args.temperature, velocity=args.velocity)
+                           temperature=args.temperature, velocity=args.velocity, time_blocks=args.time_blocks)
 
 
 def _config(args, allow_study: bool = False):

@@ -12,8 +12,10 @@ resumes from the checkpoint kept in its own trajectory file.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
+import numbers
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -31,6 +33,7 @@ __all__ = ["AnalysisOptions", "simulate_to_file", "run_is_complete", "coarse_gra
 CHECKPOINT_EVERY = 10  # frames between checkpoints (and after settling, and at the end)
 TEMPERATURES = ("paper", "local")
 VELOCITIES = ("end", "step_mean")
+MAX_TIME_BLOCKS = 100
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,9 @@ class AnalysisOptions:
     velocity    : bead velocity of a frame: "end" (end of the time step) or "step_mean"
                   (displacement over the step / dt, as the paper recorded; needs a
                   trajectory written by drumflow's simulator)
+    time_blocks : one trajectory: the closure is also run on this many consecutive blocks of
+                  its frames, whose spread gives every per-speed number its error (0: not);
+                  several trajectories: each is a subset (docs/method.md, "Error bars")
     """
 
     theta_deg: float | None = None
@@ -52,6 +58,7 @@ class AnalysisOptions:
     cell: float = 1.0
     temperature: str = "paper"
     velocity: str = "end"
+    time_blocks: int = 8
 
     def __post_init__(self):
         if self.theta_deg is not None and not (math.isfinite(self.theta_deg) and -90 < self.theta_deg < 90):
@@ -65,6 +72,10 @@ class AnalysisOptions:
                                 f"{', '.join(TEMPERATURES)}")
         if self.velocity not in VELOCITIES:
             raise DrumflowError(f"analysis: velocity = {self.velocity!r} is not one of {', '.join(VELOCITIES)}")
+        if isinstance(self.time_blocks, bool) or not isinstance(self.time_blocks, numbers.Integral) or not (
+                self.time_blocks == 0 or 2 <= self.time_blocks <= MAX_TIME_BLOCKS):
+            raise DrumflowError(f"analysis: time_blocks = {self.time_blocks!r} is out of range: allowed 0 (none) "
+                                f"or an integer in [2, {MAX_TIME_BLOCKS}]")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -347,17 +358,17 @@ def _read(path, velocity):
     return read_trajectory(path, velocity=velocity)
 
 
-def _member_density(path, d_mean, velocity, progress=False):
+def _member_density(path, d_mean, velocity, progress=False, blocks=0):
     from .coarse import surface_density
 
-    return surface_density(_read(path, velocity), d_mean, progress=progress)
+    return surface_density(_read(path, velocity), d_mean, progress=progress, blocks=blocks)
 
 
-def _member_accumulate(path, grid, snapshot: bool, velocity, progress=False):
+def _member_accumulate(path, grid, snapshot: bool, velocity, progress=False, blocks=0):
     from .coarse import accumulate_run
 
     return accumulate_run(_read(path, velocity), grid, snapshot_frame=-1 if snapshot else None,
-                          progress=progress)
+                          progress=progress, blocks=blocks)
 
 
 def _member_local_temperature(path, grid, acc, velocity, progress=False):
@@ -376,7 +387,16 @@ def coarse_grain_files(paths: Sequence, options: AnalysisOptions = AnalysisOptio
     (Chan et al.), so the result does not depend on how the files are distributed.
     progress: a bar per pass and file (serial map only; a dask map shows its own).
     """
-    from .coarse import fields_from_accumulators, grid_from_density, mean_diameter
+    return _coarse_grain(paths, options, map_fn=map_fn, progress=progress)[0]
+
+
+def _coarse_grain(paths: Sequence, options: AnalysisOptions, *, map_fn: Callable | None = None,
+                  progress: bool = False):
+    """(fields, leave_one_out, kind): the Fields of all files, and the Fields of all but one subset,
+    for each subset, whose jackknife gives the error bars (docs/method.md, "Error bars"): the subsets
+    are the time blocks of one file, or the files of several; () when there are none (time_blocks = 0,
+    local temperature, too few frames)."""
+    from .coarse import fields_from_accumulators, grid_from_density, mean_diameter, subset_fields
 
     paths = [str(p) for p in paths]
     if not paths:
@@ -385,18 +405,39 @@ def coarse_grain_files(paths: Sequence, options: AnalysisOptions = AnalysisOptio
     n = len(paths)
     vel = [options.velocity] * n
     bars = [bool(progress and map_fn is None)] * n
+    blocks = [options.time_blocks if n == 1 and options.temperature == "paper" else 0] * n
     map_fn = map_fn or _serial_map
     # every file is opened (and checked: one drum, valid beads) before any pass starts
     d_mean = mean_diameter([_read(p, options.velocity) for p in paths])
-    density = reduce(_merge, map_fn(_member_density, paths, [d_mean] * n, vel, bars))
+    densities = map_fn(_member_density, paths, [d_mean] * n, vel, bars, blocks)
+    # each subset's density, taken before the merge (which empties the blocks and grows the first)
+    member_density = list(densities[0].blocks) if n == 1 else [copy.copy(d) for d in densities]
+    density = reduce(_merge, densities)
     grid = grid_from_density(density, theta_deg=options.theta_deg, cell=options.cell)
-    acc = reduce(_merge, map_fn(_member_accumulate, paths, [grid] * n, [k == 0 for k in range(n)], vel, bars))
+    accs = map_fn(_member_accumulate, paths, [grid] * n, [k == 0 for k in range(n)], vel, bars, blocks)
+    subsets, kind = (), ""
+    if options.temperature == "paper" and options.time_blocks:
+        parts = accs[0].blocks if n == 1 else accs
+        if len(parts) >= 2 and len(parts) == len(member_density):
+            subsets = tuple(subset_fields(a, grid, dk, threshold=options.threshold)
+                            for a, dk in _leave_one_out(parts, member_density))
+            kind = "time blocks" if n == 1 else "packings"
+    acc = reduce(_merge, accs)
     local = None
     if options.temperature == "local":
         local = reduce(_merge, map_fn(_member_local_temperature, paths, [grid] * n, [acc] * n, vel, bars))
     fields = fields_from_accumulators(acc, grid, threshold=options.threshold, local_temperature=local)
-    return replace(fields, attrs={**fields.attrs, "velocity": options.velocity,
-                                  "analysis_options": options.to_dict()})
+    fields = replace(fields, attrs={**fields.attrs, "velocity": options.velocity,
+                                    "analysis_options": options.to_dict()})
+    return fields, subsets, kind
+
+
+def _leave_one_out(accs, densities):
+    """(accumulator, density) of all subsets but k, for each k (copies: the inputs are kept)."""
+    for k in range(len(accs)):
+        acc = reduce(lambda a, b: a.merge(b), [a.copy() for j, a in enumerate(accs) if j != k])
+        dens = reduce(lambda a, b: a.merge(b), [copy.copy(d) for j, d in enumerate(densities) if j != k])
+        yield acc, dens
 
 
 def _merge(a, b):
@@ -444,12 +485,17 @@ def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptio
 
     out = Path(out)
     prepare_output(out, force, "fields file")
-    fields = coarse_grain_files(paths, options, map_fn=map_fn, progress=progress)
+    fields, subsets, kind = _coarse_grain(paths, options, map_fn=map_fn, progress=progress)
     hashes, common = _member_configs(paths)
     if common:  # what the fields were made from: a study report groups fields files by it
         fields = replace(fields, attrs={**fields.attrs, "sim_config": common})
     fields = _with_config_hash(fields, closure_options, hashes)
     result = _closure_quiet(fields, closure_options)
+    if subsets:
+        from .closure import subset_spread
+
+        result = replace(result, spread=subset_spread(subsets, closure_options, kind=kind,
+                                                     whole_frames=fields.n_frames))
     write_fields(out, fields, result, force=force)
     _warn_early_recording(common, log)
     _closure_outcome(result, out, require_closure, log)
@@ -522,7 +568,7 @@ def closure_file(path, out=None, closure_options=None, *, force: bool = False, r
     out = Path(out) if out is not None else path
     # the input first (a missing file, a trajectory, a damaged file), then the options, then the output:
     # an error names the real problem, not what writing would have done
-    fields, _ = read_fields(path)
+    fields, old = read_fields(path)
     opts = ClosureOptions.make(closure_options)
     if out.resolve() == path.resolve() and not force:
         raise DrumflowError(f"{out}: already exists (it is the input); use --force to replace its closure, "
@@ -534,13 +580,29 @@ def closure_file(path, out=None, closure_options=None, *, force: bool = False, r
         fields = _with_config_hash(fields, opts, members)
     else:  # written before drumflow recorded the members' hashes: the new closure's origin is unknown too
         fields = replace(fields, attrs={k: v for k, v in fields.attrs.items() if k != "config_hash"})
+    moved_threshold = opts.threshold is not None and float(opts.threshold) != float(fields.threshold)
     fields = with_threshold(fields, opts.threshold)
     if opts.threshold is not None:
         opts = _replace(opts, threshold=None)  # applied; the file records the fields' own threshold
     result = _closure_quiet(fields, opts)
+    spread = getattr(old, "spread", None)
+    if spread is not None:
+        # the subsets' closure cannot be rerun without the trajectories: their error bars stay only
+        # when they were made with the same closure options
+        if not moved_threshold and _spread_options(old.options) == _spread_options(opts.to_dict()):
+            result = replace(result, spread=spread)
+        else:
+            (log or (lambda msg: print(msg, file=sys.stderr)))(
+                f"note: {out}: the time-block (or packing) error bars are dropped: they were made with other "
+                "closure options; run drumflow analyze on the trajectories to remake them")
     write_fields(out, fields, result, force=True)
     _closure_outcome(result, out, require_closure, log)
     return fields, result
+
+
+def _spread_options(options) -> dict:
+    """The closure options the subsets' numbers depend on (not the 2D check's: the subsets skip it)."""
+    return {k: v for k, v in dict(options).items() if k not in ("solve_2d", "representations", "tol", "max_iter")}
 
 
 # -- report ------------------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ import numpy as np
 __all__ = ["Drum", "Frame", "Run", "Snapshot", "Fields", "ClosureResult", "DrumflowError", "StepStatus",
            "STUDY_QUANTITIES",
            "EOSResult", "FResult", "GResult", "CollapseResult", "Forms1DResult", "Solve2DResult",
-           "Check2DResult", "FlowResult", "STEP_NAMES", "rpm_to_rad_s", "rad_s_to_rpm", "speed_tag"]
+           "Check2DResult", "FlowResult", "SpreadResult", "STEP_NAMES", "rpm_to_rad_s", "rad_s_to_rpm", "speed_tag"]
 
 
 def rpm_to_rad_s(rpm: float) -> float:
@@ -520,8 +520,58 @@ class Check2DResult:
         return next((s for s in self.solves if s.representation == representation), None)
 
 
+@dataclass(frozen=True, eq=False)
+class SpreadResult:
+    """The per-speed quantities (STUDY_QUANTITIES) of the data with one subset left out at a time,
+    to give each its error from the data themselves (docs/method.md, "Error bars").
+
+    kind      : "time blocks" (consecutive blocks of frames of one run) or "packings" (the runs
+                merged into the file); every leave-one-out set is analysed on the axes of the whole
+    n_subsets, frames_per_subset (mean) : how many subsets, of how many frames
+    <quantity> : (subset,) the quantity with subset k left out, in its STUDY_QUANTITIES unit (NaN
+                where that closure step failed)
+
+    :meth:`error` is the delete-one jackknife standard error, sqrt((n-1)/n sum (v_k - mean v)^2):
+    the error of the whole when the subsets are independent (frames decorrelate within about
+    one frame, docs/results.md, "Statistics"), valid for the nonlinear numbers too (fits, R2,
+    a maximum), which a subset alone would bias.
+    """
+
+    kind: str = _scalar("spread_kind", "", "")
+    n_subsets: float = _scalar("spread_n_subsets", "1")
+    frames_per_subset: float = _scalar("spread_frames_per_subset", "1")
+    K_pile: np.ndarray | None = _array("spread_K_pile", "1", ("subset",))
+    K_flowing: np.ndarray | None = _array("spread_K_flowing", "1", ("subset",))
+    nu_star: np.ndarray | None = _array("spread_nu_star", "1", ("subset",))
+    slope_deg: np.ndarray | None = _array("spread_slope_deg", "deg", ("subset",))
+    layer_d: np.ndarray | None = _array("spread_layer_d", "d", ("subset",))
+    surface_speed: np.ndarray | None = _array("spread_surface_speed", "sqrt(g d)", ("subset",))
+    a_flow: np.ndarray | None = _array("spread_a_flow", "g d / (d sqrt(g d))", ("subset",))
+    b_flow: np.ndarray | None = _array("spread_b_flow", "sqrt(g/d)", ("subset",))
+    c_static: np.ndarray | None = _array("spread_c_static", "g d / (d sqrt(g d))^2", ("subset",))
+    d_static: np.ndarray | None = _array("spread_d_static", "sqrt(g/d) / (d sqrt(g d))", ("subset",))
+    R2_F: np.ndarray | None = _array("spread_R2_F", "1", ("subset",))
+    R2_G: np.ndarray | None = _array("spread_R2_G", "1", ("subset",))
+
+    def values(self, name: str) -> np.ndarray:
+        """The finite leave-one-out values of quantity ``name``."""
+        if name not in STUDY_QUANTITIES:
+            raise DrumflowError(f"SpreadResult: no quantity {name!r}; known: {', '.join(STUDY_QUANTITIES)}")
+        v = getattr(self, name)
+        v = np.zeros(0) if v is None else np.asarray(v, float)
+        return v[np.isfinite(v)]
+
+    def error(self, name: str) -> float:
+        """Jackknife standard error of ``name`` (NaN with fewer than 2 finite values)."""
+        v = self.values(name)
+        if v.size < 2:
+            return _NAN
+        return float(np.sqrt((v.size - 1) / v.size * np.sum((v - v.mean()) ** 2)))
+
+
 _PARTS = (("eos", EOSResult), ("fpsi", FResult), ("gpsi", GResult), ("collapse", CollapseResult),
-          ("forms1d", Forms1DResult), ("check2d", Check2DResult), ("flow", FlowResult))
+          ("forms1d", Forms1DResult), ("check2d", Check2DResult), ("flow", FlowResult),
+          ("spread", SpreadResult))
 _TOP_SCALARS = ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G")
 
 
@@ -599,6 +649,8 @@ class ClosureResult:
     forms1d  : Forms1DResult (the paper's 1D forms, profiles at x = 0)
     check2d  : Check2DResult (the 2D problem for psi)
     flow     : FlowResult (flowing-layer thickness, surface speed, mean flowing T)
+    spread   : SpreadResult (the per-speed quantities of time blocks or packings; None when the
+               fields were not analysed in subsets)
     options  : the closure options used (name -> value), for the record
     extra_scalars, extra_arrays : entries of a file that no part claims (foreign or older
                files), kept so that a file round-trips
@@ -616,6 +668,7 @@ class ClosureResult:
     forms1d: Forms1DResult | None = None
     check2d: Check2DResult | None = None
     flow: FlowResult | None = None
+    spread: SpreadResult | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
     extra_scalars: Mapping[str, Any] = field(default_factory=dict)
     extra_arrays: Mapping[str, tuple[tuple[str, ...], np.ndarray]] = field(default_factory=dict)

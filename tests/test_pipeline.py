@@ -56,8 +56,9 @@ def fields():
 def test_analysis_options_defaults_and_to_dict_round_trip():
     o = AnalysisOptions()
     assert o.to_dict() == {"theta_deg": None, "threshold": 0.2, "cell": 1.0, "temperature": "paper",
-                           "velocity": "end"}
-    other = AnalysisOptions(theta_deg=-19.5, threshold=-0.1, cell=20, temperature="local", velocity="step_mean")
+                           "velocity": "end", "time_blocks": 8}
+    other = AnalysisOptions(theta_deg=-19.5, threshold=-0.1, cell=20, temperature="local", velocity="step_mean",
+                            time_blocks=0)
     assert AnalysisOptions(**other.to_dict()) == other and other != o
     with pytest.raises(dataclasses.FrozenInstanceError):
         o.cell = 2.0  # frozen: the options of a fields file cannot drift after the fact
@@ -74,6 +75,10 @@ def test_analysis_options_defaults_and_to_dict_round_trip():
     ({"cell": math.inf}, "analysis: cell = inf is out of range"),
     ({"temperature": "hot"}, "analysis: temperature = 'hot' is not one of paper, local"),
     ({"velocity": "mid"}, "analysis: velocity = 'mid' is not one of end, step_mean"),
+    ({"time_blocks": 1}, "analysis: time_blocks = 1 is out of range: allowed 0 (none) or an integer in [2, 100]"),
+    ({"time_blocks": 101}, "analysis: time_blocks = 101 is out of range"),
+    ({"time_blocks": 4.0}, "analysis: time_blocks = 4.0 is out of range"),
+    ({"time_blocks": True}, "analysis: time_blocks = True is out of range"),
 ])
 def test_analysis_options_refusals_name_the_option_and_the_allowed_values(kw, says):
     with pytest.raises(DrumflowError) as info:

@@ -31,8 +31,10 @@ from .profiles import (
 from .scatter import collapse_scatter
 from .smooth import Continued, LogSpline, PhaseForms, logistic_phase_fit
 from .solve2d import PTCSolution, harmonic_start, solve_psi_ptc
+from .spread import subset_spread
 
 __all__ = [
+    "subset_spread",
     "closure",
     "ClosureOptions",
     "REPRESENTATIONS",

@@ -29,8 +29,15 @@ from .axes import (
     grid_from_density,
     mean_diameter,
     surface_density,
+    time_blocks,
 )
-from .core import accumulate_local_temperature, accumulate_run, coarse_grain, fields_from_accumulators
+from .core import (
+    accumulate_local_temperature,
+    accumulate_run,
+    coarse_grain,
+    fields_from_accumulators,
+    subset_fields,
+)
 from .fields import phase_map, stream_function
 from .voronoi import VoronoiCells, voronoi_cells
 
@@ -44,6 +51,8 @@ __all__ = [
     "accumulate_run",
     "accumulate_local_temperature",
     "fields_from_accumulators",
+    "subset_fields",
+    "time_blocks",
     "stream_function",
     "phase_map",
     "voronoi_cells",

@@ -108,6 +108,7 @@ class GridAccumulator:
     n_runs     : runs merged in
     extra      : other integer tallies (summed on merge)
     snapshot   : per-bead arrays of one frame (kept from the first accumulator that has one)
+    blocks     : GridAccumulators of consecutive blocks of frames of one run (empty after a merge)
     """
 
     def __init__(self, grid, names):
@@ -120,6 +121,7 @@ class GridAccumulator:
         self.n_runs = 0
         self.extra: dict[str, int] = {}
         self.snapshot = None
+        self.blocks: list[GridAccumulator] = []
 
     @property
     def names(self):
@@ -134,6 +136,7 @@ class GridAccumulator:
             raise DrumflowError("cannot merge accumulators built on different analysis grids "
                                 "(theta, origin, cell size or drum differ)")
         self.cells.merge(other.cells)
+        self.blocks = []  # the time blocks of one run do not survive a merge with another
         self.n_frames += other.n_frames
         self.n_samples += other.n_samples
         self.outside += other.outside
@@ -156,4 +159,5 @@ class GridAccumulator:
         new.n_runs = self.n_runs
         new.extra = dict(self.extra)
         new.snapshot = self.snapshot
+        new.blocks = [b.copy() for b in self.blocks]
         return new

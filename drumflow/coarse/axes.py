@@ -44,7 +44,7 @@ from ._kernels import cell_index, histogram_spread, to_analysis_frame
 from ._validate import check_frame, check_run, run_label, same_drum
 
 __all__ = ["AnalysisGrid", "SurfaceDensity", "surface_density", "free_surface_slope",
-           "grid_from_density", "analysis_grid", "mean_diameter"]
+           "grid_from_density", "analysis_grid", "mean_diameter", "time_blocks"]
 
 FLAT_DEG = 1.0  # below this measured slope the downhill sense comes from omega
 
@@ -87,6 +87,7 @@ class SurfaceDensity:
     n_frames: int = 0
     n_samples: int = 0
     outside: int = 0
+    blocks: list = field(default_factory=list, compare=False, repr=False)  # per time block (one run only)
 
     @classmethod
     def empty(cls, drum: Drum, d_mean_m: float) -> SurfaceDensity:
@@ -103,6 +104,7 @@ class SurfaceDensity:
             raise DrumflowError("cannot merge surface densities built with different grids "
                                 "(mean diameter or drum differ)")
         self.hist = self.hist + other.hist
+        self.blocks = []  # the time blocks of one run do not survive a merge with another
         self.n_frames += other.n_frames
         self.n_samples += other.n_samples
         self.outside += other.outside
@@ -120,12 +122,19 @@ class SurfaceDensity:
                 self.z0 + (np.arange(nz) + 0.5) * self.bin_z)
 
 
-def surface_density(run, d_mean_m: float, *, label=None, progress=False) -> SurfaceDensity:
-    """First pass over one run: the SurfaceDensity of its frames (validates every frame)."""
+def surface_density(run, d_mean_m: float, *, label=None, progress=False, blocks: int = 0) -> SurfaceDensity:
+    """First pass over one run: the SurfaceDensity of its frames (validates every frame).
+
+    blocks : when >= 2 and the run knows its ``n_frames``, also the density of each of that many
+             consecutive blocks of frames, in ``.blocks`` (the slope per time block)
+    """
     label = label or run_label(run)
     n_beads = check_run(run, label)
     drum = run.drum
     dens = SurfaceDensity.empty(drum, d_mean_m)
+    block_of = time_blocks(getattr(run, "n_frames", None), blocks)
+    if block_of is not None:
+        dens.blocks = [SurfaceDensity.empty(drum, d_mean_m) for _ in range(int(block_of.max()) + 1)]
     hor, up = _gravity_frame(drum)
     c = np.asarray(drum.center, dtype=float)
     w = np.pi * np.asarray(run.diameter, dtype=float) ** 2 / 4.0
@@ -139,9 +148,25 @@ def surface_density(run, d_mean_m: float, *, label=None, progress=False) -> Surf
                                          dens.bin_z, nx, nz, dens.hist)
         dens.n_frames += 1
         dens.n_samples += n_beads
+        if block_of is not None and k < block_of.size:
+            b = dens.blocks[block_of[k]]
+            b.outside += histogram_spread(X, Z, w, d_mean_m, b.x0, b.z0, b.bin_x, b.bin_z, nx, nz, b.hist)
+            b.n_frames += 1
+            b.n_samples += n_beads
     if dens.n_frames == 0:
         raise DrumflowError(f"{label}: trajectory has no frames")
+    if block_of is not None and dens.n_frames != block_of.size:
+        dens.blocks = []  # the run held another number of frames than it announced: no blocks
     return dens
+
+
+def time_blocks(n_frames, blocks: int):
+    """Block index of each frame (int array of n_frames) for ``blocks`` consecutive, nearly equal
+    blocks; None when blocks < 2 or n_frames is unknown or smaller than 2 frames per block."""
+    if n_frames is None or blocks is None or int(blocks) < 2 or int(n_frames) < 2 * int(blocks):
+        return None
+    n, b = int(n_frames), int(blocks)
+    return (np.arange(n) * b) // n
 
 
 def _progress(it, enabled, desc, run=None):

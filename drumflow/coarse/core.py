@@ -26,12 +26,12 @@ from drumflow.types import DrumflowError, Fields, Snapshot
 from ._kernels import bilinear
 from ._validate import check_frame, check_run, compare_drums, run_label
 from .accumulators import GridAccumulator
-from .axes import AnalysisGrid, _progress, analysis_grid
+from .axes import AnalysisGrid, _progress, analysis_grid, free_surface_slope, time_blocks
 from .fields import phase_map, stream_function
 from .voronoi import voronoi_cells
 
 __all__ = ["coarse_grain", "accumulate_run", "accumulate_local_temperature",
-           "fields_from_accumulators", "FIELD_NAMES"]
+           "fields_from_accumulators", "subset_fields", "FIELD_NAMES"]
 
 FIELD_NAMES = ("vx", "vz", "nu", "q")
 CAP_D = 1.0          # free-surface cap radius about each bead (d)
@@ -44,13 +44,15 @@ def _check_against_grid(run, grid: AnalysisGrid, label):
 
 
 def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=False,
-                   label=None) -> GridAccumulator:
+                   label=None, blocks: int = 0) -> GridAccumulator:
     """Field pass over one run: per-cell (count, mean, M2) of vx, vz, nu, q.
 
     run            : Run-like (drum, diameter, frames())
     grid           : AnalysisGrid from :func:`analysis_grid`
     snapshot_frame : frame index (negative counts from the end) whose per-bead
                      values are kept for Fields.snapshot; None keeps none
+    blocks         : when >= 2 and the run knows its ``n_frames``, also the accumulator of each
+                     of that many consecutive blocks of frames, in ``.blocks`` (time-block errors)
     Units: vx, vz sqrt(g d) (drum frame, analysis axes), nu -, q sqrt(g/d).
     """
     label = label or run_label(run)
@@ -65,18 +67,28 @@ def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=Fal
         keep = deque(maxlen=-snapshot_frame) if snapshot_frame < 0 else None
     snap = None
     q_boundary = 0
+    block_of = time_blocks(getattr(run, "n_frames", None), blocks)
+    if block_of is not None:
+        acc.blocks = [GridAccumulator(grid, FIELD_NAMES) for _ in range(int(block_of.max()) + 1)]
+        for b in acc.blocks:
+            b.n_runs = 1
     for k, frame in enumerate(_progress(run.frames(), progress, f"{label}: field pass", run)):
         pos, vel = check_frame(frame, n_beads, label, k)
         x, z, vx, vz = grid.transform(pos, vel)
         vor = voronoi_cells(x, z, vx, vz, diam_d, drum_center=grid.center_d,
                             drum_radius=grid.radius_d, cap=CAP_D, wall_tolerance=WALL_TOL_D)
         cells, n_out = grid.cells(x, z)
-        acc.cells.add(cells, np.column_stack((vx, vz, vor.nu, vor.vorticity)))
-        acc.n_frames += 1
-        acc.n_samples += n_beads
-        acc.outside += n_out
+        values = np.column_stack((vx, vz, vor.nu, vor.vorticity))
         in_drum = np.isfinite(vor.area)
-        acc.outside_drum += int(n_beads - in_drum.sum())
+        targets = [acc]
+        if block_of is not None and k < block_of.size:
+            targets.append(acc.blocks[block_of[k]])
+        for a in targets:
+            a.cells.add(cells, values)
+            a.n_frames += 1
+            a.n_samples += n_beads
+            a.outside += n_out
+            a.outside_drum += int(n_beads - in_drum.sum())
         q_boundary += int((in_drum & ~vor.interior).sum())
         if snapshot_frame is not None:
             rec = dict(x=x, z=z, vx=vx, vz=vz, nu=vor.nu, q=vor.vorticity, cells=cells,
@@ -88,6 +100,8 @@ def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=Fal
                 snap = rec
     if acc.n_frames == 0:
         raise DrumflowError(f"{label}: trajectory has no frames")
+    if block_of is not None and acc.n_frames != block_of.size:
+        acc.blocks = []  # the run held another number of frames than it announced: no blocks
     if snapshot_frame is not None:
         if keep is not None:
             snap = keep[0] if len(keep) == keep.maxlen else None
@@ -242,6 +256,21 @@ def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, thresh
         threshold=float(threshold), origin_m=grid.origin_m, drum_radius_d=float(grid.radius_d),
         center_d=grid.center_d, snapshot=_snapshot(snap, grid, vx, vz, local),
         variances=variances, attrs=attrs)
+
+
+def subset_fields(acc: GridAccumulator, grid: AnalysisGrid, density, *, threshold=0.2) -> Fields:
+    """Fields of a subset of the data (a time block of one run, or one run of several) on the
+    axes of the whole, with the subset's own free-surface slope (from ``density``, its
+    SurfaceDensity) as theta_deg unless the slope was given.  No snapshot, no variances: the
+    subset serves only to measure how much the closure's numbers move between subsets."""
+    from dataclasses import replace
+
+    sub = fields_from_accumulators(acc, grid, threshold=threshold)
+    theta = grid.theta_deg
+    if density is not None and not grid.theta_method.startswith("given"):
+        theta = float(free_surface_slope(density)["theta_deg"])
+    return replace(sub, theta_deg=theta, snapshot=None, variances={},
+                   attrs={**sub.attrs, "subset_frames": int(acc.n_frames)})
 
 
 def coarse_grain(runs, *, theta_deg=None, threshold=0.2, cell=1.0, temperature="paper",

@@ -29,7 +29,7 @@ def _analyze(monkeypatch, tmp_path, capsys, f, *extra):
     from drumflow.io import TrajectoryWriter
     from tests.io.conftest import DRUM, make_diameter, make_frames
 
-    monkeypatch.setattr(pipeline, "coarse_grain_files", lambda paths, options, **kw: f)
+    monkeypatch.setattr(pipeline, "_coarse_grain", lambda paths, options, **kw: (f, (), ""))
     with TrajectoryWriter(tmp_path / "run.h5", DRUM, make_diameter(5), force=True) as w:  # a valid (tiny) input
         for fr in make_frames(5, 2):
             w.write(fr)
