@@ -42,7 +42,7 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
                    help="paper: cell mean velocity subtracted; local: mean velocity interpolated at the bead")
     p.add_argument("--velocity", choices=["end", "step_mean"], default="end",
                    help="bead velocity of a frame: end of the time step, or displacement over the step / dt")
-    p.add_argument("--time-blocks", type=int, default=8, metavar="N",
+    p.add_argument("--time-blocks", type=int, default=20, metavar="N",
                    help="one trajectory: error bars from a jackknife over N consecutive blocks of its frames "
                         "(0: none); several: over the trajectories")
 

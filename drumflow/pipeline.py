@@ -58,7 +58,7 @@ class AnalysisOptions:
     cell: float = 1.0
     temperature: str = "paper"
     velocity: str = "end"
-    time_blocks: int = 8
+    time_blocks: int = 20
 
     def __post_init__(self):
         if self.theta_deg is not None and not (math.isfinite(self.theta_deg) and -90 < self.theta_deg < 90):
@@ -633,7 +633,7 @@ def report(items: Sequence, out_dir, **options) -> dict:
     """The report of (Fields, ClosureResult) pairs (drumflow.plots.report), with the study they make
     and every quantity's error bar (drumflow.closure.trends, docs/method.md "Parameter studies")."""
     from .closure.trends import analyse_study, uncertainty
-    from .io.reference import read_seed_spread
+    from .io.reference import read_block_factors, read_seed_spread
     from .plots import report as draw
     from .types import ClosureResult, Fields
 
@@ -641,7 +641,7 @@ def report(items: Sequence, out_dir, **options) -> dict:
     if not all(isinstance(it, (tuple, list)) and len(it) == 2 and isinstance(it[0], Fields)
                and isinstance(it[1], ClosureResult) for it in items):
         return draw(items, out_dir, **options)  # refused there, naming the item
-    spread = read_seed_spread()
-    study = analyse_study(items, spread) if items else None
-    errors = [uncertainty(f, r, spread) for f, r in items]
+    spread, factors = read_seed_spread(), read_block_factors()
+    study = analyse_study(items, spread, factors) if items else None
+    errors = [uncertainty(f, r, spread, factors) for f, r in items]
     return draw(items, out_dir, study=study, uncertainties=errors, **options)

@@ -8,8 +8,14 @@ is than the single-run standard error the closure reports (the fit's), where the
 
     python studies/seed_spread.py docs/data/stat6/fields_run0*.nc --out drumflow/data/seed_spread.json
 
-The report uses ``relative_sd`` as the error bar of a point made of one packing (divided by
-sqrt(n_runs) for a file that merges n_runs packings): docs/method.md, "Error bars".
+When the files carry time-block error bars (``drumflow analyze`` of one trajectory: the jackknife
+over blocks of its frames), it also checks them against the spread between packings: per quantity
+the RMS of the single-run errors, the ratio SD / RMS with its 95 % interval (from the SD's
+chi-square), and ``block_factor`` = max(1, ratio), the factor by which the report scales a single
+run's time-block error so that it covers the packing spread.
+
+The report uses ``block_factor`` for one packing with time blocks and ``relative_sd`` for one
+without (divided by sqrt(n_runs) for a file that merges n_runs packings): docs/method.md, "Error bars".
 """
 
 from __future__ import annotations
@@ -40,6 +46,14 @@ def spread(items) -> dict:
             fit = np.array([_attr(getattr(r, part), attr) for _, r in items], float)
             row["fit_error_mean"] = float(np.nanmean(fit))
             row["sd_over_fit_error"] = sd / float(np.nanmean(fit))
+        blocks = np.array([r.spread.error(name) if getattr(r, "spread", None) is not None else math.nan
+                           for _, r in items], float)
+        blocks = blocks[np.isfinite(blocks)]
+        if blocks.size:
+            rms = float(np.sqrt(np.mean(blocks**2)))
+            lo, hi = row["sd_interval_95"]
+            row.update(time_block_error_rms=rms, time_block_error_range=[float(blocks.min()), float(blocks.max())],
+                       sd_over_time_block_error=sd / rms, ratio_interval_95=[lo / rms, hi / rms])
         out[name] = row
     return out
 
@@ -64,9 +78,18 @@ def main(argv=None) -> int:
     rows = spread(items)
     for name, r in rows.items():
         extra = f"  sd/fit-error {r['sd_over_fit_error']:.1f}" if "sd_over_fit_error" in r else ""
+        if "sd_over_time_block_error" in r:
+            lo, hi = r["ratio_interval_95"]
+            extra += f"  sd/time-block-error {r['sd_over_time_block_error']:.2f} [{lo:.2f}, {hi:.2f}]"
         print(f"{name:14s} mean {r['mean']:.5g}  sd {r['sd']:.3g}  relative {r['relative_sd']:.3g}{extra}")
     doc = {"source": args.source or ", ".join(str(p) for p in args.fields), "n_packings": len(items),
            "relative_sd": {n: r["relative_sd"] for n, r in rows.items()}, "quantities": rows}
+    blocks = {n: max(1.0, r["sd_over_time_block_error"]) for n, r in rows.items() if "sd_over_time_block_error" in r}
+    if blocks:
+        first = next(r for _, r in items if getattr(r, "spread", None) is not None).spread
+        doc["time_blocks"] = {"n_blocks": int(first.n_subsets), "frames_per_block": first.frames_per_subset,
+                              "method": "delete-one jackknife over consecutive blocks of frames of one run"}
+        doc["block_factor"] = blocks
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=1) + "\n")
     return 0

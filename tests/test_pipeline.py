@@ -56,7 +56,7 @@ def fields():
 def test_analysis_options_defaults_and_to_dict_round_trip():
     o = AnalysisOptions()
     assert o.to_dict() == {"theta_deg": None, "threshold": 0.2, "cell": 1.0, "temperature": "paper",
-                           "velocity": "end", "time_blocks": 8}
+                           "velocity": "end", "time_blocks": 20}
     other = AnalysisOptions(theta_deg=-19.5, threshold=-0.1, cell=20, temperature="local", velocity="step_mean",
                             time_blocks=0)
     assert AnalysisOptions(**other.to_dict()) == other and other != o
@@ -287,3 +287,23 @@ def test_closure_file_refuses_an_unknown_option_in_one_line(tmp_path, fields):
     good = write_fields(tmp_path / "f.nc", fields)
     with pytest.raises(DrumflowError, match="closure: unknown option"):
         pipeline.closure_file(good, closure_options={"bins": 20}, force=True)
+
+
+def test_closure_file_keeps_the_subsets_error_bars_only_under_the_same_options(tmp_path, fields):
+    """The subsets' closure needs the trajectories: rerunning the closure keeps their numbers when the
+    options they depend on are unchanged (a 2D-check option is not one), and drops them, saying so,
+    otherwise (another option, another phase threshold)."""
+    from drumflow.closure import closure
+    from drumflow.types import SpreadResult
+
+    spread = SpreadResult(kind="time blocks", n_subsets=3.0, frames_per_subset=10.0, K_pile=np.array([1.0, 1.1, 0.9]))
+    result = replace(closure(fields), spread=spread)
+    src = write_fields(tmp_path / "f.nc", fields, result)
+    notes = []
+    _, kept = pipeline.closure_file(src, tmp_path / "same.nc", {"tol": 1e-6}, log=notes.append)
+    assert notes == [] and kept.spread is not None
+    np.testing.assert_array_equal(read_fields(tmp_path / "same.nc")[1].spread.K_pile, spread.K_pile)
+    for k, opts in enumerate(({"n_bins": 20}, {"threshold": 0.5})):
+        _, dropped = pipeline.closure_file(src, tmp_path / f"other{k}.nc", opts, log=notes.append)
+        assert dropped.spread is None and read_fields(tmp_path / f"other{k}.nc")[1].spread is None
+        assert len(notes) == k + 1 and "error bars are dropped" in notes[-1]

@@ -56,21 +56,26 @@ def _attr(part, name) -> float:
 class Estimate:
     """A value with its standard error and where the error comes from.
 
-    source : "packings" (standard error of the mean over n >= 2 packings), "seed spread"
-             (one packing: the packing-to-packing standard deviation measured on a reference
-             ensemble, relative, times the value), "fit" (one packing: the fit's standard
-             error, which understates it) or "none"
+    source : "packings" (standard error over n >= 2 packings: of their mean, or the jackknife
+             of a file that merges them), "time blocks" (one packing: the jackknife over blocks
+             of its frames, times ``calibration``), "seed spread" (one packing: the
+             packing-to-packing standard deviation measured on a reference ensemble, relative,
+             times the value), "fit" (one packing: the fit's standard error, which understates
+             it) or "none"
+    calibration : for "time blocks", the factor applied to the jackknife so that it covers the
+             packing-to-packing spread, as measured on the reference ensemble (1: none needed)
     """
 
     value: float
     error: float
     source: str
     n_packings: int
+    calibration: float = 1.0
 
     def to_dict(self) -> dict:
-        """value, error (NaN as None), source, n_packings: the layout of summary.json."""
+        """value, error (NaN as None), source, n_packings, calibration: the layout of summary.json."""
         return _json({"value": self.value, "error": self.error, "source": self.source,
-                      "n_packings": self.n_packings})
+                      "n_packings": self.n_packings, "calibration": self.calibration})
 
 
 @dataclass(frozen=True)
@@ -152,14 +157,17 @@ def _config(f) -> dict:
 
 
 def study_points(items: Sequence, keys: Sequence[str] | None = None,
-                 seed_spread: dict | None = None) -> list[StudyPoint]:
+                 seed_spread: dict | None = None, block_factor: dict | None = None) -> list[StudyPoint]:
     """Group (Fields, ClosureResult) pairs into study points, with an error bar per quantity.
 
     Files with equal values of ``keys`` (default: :func:`study_keys`) are packings of one
     point: its value is their mean and its error the standard error of that mean.  A point
-    of one file takes its error from ``seed_spread`` (quantity -> relative packing-to-packing
+    of one file takes its error, in this order, from the jackknife over the packings it merges
+    or over the time blocks of its one packing (ClosureResult.spread; the time blocks' scaled by
+    ``block_factor``, quantity -> factor >= 1 that makes them cover the packing spread of a
+    reference ensemble), else from ``seed_spread`` (quantity -> relative packing-to-packing
     standard deviation of a reference ensemble, divided by sqrt(n_runs) when the file merges
-    n_runs packings) where given, else from the fit.
+    n_runs packings), else from the fit.
     """
     items = list(items)
     if not items:
@@ -182,16 +190,26 @@ def study_points(items: Sequence, keys: Sequence[str] | None = None,
                 quantities[name] = Estimate(float(values.mean()), float(values.std(ddof=1) / math.sqrt(values.size)),
                                             "packings", int(values.size))
             else:
-                quantities[name] = _single(name, float(values[0]), members[0][1], members[0][2], seed_spread)
+                quantities[name] = _single(name, float(values[0]), members[0][1], members[0][2], seed_spread,
+                                           block_factor)
         points.append(StudyPoint(settings, quantities, len(members)))
     if len(keys) == 1:
         points.sort(key=lambda p: (p.settings[keys[0]] is None, p.settings[keys[0]]))
     return points
 
 
-def _single(name, value, f, r, seed_spread) -> Estimate:
-    """One file: the reference relative spread (over sqrt(n_runs) for a file merging packings), else the fit's."""
+def _single(name, value, f, r, seed_spread, block_factor=None) -> Estimate:
+    """One file: its own jackknife (packings, or time blocks calibrated), else the reference relative spread
+    (over sqrt(n_runs) for a file merging packings), else the fit's."""
     runs = max(1, int(getattr(f, "n_runs", 1) or 1))
+    spread = getattr(r, "spread", None)
+    if spread is not None:
+        err = spread.error(name)
+        if math.isfinite(err):
+            if spread.kind == "packings":
+                return Estimate(value, err, "packings", int(spread.n_subsets))
+            factor = max(1.0, float((block_factor or {}).get(name, 1.0)))
+            return Estimate(value, err * factor, "time blocks", runs, factor)
     if seed_spread and name in seed_spread and math.isfinite(seed_spread[name]):
         return Estimate(value, abs(value) * float(seed_spread[name]) / math.sqrt(runs), "seed spread", runs)
     if name in _FIT_ERRORS:
@@ -382,7 +400,7 @@ def _json(v):
     return v
 
 
-def analyse_study(items: Sequence, seed_spread: dict | None = None) -> Study | None:
+def analyse_study(items: Sequence, seed_spread: dict | None = None, block_factor: dict | None = None) -> Study | None:
     """The study that (Fields, ClosureResult) pairs make: points, error bars, laws, collapse.
 
     None when the items do not differ in any key, or make one point.  docs/method.md,
@@ -400,7 +418,7 @@ def analyse_study(items: Sequence, seed_spread: dict | None = None) -> Study | N
         x_key = keys[0] if len(keys) == 1 else None
     if x_key is not None:
         items = sorted(items, key=lambda it: study_x(it[0], x_key))
-    points = study_points(items, keys, seed_spread=seed_spread)
+    points = study_points(items, keys, seed_spread=seed_spread, block_factor=block_factor)
     if len(points) < 2:
         return None
     if x_key is not None:
@@ -419,8 +437,8 @@ def analyse_study(items: Sequence, seed_spread: dict | None = None) -> Study | N
     return Study(tuple(keys), x_key, x, tuple(points), laws, collapse, seed_spread)
 
 
-def uncertainty(fields, result, seed_spread: dict | None = None) -> dict:
+def uncertainty(fields, result, seed_spread: dict | None = None, block_factor: dict | None = None) -> dict:
     """Every study quantity of one fields file with the error bar that covers the packing spread
     (name -> Estimate; docs/method.md, "Error bars")."""
-    (point,) = study_points([(fields, result)], keys=[], seed_spread=seed_spread)
+    (point,) = study_points([(fields, result)], keys=[], seed_spread=seed_spread, block_factor=block_factor)
     return dict(point.quantities)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from importlib import resources
 
-__all__ = ["read_seed_spread", "read_transient"]
+__all__ = ["read_seed_spread", "read_block_factors", "read_transient"]
 
 
 def read_seed_spread() -> dict:
@@ -16,6 +16,17 @@ def read_seed_spread() -> dict:
     except (FileNotFoundError, OSError):
         return {}
     return {k: float(v) for k, v in json.loads(text).get("relative_sd", {}).items()}
+
+
+def read_block_factors() -> dict:
+    """Per study quantity, the factor (>= 1) by which one run's time-block jackknife error must be scaled to
+    cover the packing-to-packing spread, measured on the paper drum at 6 rpm (drumflow/data/seed_spread.json,
+    section block_factor, written by studies/seed_spread.py); {} when absent."""
+    try:
+        text = resources.files("drumflow").joinpath("data/seed_spread.json").read_text(encoding="utf-8")
+    except (FileNotFoundError, OSError):
+        return {}
+    return {k: float(v) for k, v in json.loads(text).get("block_factor", {}).items()}
 
 
 def read_transient() -> dict:

@@ -304,7 +304,7 @@ def _html(items, tags, summ, written, captions, formats, labels) -> str:
              "<p>Units: length d (mean bead diameter), velocity √(gd), temperature gd, vorticity √(g/d), "
              "stream function d√(gd). Numbers also in <a href='summary.json'>summary.json</a>.</p>",
              "<h2>Equation of state per speed</h2><p>Errors cover the packing-to-packing spread (docs/method.md, "
-             "'Error bars'; the source in brackets: packings, seed spread or fit); 'paper inside' when the "
+             "'Error bars'; the source in brackets: packings, time blocks, seed spread or fit); 'paper inside' when the "
              "paper's K lies within 2 errors.</p><table><tr><th>Ω (rpm)</th><th>K, pile cells (-)</th>"
              "<th>K, flowing cells (-)</th><th>K paper (-)</th><th>paper inside (pile / flowing)</th>"
              "<th>ν* (-)</th><th>ν* paper (-)</th><th>θ (deg)</th></tr>"]
@@ -370,10 +370,12 @@ def _study_html(study) -> str:
     """The study's points (every quantity with its error bar and source) and laws, as tables."""
     keys = study["keys"]
     rows = [f"<h2>Study: {html.escape(', '.join(keys))}</h2>",
-            "<p>Error bars: the standard error of the mean over a point's packings where it has two or more; "
-            "for one packing, the packing-to-packing spread measured on the paper drum at 6 rpm (relative, "
-            "<code>drumflow/data/seed_spread.json</code>) where known, else the fit's standard error (which "
-            "understates it). The source is given per cell.</p>",
+            "<p>Error bars: the standard error over a point's packings where it has two or more (of their mean, "
+            "or the jackknife of a file that merges them); for one packing, the jackknife over blocks of its "
+            "frames, scaled where the paper drum's 6 rpm packings showed it to understate their spread "
+            "(<code>drumflow/data/seed_spread.json</code>); for a file without time blocks, that packing "
+            "spread (relative) where known, else the fit's standard error (which understates it). The source "
+            "is given per cell.</p>",
             "<table><tr>" + "".join(f"<th>{html.escape(k)}</th>" for k in keys)
             + "".join(f"<th>{html.escape(STUDY_QUANTITIES[n][0])} ({html.escape(STUDY_QUANTITIES[n][1])})</th>"
                       for n in STUDY_QUANTITIES) + "</tr>"]

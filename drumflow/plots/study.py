@@ -24,7 +24,8 @@ KEY_LABELS = {"drum.rpm": r"$\Omega$ (rpm)", "materials.friction_bead": r"bead-b
               "materials.friction_wall": r"bead-wall friction $\mu_w$",
               "beads.d_mean": r"mean bead diameter $d$ (mm)", "drum.diameter": "drum diameter (m)"}
 
-_ERROR_SOURCES = {"packings": "s.e. of the mean over packings", "seed spread": "reference seed spread (one packing)",
+_ERROR_SOURCES = {"packings": "s.e. over packings", "time blocks": "jackknife over time blocks (one packing)",
+                  "seed spread": "reference seed spread (one packing)",
                   "fit": "fit s.e. (one packing; understates)", "none": "no error"}
 
 

@@ -80,6 +80,27 @@ def test_the_six_speeds_are_a_study_of_the_speed(speeds):
     assert spread.source == "seed spread" and spread.error == pytest.approx(0.1 * spread.value)
 
 
+def test_one_file_takes_its_error_from_its_own_jackknife_first(speeds):
+    """A file with time blocks: their jackknife, scaled by the block factor (never below 1); with
+    packings merged: the packings' jackknife; either wins over the seed spread and the fit."""
+    from drumflow.types import SpreadResult
+
+    f, r = speeds[3]
+    loo = r.eos.K_pile + np.array([0.01, -0.01, 0.02, -0.02])
+    jk = np.sqrt(3 / 4 * np.sum((loo - loo.mean()) ** 2))
+    blocks = dataclasses.replace(r, spread=SpreadResult(kind="time blocks", n_subsets=4.0, K_pile=loo))
+    (pt,) = study_points([(f, blocks)], keys=[], seed_spread={"K_pile": 0.1}, block_factor={"K_pile": 1.5})
+    k = pt.quantities["K_pile"]
+    assert (k.source, k.calibration) == ("time blocks", 1.5) and k.error == pytest.approx(1.5 * jk)
+    (pt,) = study_points([(f, blocks)], keys=[], block_factor={"K_pile": 0.5})
+    assert pt.quantities["K_pile"].error == pytest.approx(jk)  # a factor below 1 does not shrink it
+    assert pt.quantities["nu_star"].source == "fit"  # no jackknife of nu* in this file
+    merged = dataclasses.replace(r, spread=SpreadResult(kind="packings", n_subsets=4.0, K_pile=loo))
+    k = study_points([(f, merged)], keys=[], seed_spread={"K_pile": 0.1})[0].quantities["K_pile"]
+    assert (k.source, k.n_packings, k.calibration) == ("packings", 4, 1.0) and k.error == pytest.approx(jk)
+    assert k.to_dict()["calibration"] == 1.0
+
+
 def test_files_of_one_point_are_packings_and_give_the_standard_error(speeds):
     """Two files at 6 rpm with different seeds (and a friction recorded): mean and s/sqrt(2)."""
     f, r = speeds[3]

@@ -132,3 +132,32 @@ def test_sweep_recomputes_fields_when_the_analysis_options_change(tmp_path):
               analysis=AnalysisOptions(cell=2.0))
     second, _ = read_fields(out / "fields_rpm10.nc")
     assert first.attrs["cell_d"] == 1.0 and second.attrs["cell_d"] == 2.0
+
+
+def test_analyze_gives_one_run_time_block_errors_and_several_runs_packing_errors(two_runs, tmp_path):
+    """One trajectory: the jackknife over its consecutive time blocks; two: over the two files. The
+    whole (every field) is the same with or without the subsets, and the spread survives the file."""
+    one, _ = pipeline.analyze_files(two_runs[:1], tmp_path / "one.nc", AnalysisOptions(time_blocks=4),
+                                    log=lambda m: None)
+    plain, _ = pipeline.analyze_files(two_runs[:1], tmp_path / "plain.nc", AnalysisOptions(time_blocks=0),
+                                      log=lambda m: None)
+    _same_fields(one, plain)
+    _, r1 = read_fields(tmp_path / "one.nc")
+    assert read_fields(tmp_path / "plain.nc")[1].spread is None
+    s = r1.spread
+    assert (s.kind, s.n_subsets, s.frames_per_subset) == ("time blocks", 4.0, 2.0)
+    assert np.isfinite(s.slope_deg).all() and s.slope_deg.shape == (4,)
+    # too few frames for the blocks asked (2 per block at least): no subsets, no error
+    pipeline.analyze_files(two_runs[:1], tmp_path / "few.nc", AnalysisOptions(time_blocks=5), log=lambda m: None)
+    assert read_fields(tmp_path / "few.nc")[1].spread is None
+    pipeline.analyze_files(two_runs, tmp_path / "two.nc", log=lambda m: None)
+    s2 = read_fields(tmp_path / "two.nc")[1].spread
+    assert (s2.kind, s2.n_subsets, s2.frames_per_subset) == ("packings", 2.0, 8.0)
+    # each leave-one-out set of two files is the other file: its slope is that file's own (measured
+    # with the mean diameter of both)
+    from drumflow.coarse import free_surface_slope, mean_diameter, surface_density
+
+    runs = [read_trajectory(p) for p in two_runs]
+    d = mean_diameter(runs)
+    slopes = [free_surface_slope(surface_density(r, d))["theta_deg"] for r in runs]
+    np.testing.assert_allclose(s2.slope_deg, slopes[::-1], rtol=1e-12)
