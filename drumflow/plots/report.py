@@ -304,8 +304,8 @@ def _html(items, tags, summ, written, captions, formats, labels) -> str:
              "<p>Units: length d (mean bead diameter), velocity √(gd), temperature gd, vorticity √(g/d), "
              "stream function d√(gd). Numbers also in <a href='summary.json'>summary.json</a>.</p>",
              "<h2>Equation of state per speed</h2><p>Errors cover the packing-to-packing spread (docs/method.md, "
-             "'Error bars'; the source in brackets: packings, time blocks, seed spread or fit); 'paper inside' when the "
-             "paper's K lies within 2 errors.</p><table><tr><th>Ω (rpm)</th><th>K, pile cells (-)</th>"
+             "'Error bars'; the source in brackets: packings, time blocks, seed spread or fit); 'paper inside' "
+             "when the paper's K lies within 2 errors.</p><table><tr><th>Ω (rpm)</th><th>K, pile cells (-)</th>"
              "<th>K, flowing cells (-)</th><th>K paper (-)</th><th>paper inside (pile / flowing)</th>"
              "<th>ν* (-)</th><th>ν* paper (-)</th><th>θ (deg)</th></tr>"]
     for d in sp:

@@ -9,8 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from drumflow.closure import closure, subset_spread
 from drumflow.types import STUDY_QUANTITIES, DrumflowError, SpreadResult
