@@ -364,11 +364,11 @@ def _member_density(path, d_mean, velocity, progress=False, blocks=0):
     return surface_density(_read(path, velocity), d_mean, progress=progress, blocks=blocks)
 
 
-def _member_accumulate(path, grid, snapshot: bool, velocity, progress=False, blocks=0):
+def _member_accumulate(path, grid, snapshot: bool, velocity, progress=False, blocks=0, threshold=0.2):
     from .coarse import accumulate_run
 
     return accumulate_run(_read(path, velocity), grid, snapshot_frame=-1 if snapshot else None,
-                          progress=progress, blocks=blocks)
+                          progress=progress, blocks=blocks, threshold=threshold)
 
 
 def _member_local_temperature(path, grid, acc, velocity, progress=False):
@@ -414,7 +414,8 @@ def _coarse_grain(paths: Sequence, options: AnalysisOptions, *, map_fn: Callable
     member_density = list(densities[0].blocks) if n == 1 else [copy.copy(d) for d in densities]
     density = reduce(_merge, densities)
     grid = grid_from_density(density, theta_deg=options.theta_deg, cell=options.cell)
-    accs = map_fn(_member_accumulate, paths, [grid] * n, [k == 0 for k in range(n)], vel, bars, blocks)
+    accs = map_fn(_member_accumulate, paths, [grid] * n, [k == 0 for k in range(n)], vel, bars, blocks,
+                  [options.threshold] * n)
     subsets, kind = (), ""
     if options.temperature == "paper" and options.time_blocks:
         parts = accs[0].blocks if n == 1 else accs
@@ -491,13 +492,15 @@ def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptio
         fields = replace(fields, attrs={**fields.attrs, "sim_config": common})
     fields = _with_config_hash(fields, closure_options, hashes)
     result = _closure_quiet(fields, closure_options)
-    if subsets:
-        from .closure import subset_spread
+    from .closure import steady_state, subset_spread
 
+    if subsets:
         result = replace(result, spread=subset_spread(subsets, closure_options, kind=kind,
                                                      whole_frames=fields.n_frames))
+    result = replace(result, steady=steady_state(fields))
     write_fields(out, fields, result, force=force)
     _warn_early_recording(common, log)
+    _warn_unsteady(result.steady, paths, log)
     _closure_outcome(result, out, require_closure, log)
     return fields, result
 
@@ -524,6 +527,17 @@ def _warn_early_recording(config: dict, log) -> None:
     why = early_recording(config)
     if why:
         (log or (lambda msg: print(msg, file=sys.stderr)))(f"warning: {why}")
+
+
+def _warn_unsteady(steady, paths, log) -> None:
+    """One warning per run whose recorded frames fail the stationarity test (docs/method.md, "Steady state")."""
+    if steady is None:
+        return
+    for k in steady.unsteady_runs():
+        where = paths[k] if k < len(paths) else f"run {k}"
+        (log or (lambda msg: print(msg, file=sys.stderr)))(
+            f"warning: {where}: the recorded frames start before the flow is steady ({steady.why(k)}); "
+            "record after a longer transient (--rotations) or drop the first frames (drumflow import --first-step)")
 
 
 class ClosureIncomplete(DrumflowError):

@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 
 __all__ = ["Drum", "Frame", "Run", "Snapshot", "Fields", "ClosureResult", "DrumflowError", "StepStatus",
-           "STUDY_QUANTITIES",
+           "STUDY_QUANTITIES", "FRAME_SERIES",
            "EOSResult", "FResult", "GResult", "CollapseResult", "Forms1DResult", "Solve2DResult",
-           "Check2DResult", "FlowResult", "SpreadResult", "STEP_NAMES", "rpm_to_rad_s", "rad_s_to_rpm", "speed_tag"]
+           "Check2DResult", "FlowResult", "SpreadResult", "SteadyResult", "STEP_NAMES", "rpm_to_rad_s",
+           "rad_s_to_rpm", "speed_tag"]
 
 
 def rpm_to_rad_s(rpm: float) -> float:
@@ -138,6 +139,9 @@ class Fields:
     drum_radius_d : drum radius in units of d (wall at distance R from the centre)
     center_d  : drum centre on the analysis axes (units of d)
     variances : optional per-cell variances (name -> (nz, nx)) for error bars
+    series    : optional per-frame observables (name -> (n_frames,)): time_s (s), run (index of
+                the run merged in order), kinetic_energy (g d), slope_deg (deg), layer_d (d);
+                drumflow.coarse.observables, for the steady-state test
     attrs     : everything else worth keeping (method choices, tallies)
     """
 
@@ -163,6 +167,7 @@ class Fields:
     center_d: tuple[float, float] = (0.0, 0.0)
     snapshot: Snapshot | None = None
     variances: Mapping[str, np.ndarray] = field(default_factory=dict)
+    series: Mapping[str, np.ndarray] = field(default_factory=dict)
     attrs: Mapping[str, Any] = field(default_factory=dict)
 
 
@@ -187,6 +192,15 @@ def _array(nc: str, units: str | None, dims: tuple[str, ...], *, top: bool = Fal
     core closure variables (psi_bin, psi_edges, F, G, F_count), which io writes itself."""
     return field(default=None, metadata={"nc": nc, "units": units, "dims": dims, "top": top})
 
+
+# The per-frame observables of Fields.series (drumflow.coarse.observables): name -> (unit, meaning)
+FRAME_SERIES = {
+    "time_s": ("s", "time of the frame"),
+    "run": ("1", "index of the run the frame belongs to (runs merged in order)"),
+    "kinetic_energy": ("g d", "drum-frame kinetic energy per unit mass, 1/2 <|c - Omega x r|^2>"),
+    "slope_deg": ("deg", "free-surface slope of the frame"),
+    "layer_d": ("d", "flowing-layer thickness of the frame in the centre column"),
+}
 
 STEP_NAMES = ("eos", "F", "G", "collapse", "forms_1d", "consistency_2d", "flow")
 
@@ -569,9 +583,46 @@ class SpreadResult:
         return float(np.sqrt((v.size - 1) / v.size * np.sum((v - v.mean()) ** 2)))
 
 
+@dataclass(frozen=True, eq=False)
+class SteadyResult:
+    """The stationarity test of the recorded frames, per run (docs/method.md, "Steady state").
+
+    test    : the rule, in words
+    frames  : (series_run,) frames of each run
+    steady  : (series_run,) 1 when the run's recorded frames pass, 0 when they start in a transient
+    mser_<observable>     : (series_run,) MSER-5 truncation of that observable (frames)
+    head_z_<observable>   : (series_run,) the truncated head's mean against the rest's, over their
+                            combined error
+    (observables: kinetic_energy, slope_deg, layer_d)
+    """
+
+    test: str = _scalar("steady_test", "", "")
+    frames: np.ndarray | None = _array("steady_frames", "1", ("series_run",))
+    steady: np.ndarray | None = _array("steady", "1", ("series_run",))
+    mser_kinetic_energy: np.ndarray | None = _array("steady_mser_kinetic_energy", "1", ("series_run",))
+    mser_slope_deg: np.ndarray | None = _array("steady_mser_slope_deg", "1", ("series_run",))
+    mser_layer_d: np.ndarray | None = _array("steady_mser_layer_d", "1", ("series_run",))
+    head_z_kinetic_energy: np.ndarray | None = _array("steady_head_z_kinetic_energy", "1", ("series_run",))
+    head_z_slope_deg: np.ndarray | None = _array("steady_head_z_slope_deg", "1", ("series_run",))
+    head_z_layer_d: np.ndarray | None = _array("steady_head_z_layer_d", "1", ("series_run",))
+
+    def unsteady_runs(self) -> list[int]:
+        """Indices of the runs whose recorded frames start in a transient."""
+        return [int(i) for i in np.flatnonzero(np.asarray(self.steady, float) < 0.5)] if self.steady is not None else []
+
+    def why(self, run: int) -> str:
+        """One line: which observables drift in run ``run`` and where MSER ends their transient."""
+        parts = []
+        for name in ("kinetic_energy", "slope_deg", "layer_d"):
+            t = float(np.asarray(getattr(self, f"mser_{name}"))[run])
+            z = float(np.asarray(getattr(self, f"head_z_{name}"))[run])
+            parts.append(f"{name.replace('_', ' ')}: transient {t:.0f} frames, head z = {z:.1f}")
+        return f"{int(np.asarray(self.frames)[run])} frames; " + "; ".join(parts)
+
+
 _PARTS = (("eos", EOSResult), ("fpsi", FResult), ("gpsi", GResult), ("collapse", CollapseResult),
           ("forms1d", Forms1DResult), ("check2d", Check2DResult), ("flow", FlowResult),
-          ("spread", SpreadResult))
+          ("spread", SpreadResult), ("steady", SteadyResult))
 _TOP_SCALARS = ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G")
 
 
@@ -651,6 +702,7 @@ class ClosureResult:
     flow     : FlowResult (flowing-layer thickness, surface speed, mean flowing T)
     spread   : SpreadResult (the per-speed quantities of time blocks or packings; None when the
                fields were not analysed in subsets)
+    steady   : SteadyResult (stationarity of the recorded frames per run; None without Fields.series)
     options  : the closure options used (name -> value), for the record
     extra_scalars, extra_arrays : entries of a file that no part claims (foreign or older
                files), kept so that a file round-trips
@@ -669,6 +721,7 @@ class ClosureResult:
     check2d: Check2DResult | None = None
     flow: FlowResult | None = None
     spread: SpreadResult | None = None
+    steady: SteadyResult | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
     extra_scalars: Mapping[str, Any] = field(default_factory=dict)
     extra_arrays: Mapping[str, tuple[tuple[str, ...], np.ndarray]] = field(default_factory=dict)

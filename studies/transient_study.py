@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-BATCH = 5  # MSER-5
+from drumflow.closure.steady import halves_z, mser  # MSER-5 and the halves test (docs/method.md)
+
 FLOW_THRESHOLD = 0.2  # sqrt(g d): flowing where the drum-frame speed exceeds it, as the phase threshold
 
 
@@ -69,36 +70,6 @@ def frame_observables(frame, drum, d_mean: float, radius) -> tuple[float, float,
     return ke, slope, layer
 
 
-def mser(series, batch: int = BATCH) -> int:
-    """MSER-m truncation point (in frames): the d minimising sum_{i>d} (Y_i - mean)^2 / (n - d)^2
-    over batch means Y, searched over the first half of the series."""
-    y = np.asarray(series, float)
-    n = y.size // batch
-    if n < 4:
-        return 0
-    yb = y[: n * batch].reshape(n, batch).mean(axis=1)
-    best, arg = math.inf, 0
-    for d in range(n // 2 + 1):
-        rest = yb[d:]
-        value = np.sum((rest - rest.mean()) ** 2) / rest.size**2
-        if value < best:
-            best, arg = value, d
-    return arg * batch
-
-
-def halves_agree(series) -> tuple[bool, float]:
-    """Stationarity of a series: |mean(first half) - mean(second half)| / combined block s.e. < 2."""
-    from drumflow.closure.statistics import block_error
-
-    y = np.asarray(series, float)
-    h = y.size // 2
-    if h < 8:  # too short to block: not shown stationary
-        return False, math.nan
-    a, b = block_error(y[:h]), block_error(y[h:])
-    z = abs(a.mean - b.mean) / math.hypot(a.stderr, b.stderr) if (a.stderr > 0 or b.stderr > 0) else 0.0
-    return bool(z < 2.0), float(z)
-
-
 def run_speed(args, rpm: float) -> Path:
     from drumflow import pipeline
     from drumflow.sim import preset, with_overrides
@@ -129,7 +100,8 @@ def analyze_speed(path: Path, rpm: float) -> dict:
     for k, name in enumerate(("kinetic_energy_gd", "slope_deg", "layer_d")):
         y = rows[:, k]
         d = mser(y)
-        ok, z = halves_agree(y[d:])
+        z = halves_z(y[d:])
+        ok = bool(z < 2.0)  # the remainder's halves agree within 2 combined blocking errors
         out["series"][name] = {"values": y.tolist(), "mser_frames": d, "mser_turns": float(turns[d] if d else 0.0),
                                "steady_mean": float(np.mean(y[d:])), "halves_z": z, "stationary": ok}
         cut = max(cut, d)

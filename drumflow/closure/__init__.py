@@ -32,9 +32,11 @@ from .scatter import collapse_scatter
 from .smooth import Continued, LogSpline, PhaseForms, logistic_phase_fit
 from .solve2d import PTCSolution, harmonic_start, solve_psi_ptc
 from .spread import subset_spread
+from .steady import steady_state
 
 __all__ = [
     "subset_spread",
+    "steady_state",
     "closure",
     "ClosureOptions",
     "REPRESENTATIONS",

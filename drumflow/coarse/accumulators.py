@@ -109,6 +109,8 @@ class GridAccumulator:
     extra      : other integer tallies (summed on merge)
     snapshot   : per-bead arrays of one frame (kept from the first accumulator that has one)
     blocks     : GridAccumulators of consecutive blocks of frames of one run (empty after a merge)
+    series     : per-frame observables (name -> (n_frames,) array; "run" numbers the runs merged in
+                 order), concatenated on merge
     """
 
     def __init__(self, grid, names):
@@ -122,6 +124,7 @@ class GridAccumulator:
         self.extra: dict[str, int] = {}
         self.snapshot = None
         self.blocks: list[GridAccumulator] = []
+        self.series: dict[str, np.ndarray] = {}
 
     @property
     def names(self):
@@ -137,6 +140,14 @@ class GridAccumulator:
                                 "(theta, origin, cell size or drum differ)")
         self.cells.merge(other.cells)
         self.blocks = []  # the time blocks of one run do not survive a merge with another
+        if self.series or other.series:
+            if set(self.series) != set(other.series):
+                raise DrumflowError(f"cannot merge per-frame series of {sorted(self.series)} with "
+                                    f"{sorted(other.series)}")
+            theirs = dict(other.series)
+            if "run" in theirs:
+                theirs["run"] = np.asarray(theirs["run"]) + self.n_runs
+            self.series = {k: np.concatenate([np.asarray(v), np.asarray(theirs[k])]) for k, v in self.series.items()}
         self.n_frames += other.n_frames
         self.n_samples += other.n_samples
         self.outside += other.outside
@@ -160,4 +171,5 @@ class GridAccumulator:
         new.extra = dict(self.extra)
         new.snapshot = self.snapshot
         new.blocks = [b.copy() for b in self.blocks]
+        new.series = {k: np.array(v, copy=True) for k, v in self.series.items()}
         return new

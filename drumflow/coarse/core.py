@@ -28,6 +28,7 @@ from ._validate import check_frame, check_run, compare_drums, run_label
 from .accumulators import GridAccumulator
 from .axes import AnalysisGrid, _progress, analysis_grid, free_surface_slope, time_blocks
 from .fields import phase_map, stream_function
+from .observables import OBSERVABLES, frame_observables
 from .voronoi import voronoi_cells
 
 __all__ = ["coarse_grain", "accumulate_run", "accumulate_local_temperature",
@@ -44,7 +45,7 @@ def _check_against_grid(run, grid: AnalysisGrid, label):
 
 
 def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=False,
-                   label=None, blocks: int = 0) -> GridAccumulator:
+                   label=None, blocks: int = 0, threshold: float = 0.2) -> GridAccumulator:
     """Field pass over one run: per-cell (count, mean, M2) of vx, vz, nu, q.
 
     run            : Run-like (drum, diameter, frames())
@@ -53,6 +54,8 @@ def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=Fal
                      values are kept for Fields.snapshot; None keeps none
     blocks         : when >= 2 and the run knows its ``n_frames``, also the accumulator of each
                      of that many consecutive blocks of frames, in ``.blocks`` (time-block errors)
+    threshold      : flowing phase threshold (sqrt(g d)) of the per-frame layer thickness
+    Also the per-frame observables of :mod:`.observables` and the frame times, in ``.series``.
     Units: vx, vz sqrt(g d) (drum frame, analysis axes), nu -, q sqrt(g/d).
     """
     label = label or run_label(run)
@@ -67,6 +70,7 @@ def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=Fal
         keep = deque(maxlen=-snapshot_frame) if snapshot_frame < 0 else None
     snap = None
     q_boundary = 0
+    series = {name: [] for name in ("time_s", *OBSERVABLES)}
     block_of = time_blocks(getattr(run, "n_frames", None), blocks)
     if block_of is not None:
         acc.blocks = [GridAccumulator(grid, FIELD_NAMES) for _ in range(int(block_of.max()) + 1)]
@@ -79,6 +83,10 @@ def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=Fal
                             drum_radius=grid.radius_d, cap=CAP_D, wall_tolerance=WALL_TOL_D)
         cells, n_out = grid.cells(x, z)
         values = np.column_stack((vx, vz, vor.nu, vor.vorticity))
+        series["time_s"].append(float(getattr(frame, "time", np.nan)))
+        for name, v in zip(OBSERVABLES, frame_observables(x, z, vx, vz, theta_deg=grid.theta_deg,
+                                                           radius_d=grid.radius_d, threshold=threshold)):
+            series[name].append(v)
         in_drum = np.isfinite(vor.area)
         targets = [acc]
         if block_of is not None and k < block_of.size:
@@ -102,6 +110,8 @@ def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=Fal
         raise DrumflowError(f"{label}: trajectory has no frames")
     if block_of is not None and acc.n_frames != block_of.size:
         acc.blocks = []  # the run held another number of frames than it announced: no blocks
+    acc.series = {k: np.asarray(v, float) for k, v in series.items()}
+    acc.series["run"] = np.zeros(acc.n_frames)
     if snapshot_frame is not None:
         if keep is not None:
             snap = keep[0] if len(keep) == keep.maxlen else None
@@ -255,7 +265,7 @@ def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, thresh
         d_mean_m=float(d), g=float(g), n_frames=int(acc.n_frames), n_runs=int(acc.n_runs),
         threshold=float(threshold), origin_m=grid.origin_m, drum_radius_d=float(grid.radius_d),
         center_d=grid.center_d, snapshot=_snapshot(snap, grid, vx, vz, local),
-        variances=variances, attrs=attrs)
+        variances=variances, series=dict(acc.series), attrs=attrs)
 
 
 def subset_fields(acc: GridAccumulator, grid: AnalysisGrid, density, *, threshold=0.2) -> Fields:
@@ -269,7 +279,7 @@ def subset_fields(acc: GridAccumulator, grid: AnalysisGrid, density, *, threshol
     theta = grid.theta_deg
     if density is not None and not grid.theta_method.startswith("given"):
         theta = float(free_surface_slope(density)["theta_deg"])
-    return replace(sub, theta_deg=theta, snapshot=None, variances={},
+    return replace(sub, theta_deg=theta, snapshot=None, variances={}, series={},
                    attrs={**sub.attrs, "subset_frames": int(acc.n_frames)})
 
 
@@ -298,7 +308,7 @@ def coarse_grain(runs, *, theta_deg=None, threshold=0.2, cell=1.0, temperature="
     acc = None
     for k, (run, lab) in enumerate(zip(runs, labels)):
         a = accumulate_run(run, grid, snapshot_frame=snapshot_frame if k == 0 else None,
-                           progress=progress, label=lab)
+                           progress=progress, label=lab, threshold=threshold)
         acc = a if acc is None else acc.merge(a)
     local = None
     if temperature == "local":

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from ..types import ClosureResult, DrumflowError, Fields, Snapshot
+from ..types import FRAME_SERIES, ClosureResult, DrumflowError, Fields, Snapshot
 from ._common import commit, fail, h5file, jsonable as _jsonable, prepare_output, require_hdf5, temp_sibling
 
 __all__ = ["write_fields", "read_fields", "is_fields_file", "GRID_VARIABLES", "UNITS"]
@@ -211,6 +211,7 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
         "has_closure": closure is not None,
         "has_snapshot": fields.snapshot is not None,
         "variances": {},
+        "series": {},
         "closure_arrays": {},
         "closure_scalars": {},
         "fields_attrs": {},
@@ -233,6 +234,20 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
             attrs["units"] = u
         data[stored] = xr.Variable(("z", "x"), a, attrs)
         layout["variances"][stored] = key
+    series = {k: np.asarray(v, float) for k, v in dict(fields.series).items()}
+    lengths = {a.shape for a in series.values()}
+    if series and (len(lengths) != 1 or len(next(iter(lengths))) != 1):
+        raise fail(where, f"series must be 1-D arrays of one length (one value per frame), got shapes "
+                          f"{ {k: a.shape for k, a in series.items()} }")
+    for key, a in series.items():
+        stored = _unique(f"frame_{key}", "series_", used_vars)
+        unit, meaning = FRAME_SERIES.get(key, (None, key))
+        attrs = {"long_name": f"per-frame {meaning}"}
+        if unit:
+            attrs["units"] = unit
+        data[stored] = xr.Variable(("frame",), a, attrs)
+        used_vars.add(stored)
+        layout["series"][stored] = key
     if fields.snapshot is not None:
         s = fields.snapshot
         arrs = {k: np.asarray(getattr(s, k)) for k in SNAPSHOT_VARIABLES}
@@ -472,6 +487,12 @@ def _from_dataset(ds, path: Path) -> tuple[Fields, ClosureResult | None]:
             raise fail(path, f"missing variable {stored} (variance of {key})")
         variances[key] = arr(stored)
 
+    series = {}
+    for stored, key in layout.get("series", {}).items():
+        if stored not in ds.variables:
+            raise fail(path, f"missing variable {stored} (per-frame {key})")
+        series[key] = arr(stored)
+
     snapshot = None
     has_snap = layout.get("has_snapshot", "snapshot_x" in ds.variables)
     if has_snap:
@@ -505,6 +526,7 @@ def _from_dataset(ds, path: Path) -> tuple[Fields, ClosureResult | None]:
         center_d=pair("center_d"),
         snapshot=snapshot,
         variances=variances,
+        series=series,
         attrs=fattrs,
     )
 

@@ -66,6 +66,9 @@ def assert_fields_equal(got: Fields, want: Fields):
     assert set(got.attrs) == set(want.attrs)
     for k, v in want.attrs.items():
         assert_same_value(got.attrs[k], v)
+    assert set(got.series) == set(want.series)
+    for k in want.series:
+        assert_arrays_identical(got.series[k], np.asarray(want.series[k], float))
 
 
 def assert_closure_equal(got: ClosureResult, want: ClosureResult):
@@ -136,6 +139,28 @@ def test_round_trip_with_closure(tmp_path):
     got_f, got_c = read_fields(p)
     assert_fields_equal(got_f, fl)
     assert_closure_equal(got_c, cl)
+
+
+def test_round_trip_of_the_per_frame_series_and_the_steady_state_part(tmp_path):
+    """Fields.series on dim frame (frame_<name>, with units) and ClosureResult.steady on series_run."""
+    from drumflow.types import SteadyResult
+
+    series = {"time_s": np.arange(6) * 0.1, "run": np.r_[np.zeros(3), np.ones(3)],
+              "kinetic_energy": np.linspace(0.1, 0.2, 6), "slope_deg": np.full(6, 19.0), "layer_d": np.arange(6.0)}
+    fl = replace(make_fields(), series=series)
+    steady = SteadyResult(test="rule", frames=np.array([3.0, 3.0]), steady=np.array([1.0, 0.0]),
+                          mser_kinetic_energy=np.array([0.0, 2.0]))
+    cl = replace(make_closure(), steady=steady)
+    p = write_fields(tmp_path / "f.nc", fl, cl)
+    got_f, got_c = read_fields(p)
+    assert_fields_equal(got_f, fl)
+    assert got_c.steady.unsteady_runs() == [1] and got_c.steady.test == "rule"
+    with xr.open_dataset(p) as ds:
+        assert ds["frame_kinetic_energy"].dims == ("frame",) and ds["frame_kinetic_energy"].attrs["units"] == "g d"
+        assert ds["steady"].dims == ("series_run",)
+    ragged = replace(fl, series={**series, "layer_d": np.arange(5.0)})
+    with pytest.raises(DrumflowError, match="series must be 1-D arrays of one length"):
+        write_fields(tmp_path / "ragged.nc", ragged)
 
 
 def test_round_trip_without_closure(tmp_path):

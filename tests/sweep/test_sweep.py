@@ -151,7 +151,11 @@ def test_analyze_gives_one_run_time_block_errors_and_several_runs_packing_errors
     pipeline.analyze_files(two_runs[:1], tmp_path / "few.nc", AnalysisOptions(time_blocks=5), log=lambda m: None)
     assert read_fields(tmp_path / "few.nc")[1].spread is None
     pipeline.analyze_files(two_runs, tmp_path / "two.nc", log=lambda m: None)
-    s2 = read_fields(tmp_path / "two.nc")[1].spread
+    f2, r2 = read_fields(tmp_path / "two.nc")
+    s2 = r2.spread
+    # the per-frame observables of both runs, in member order, and a stationarity verdict per run
+    assert list(f2.series["run"]) == [0.0] * 8 + [1.0] * 8 and np.isfinite(f2.series["kinetic_energy"]).all()
+    assert list(r2.steady.frames) == [8.0, 8.0] and r2.steady.steady.shape == (2,)
     assert (s2.kind, s2.n_subsets, s2.frames_per_subset) == ("packings", 2.0, 8.0)
     # each leave-one-out set of two files is the other file: its slope is that file's own (measured
     # with the mean diameter of both)
