@@ -647,7 +647,7 @@ def report(items: Sequence, out_dir, **options) -> dict:
     """The report of (Fields, ClosureResult) pairs (drumflow.plots.report), with the study they make
     and every quantity's error bar (drumflow.closure.trends, docs/method.md "Parameter studies")."""
     from .closure.trends import analyse_study, uncertainty
-    from .io.reference import read_block_factors, read_seed_spread
+    from .io.reference import read_block_factors, read_scatter_floor, read_seed_spread
     from .plots import report as draw
     from .types import ClosureResult, Fields
 
@@ -658,4 +658,5 @@ def report(items: Sequence, out_dir, **options) -> dict:
     spread, factors = read_seed_spread(), read_block_factors()
     study = analyse_study(items, spread, factors) if items else None
     errors = [uncertainty(f, r, spread, factors) for f, r in items]
+    options.setdefault("scatter_floor", read_scatter_floor())
     return draw(items, out_dir, study=study, uncertainties=errors, **options)

@@ -430,76 +430,13 @@ def compare_with_pipeline(paths, analysis, merged_fields, copts, design, used, n
 
 
 # --------------------------------------------------------------------------- the figure
-RC = {"font.size": 8, "axes.titlesize": 9, "legend.fontsize": 6.5, "xtick.direction": "in",
-      "ytick.direction": "in", "xtick.top": True, "ytick.right": True, "savefig.dpi": 170,
-      "mathtext.fontset": "dejavuserif", "font.family": "serif"}
-PHASE_COLORS = {"flowing": "#2ca02c", "static": "#1f4e9c"}  # as drumflow.plots.style
-FIT_COLOR = "#d62728"
-
-
 def plot(result: dict, out_dir: Path, formats) -> list[Path]:
-    """Scatter against n_eff, log axes, one panel per quantity and phase: the subsets with their
-    bootstrap intervals, the fitted curve, the floor and its interval (band), and 1/sqrt(n)
-    through the first subset."""
-    import matplotlib as mpl
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import NullFormatter
+    """The figure of the study (drumflow.plots.statistics.fig_scatter_floor, which the report draws too)."""
+    from drumflow.plots.statistics import fig_scatter_floor
+    from drumflow.plots.style import style
 
-    floors = result["_floors"]
-    subsets = result["subsets"]
-    kinds = np.array([s["kind"] for s in subsets])
-    with mpl.rc_context(RC):
-        fig = Figure(figsize=(7.4, 6.2))
-        FigureCanvasAgg(fig)
-        axes = fig.subplots(2, 2)
-        fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.91, wspace=0.3, hspace=0.35)
-        for ax, key in zip(axes.ravel(), KEY_LABELS):
-            q, ph, ylabel = KEY_LABELS[key]
-            color = PHASE_COLORS[ph]
-            ax.set_title(f"{q}, {ph}")
-            ax.set_xlabel(r"$n_{eff}$ (independent frames)")
-            ax.set_ylabel(ylabel)
-            f = floors.get(key)
-            if f is None:
-                ax.text(0.5, 0.5, "not fitted:\n" + result["skipped"].get(key, ""), ha="center", va="center",
-                        transform=ax.transAxes, fontsize=7, wrap=True)
-                continue
-            n, s, si = f.n_eff, f.scatter, f.scatter_interval
-            ok = np.isfinite(s) & np.isfinite(n)
-            for kind, marker, lab in (("frames", "o", "frames of packing 0"), ("packings", "s", "packings")):
-                sel = ok & (kinds == kind)
-                if sel.any():
-                    err = np.abs(np.vstack([s[sel] - si[sel, 0], si[sel, 1] - s[sel]]))
-                    ax.errorbar(n[sel], s[sel], yerr=np.nan_to_num(err), fmt=marker, color=color, ms=4, capsize=2,
-                                label=lab)
-            grid_n = np.geomspace(n[ok].min() / 1.5, n[ok].max() * 3, 200)
-            ax.plot(grid_n, f.curve(grid_n), color=FIT_COLOR,
-                    label=f"fit: noise {f.noise:.3g} [{f.noise_interval[0]:.2g}, {f.noise_interval[1]:.2g}]")
-            fp = result.get("_split", {}).get("packings", {}).get(key)
-            if fp is not None:
-                ax.plot(grid_n, fp.curve(grid_n), color=FIT_COLOR, ls="-.", lw=0.8,
-                        label=f"whole packings only: floor {fp.floor:.2g} [{fp.floor_interval[0]:.2g}, "
-                              f"{fp.floor_interval[1]:.2g}]")
-            i0 = int(np.flatnonzero(ok)[0])
-            ax.plot(grid_n, s[i0] * np.sqrt(n[i0] / grid_n), color="0.5", ls=":", label=r"$\propto 1/\sqrt{n}$")
-            lo, hi = f.floor_interval
-            top = np.nanmax(np.r_[si[ok, 1], s[ok]]) * 5.0  # room for the legend
-            bottom = np.nanmin(np.r_[si[ok, 0][si[ok, 0] > 0], s[ok], f.curve(grid_n[-1])]) / 2.5
-            ax.axhspan(max(lo, bottom), hi, color=FIT_COLOR, alpha=0.12, lw=0)
-            if f.floor > 0:
-                ax.axhline(f.floor, color=FIT_COLOR, ls="--", lw=0.9)
-            ax.plot([], [], color=FIT_COLOR, ls="--", label=f"floor {f.floor:.2g} [{lo:.2g}, {hi:.2g}]")
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.set_ylim(bottom, top)
-            for axis in (ax.xaxis, ax.yaxis):  # less than a decade: the minor labels would overlap
-                axis.set_minor_formatter(NullFormatter())
-            ax.legend(loc="upper right", frameon=False)
-        npk = len(result["runs"])
-        fig.suptitle(f"scatter about F and G against the statistics: {npk} packing{'s' if npk > 1 else ''}, "
-                     f"{result['omega_rpm']:g} rpm, {100 * result['level']:.0f} % bootstrap intervals "
-                     f"({result['n_boot']} replicates, {result['resample']})", fontsize=8.5)
+    with style():
+        fig = fig_scatter_floor(_jsonable(result))
         paths = []
         for fmt in formats:
             p = out_dir / f"{OUT_NAME}.{fmt}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from importlib import resources
 
-__all__ = ["read_seed_spread", "read_block_factors", "read_transient"]
+__all__ = ["read_seed_spread", "read_block_factors", "read_transient", "read_scatter_floor"]
 
 
 def read_seed_spread() -> dict:
@@ -37,3 +37,14 @@ def read_transient() -> dict:
     except (FileNotFoundError, OSError):
         return {}
     return {float(k): float(v) for k, v in json.loads(text).get("transient_turns", {}).items()}
+
+
+def read_scatter_floor() -> dict:
+    """The scatter about F and G against the statistics, measured on six packings of the paper drum at
+    6 rpm (drumflow/data/scatter_floor.json, from studies/scatter_study.py; the layout of its JSON);
+    {} when absent."""
+    try:
+        text = resources.files("drumflow").joinpath("data/scatter_floor.json").read_text(encoding="utf-8")
+    except (FileNotFoundError, OSError):
+        return {}
+    return json.loads(text)

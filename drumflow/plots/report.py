@@ -15,7 +15,7 @@ from drumflow import paper
 from drumflow._atomic import atomic_output, write_text_atomic
 from drumflow.types import STEP_NAMES, STUDY_QUANTITIES, ClosureResult, DrumflowError, Fields, speed_tag
 
-from . import figures as F, study as S
+from . import figures as F, statistics as ST, study as S
 from .style import style
 
 __all__ = ["report", "summary_dict"]
@@ -133,12 +133,15 @@ def _fmt(v, nd=4):
 
 
 def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("png", "pdf"), progress=False,
-           scatter_study: dict | None = None, study=None, uncertainties=None) -> dict:
+           scatter_study: dict | None = None, study=None, uncertainties=None,
+           scatter_floor: dict | None = None) -> dict:
     """Write the report of one or several rotation speeds (or study points) into ``out_dir``.
 
     items : list of (Fields, ClosureResult), one per rotation speed or study point
     formats : figure formats ("png", "pdf", "svg")
     scatter_study : optional output of drumflow.closure.collapse_scatter, adds its figure
+    scatter_floor : optional result of studies/scatter_study.py (its JSON layout): adds the figure of
+                    the scatter about F and G against n_eff and the table of the floors
     study : optional drumflow.closure.trends.Study of the items: adds its figures and tables
     uncertainties : optional, per item, drumflow.closure.trends.uncertainty (error bars in the
                     tables and summary.json)
@@ -178,6 +181,12 @@ def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("
     if scatter_study is not None:
         tasks.append(("scatter_stats", lambda: F.fig_scatter_stats(scatter_study),
                       "Residual scatter about F and G against the number of samples", None))
+    if scatter_floor:
+        tasks.append(("scatter_floor", lambda: ST.fig_scatter_floor(scatter_floor),
+                      "Does the scatter about F and G vanish with more data? The residual scatter of growing "
+                      "subsets against their independent frames, the fit scatter² = noise²/n_eff + floor² (red) "
+                      "and the floor with its 95 % interval (band); " + html.escape(str(scatter_floor.get(
+                          "source", "studies/scatter_study.py"))), None))
     if study is not None and study.x_key is not None:
         by_x = sorted(items, key=lambda it: study.x_of(it[0]))
         tasks.append(("study_trends", lambda: S.fig_study_trends(study),
@@ -213,11 +222,15 @@ def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("
             d["point"] = label  # the study point: its keys other than the speed
     if study is not None:
         summ["study"] = study.to_dict()
+    if scatter_floor:
+        summ["scatter_floor"] = {k: {"noise": f["noise"], "noise_interval": f["noise_interval"], "floor": f["floor"],
+                                     "floor_interval": f["floor_interval"], "units": f.get("units", "")}
+                                 for k, f in (scatter_floor.get("fits") or {}).items()}
     summ["figures"] = {k: {fmt: os.path.basename(p) for fmt, p in v.items()} for k, v in written.items()}
     summary_path = out / "summary.json"
     write_text_atomic(summary_path, json.dumps(summ, indent=2, allow_nan=False))
     html_path = out / "report.html"
-    write_text_atomic(html_path, _html(items, tags, summ, written, captions, formats, labels))
+    write_text_atomic(html_path, _html(items, tags, summ, written, captions, formats, labels, scatter_floor))
     files = [p for v in written.values() for p in v.values()] + [str(summary_path), str(html_path)]
     return {"figures": written, "summary": str(summary_path), "html": str(html_path), "files": files}
 
@@ -296,7 +309,7 @@ def _img(name, written, formats):
     return img, links
 
 
-def _html(items, tags, summ, written, captions, formats, labels) -> str:
+def _html(items, tags, summ, written, captions, formats, labels, scatter_floor=None) -> str:
     sp = summ["speeds"]
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>drumflow report</title>"
              f"<style>{_CSS}</style></head><body>",
@@ -338,6 +351,8 @@ def _html(items, tags, summ, written, captions, formats, labels) -> str:
     parts.append("</table>")
     if "study" in summ:
         parts.append(_study_html(summ["study"]))
+    if scatter_floor:
+        parts.append(_floor_html(scatter_floor))
     parts.append(_steps_table(items, sp))
     parts.append(_check2d_table(items, sp))
     for d in sp:
@@ -364,6 +379,20 @@ def _html(items, tags, summ, written, captions, formats, labels) -> str:
                      + "</table></details>")
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def _floor_html(result) -> str:
+    """The floors of the scatter about F and G per phase, with their intervals, as a table."""
+    rows = ["<h2>Statistics: the scatter about F and G</h2><p>A floor compatible with zero says the scatter is "
+            "statistical; a floor above zero is a departure from T = F(ψ) and from the G relation that more data "
+            "will not remove (docs/results.md, 'Statistics').</p><table><tr><th>quantity, phase</th>"
+            "<th>noise per independent frame</th><th>floor</th><th>95 % interval</th><th>n_eff per frame</th></tr>"]
+    for key, fit in (result.get("fits") or {}).items():
+        lo, hi = fit["floor_interval"]
+        rows.append(f"<tr><td>{html.escape(key.replace('_', ', '))}</td><td>{_fmt(fit['noise'])} "
+                    f"{html.escape(fit.get('units', ''))}</td><td>{_fmt(fit['floor'])}</td><td>[{_fmt(lo)}, "
+                    f"{_fmt(hi)}]</td><td>{_fmt(fit.get('n_eff_per_frame'))}</td></tr>")
+    return "".join(rows) + "</table>"
 
 
 def _study_html(study) -> str:

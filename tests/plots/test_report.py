@@ -14,7 +14,8 @@ from drumflow.types import DrumflowError
 from tests.closure.manufactured import exp_layer_fields
 
 PER_SPEED = ["vx_map", "fields", "psi_map", "eos", "T_vs_psi", "G_vs_psi", "psi_compare"]
-ALL_SPEEDS = ["F_all", "G_all", "K_table", "flow_vs_speed", "collapse"]
+ALL_SPEEDS = ["F_all", "G_all", "K_table", "flow_vs_speed", "collapse",
+              "scatter_floor"]  # the shipped 6 rpm scatter study (drumflow/data/scatter_floor.json)
 STUDY = ["study_trends", "study_families"]  # two speeds or more are a study of the speed
 
 
@@ -65,6 +66,14 @@ def test_report_one_speed(tmp_path):
     assert s["step_eos"] == "ok" and s["check2d_chosen"] == "spline"
     assert summ["paper"]["nu_star"] == 0.824
     assert f"{r.K:.3g}" in page and "1.1" in page
+    from drumflow.io.reference import read_scatter_floor
+
+    shipped = read_scatter_floor()["fits"]
+    assert set(summ["scatter_floor"]) == {"F_flowing", "F_static", "G_flowing", "G_static"}
+    for key, fit in summ["scatter_floor"].items():  # the floors with their intervals, as measured
+        assert fit["floor"] == shipped[key]["floor"] and fit["floor_interval"] == shipped[key]["floor_interval"]
+        assert fit["floor_interval"][0] <= fit["floor"] <= fit["floor_interval"][1]
+    assert "Statistics: the scatter about F and G" in page
 
 
 def test_report_several_speeds_with_failed_newton_and_no_snapshot(tmp_path):
