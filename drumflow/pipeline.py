@@ -23,7 +23,7 @@ from functools import reduce
 from pathlib import Path
 
 from . import _faults
-from .types import DrumflowError
+from .types import TEMPERATURES, DrumflowError
 
 __all__ = ["AnalysisOptions", "simulate_to_file", "run_is_complete", "coarse_grain_files",
            "fields_options", "analyze_files", "report_files", "closure_file", "ClosureIncomplete",
@@ -31,7 +31,6 @@ __all__ = ["AnalysisOptions", "simulate_to_file", "run_is_complete", "coarse_gra
            "stored_fields_hash", "RESULT_NEUTRAL_KEYS", "flat_config", "report", "early_recording"]
 
 CHECKPOINT_EVERY = 10  # frames between checkpoints (and after settling, and at the end)
-TEMPERATURES = ("paper", "local")
 VELOCITIES = ("end", "step_mean")
 MAX_TIME_BLOCKS = 100
 

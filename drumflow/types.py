@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["Drum", "Frame", "Run", "Snapshot", "Fields", "ClosureResult", "DrumflowError", "StepStatus",
-           "STUDY_QUANTITIES", "FRAME_SERIES",
+           "STUDY_QUANTITIES", "FRAME_SERIES", "TEMPERATURES",
            "EOSResult", "FResult", "GResult", "CollapseResult", "Forms1DResult", "Solve2DResult",
            "Check2DResult", "FlowResult", "SpreadResult", "SteadyResult", "STEP_NAMES", "rpm_to_rad_s",
            "rad_s_to_rpm", "speed_tag"]
@@ -192,6 +192,10 @@ def _array(nc: str, units: str | None, dims: tuple[str, ...], *, top: bool = Fal
     core closure variables (psi_bin, psi_edges, F, G, F_count), which io writes itself."""
     return field(default=None, metadata={"nc": nc, "units": units, "dims": dims, "top": top})
 
+
+# The two definitions of the granular temperature (docs/method.md, "Coarse-graining"): the cell's mean
+# velocity subtracted (the paper's), or the mean velocity interpolated at the bead
+TEMPERATURES = ("paper", "local")
 
 # The per-frame observables of Fields.series (drumflow.coarse.observables): name -> (unit, meaning)
 FRAME_SERIES = {

@@ -21,7 +21,7 @@ from collections import deque
 
 import numpy as np
 
-from drumflow.types import DrumflowError, Fields, Snapshot
+from drumflow.types import TEMPERATURES, DrumflowError, Fields, Snapshot
 
 from ._kernels import bilinear
 from ._validate import check_frame, check_run, compare_drums, run_label
@@ -37,7 +37,6 @@ __all__ = ["coarse_grain", "accumulate_run", "accumulate_local_temperature",
 FIELD_NAMES = ("vx", "vz", "nu", "q")
 CAP_D = 1.0          # free-surface cap radius about each bead (d)
 WALL_TOL_D = 1e-4    # largest outward offset of the polygonal wall (d)
-TEMPERATURES = ("paper", "local")
 
 
 def _check_against_grid(run, grid: AnalysisGrid, label):

@@ -1068,8 +1068,9 @@ def copy_trajectory(run, out, *, force: bool = False, config_json: str | None = 
     """Write any Run-like object (drum, diameter, frames()) to ``out`` in drumflow's H5MD layout.
 
     The file is written under a temporary name and moved onto ``out`` when complete (fsync,
-    rename): a failure or a kill leaves ``out`` as it was.  Its ``config_hash`` is that of
-    ``config_json``.
+    rename): a failure or a kill leaves ``out`` as it was.  Its ``config_hash`` is the run's own
+    when the run keeps its configuration (a trajectory read back: the hash its simulation stored,
+    which leaves out the result-neutral keys, docs/formats.md section 3), else that of ``config_json``.
     """
     from ._common import commit, config_hash, temp_sibling
 
@@ -1079,14 +1080,17 @@ def copy_trajectory(run, out, *, force: bool = False, config_json: str | None = 
     if first is None:
         raise fail(out, "empty trajectory (0 frames) to write")
     with_av = first.angular_velocity is not None
+    digest = None
     if config_json is None:
         config_json = getattr(run, "config_json", "{}")
+        digest = getattr(run, "config_hash", None)  # the hash stored with that configuration
     config_json = _check_json(config_json, out)
     ids = getattr(run, "ids", None)
     tmp = temp_sibling(out)
     try:
         with TrajectoryWriter(tmp, run.drum, run.diameter, config_json=config_json, author=author, force=True,
-                              with_angular_velocity=with_av, ids=ids, config_hash=config_hash(config_json),
+                              with_angular_velocity=with_av, ids=ids,
+                              config_hash=digest if digest is not None else config_hash(config_json),
                               label=out) as w:
             w.write(first)
             for fr in it:

@@ -155,6 +155,26 @@ def test_copy_trajectory_from_in_memory_run(tmp_path):
         assert_frames_equal(g, w)
 
 
+def test_a_copied_simulation_keeps_its_config_hash(tmp_path):
+    """A trajectory read back and copied keeps the hash its simulation stored (which leaves out
+    solver.threads), so the copy is still recognised as made with that configuration; a copy given
+    another configuration is hashed afresh."""
+    from drumflow import pipeline
+    from drumflow.sim import preset, with_overrides
+
+    config = with_overrides(preset("quick"), **{"solver.threads": 3})
+    src = tmp_path / "src.h5"
+    with TrajectoryWriter(src, DRUM, make_diameter(4), config_json=config.to_json(),
+                          config_hash=pipeline.sim_config_hash(config)) as w:
+        for fr in make_frames(4, 2):
+            w.write(fr)
+    copy = copy_trajectory(read_trajectory(src), tmp_path / "copy.h5")
+    assert read_trajectory(copy).config_hash == pipeline.sim_config_hash(config)
+    pipeline.check_run_config(copy, config)  # accepted: same configuration
+    other = copy_trajectory(read_trajectory(src), tmp_path / "other.h5", config_json='{"a": 1}')
+    assert read_trajectory(other).config_hash != read_trajectory(copy).config_hash
+
+
 def test_writer_rejects_bad_frames(tmp_path):
     d = make_diameter(3)
     fr = make_frames(3, 1)[0]
