@@ -1,0 +1,35 @@
+"""The documentation site builds with warnings as errors, its tutorial notebook executed
+(docs/conf.py, ``make docs``): every page, the API reference, the tutorial's outputs and figures,
+and the gallery's images are there."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+pytest.importorskip("sphinx")
+pytest.importorskip("myst_nb")
+
+
+def test_the_site_builds_without_warnings_and_runs_the_tutorial(tmp_path):
+    out = tmp_path / "html"
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+                           "-d", str(tmp_path / "doctrees"), str(ROOT / "docs"), str(out)],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for page in ("index", "tutorial", "walkthrough", "gallery", "api", "formats", "method", "results", "history"):
+        assert (out / f"{page}.html").is_file(), page
+    tutorial = (out / "tutorial.html").read_text()
+    assert re.search(r"K over 6 packings: 1\.\d+ \+- 0\.0\d+", tutorial)  # a cell's output, computed
+    assert len(re.findall(r"<img", tutorial)) >= 3  # the figures the cells drew
+    gallery = (out / "gallery.html").read_text()
+    images = re.findall(r'<img[^>]+src="([^"]+)"', gallery)
+    assert len(images) >= 12 and all((out / src).is_file() for src in images)
+    api = (out / "api.html").read_text()
+    for name in ("drumflow.simulate", "drumflow.coarse_grain", "drumflow.closure", "drumflow.report",
+                 "drumflow.types.SpreadResult"):
+        assert f'id="{name}"' in api, name
