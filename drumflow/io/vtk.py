@@ -1,4 +1,4 @@
-"""ParaView export (``drumflow export-vtk``): VTK XML files, inline base64 binary.
+"""ParaView export (``drumflow export-vtk``): VTK XML files written by VTK itself.
 
 For an H5MD trajectory ``RUN.h5`` the output directory receives
 
@@ -16,66 +16,62 @@ cells are the coarse-graining cells (x, z in units of d, VTK Y = analysis z,
 both ascending: rows are reordered when the file's z decreases) with every
 (z, x) variable as cell data (plus ``velocity`` = (vx, vz, 0)) and
 the global numbers (K, nu_star, theta_deg, ...) and the psi-bin curves
-(psi_bin, F, G, F_count) as field data; and ``FIELDS_snapshot.vtp`` with the
-per-bead snapshot when the file has one.
+(psi_bin, F, G, F_count) as field data, each name once; and
+``FIELDS_snapshot.vtp`` with the per-bead snapshot when the file has one.
 
-Binary arrays are written as VTK's inline "binary" format: base64 of a UInt64
-byte count followed by the little-endian data (``header_type="UInt64"``).
+The .vtp and .vtr files are written by VTK's own XML writers (the ``vtk`` wheel: the library
+ParaView is built on, so what it writes is what every VTK reader expects; binary, zlib-compressed,
+appended).  It is an optional dependency (``pip install 'drumflow[vtk]'``: about 570 MB
+installed, too much to impose on every user); the .pvd collection, a short XML index that VTK's
+Python wheel has no writer for, is written here.
 """
 
 from __future__ import annotations
 
-import base64
 import math
-from collections.abc import Iterable
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
 from ..types import DrumflowError
-from ._common import fail, h5file, hdf5_error, require_hdf5, write_text_atomic
+from ._common import commit, fail, h5file, hdf5_error, require_hdf5, temp_sibling, write_text_atomic
 from .fields import GRID_VARIABLES, read_fields
 from .h5md import read_trajectory
 
 __all__ = ["export_vtk"]
 
-_VTK_TYPES = {
-    np.dtype("<f8"): "Float64",
-    np.dtype("<f4"): "Float32",
-    np.dtype("<i8"): "Int64",
-    np.dtype("<i4"): "Int32",
-    np.dtype("<u1"): "UInt8",
-}
-_HEADER = (
-    '<?xml version="1.0"?>\n'
-    '<VTKFile type="{kind}" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
-)
+
+def _vtk():
+    """The VTK modules the export uses, or the one-line error that says how to install them."""
+    try:
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        from vtkmodules.vtkCommonCore import vtkPoints
+        from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData, vtkRectilinearGrid
+        from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter, vtkXMLRectilinearGridWriter
+    except ImportError:
+        raise DrumflowError("export-vtk needs the vtk package: pip install 'drumflow[vtk]' (or pip install vtk)") \
+            from None
+    return dict(numpy_to_vtk=numpy_to_vtk, vtkPoints=vtkPoints, vtkCellArray=vtkCellArray, vtkPolyData=vtkPolyData,
+                vtkRectilinearGrid=vtkRectilinearGrid, vtkXMLPolyDataWriter=vtkXMLPolyDataWriter,
+                vtkXMLRectilinearGridWriter=vtkXMLRectilinearGridWriter)
 
 
-def _as_vtk(a) -> np.ndarray:
+def _array(V, name: str, a, ncomp: int = 1):
+    """A named vtkDataArray holding a copy of ``a`` (bool as uint8, integers as int64)."""
     a = np.asarray(a)
     if a.dtype == np.bool_:
-        return a.astype("<u1")
-    if np.issubdtype(a.dtype, np.floating):
-        return a.astype("<f4" if a.dtype == np.float32 else "<f8")
-    if np.issubdtype(a.dtype, np.integer):
-        return a.astype("<i8")
-    raise DrumflowError(f"cannot export an array of dtype {a.dtype} to VTK")
-
-
-def _data_array(name: str | None, a, ncomp: int = 1, tuples: int | None = None) -> str:
-    """One <DataArray> element, inline base64 binary (UInt64 length header)."""
-    a = np.ascontiguousarray(_as_vtk(a))
-    raw = a.tobytes()
-    payload = base64.b64encode(np.uint64(len(raw)).astype("<u8").tobytes() + raw).decode("ascii")
-    attrs = f'type="{_VTK_TYPES[a.dtype]}"'
-    if name is not None:
-        attrs += f" Name={quoteattr(name)}"
-    attrs += f' NumberOfComponents="{ncomp}"'
-    if tuples is not None:
-        attrs += f' NumberOfTuples="{tuples}"'
-    return f'<DataArray {attrs} format="binary">{payload}</DataArray>\n'
+        a = a.astype(np.uint8)
+    elif np.issubdtype(a.dtype, np.integer):
+        a = a.astype(np.int64)
+    elif np.issubdtype(a.dtype, np.floating):
+        a = a.astype(np.float32 if a.dtype == np.float32 else np.float64)
+    else:
+        raise DrumflowError(f"cannot export the array {name!r} of dtype {a.dtype} to VTK")
+    a = np.ascontiguousarray(a.reshape(-1, ncomp) if ncomp > 1 else a.reshape(-1))
+    arr = V["numpy_to_vtk"](a, deep=True)
+    arr.SetName(name)
+    return arr
 
 
 def _vec3(a2: np.ndarray) -> np.ndarray:
@@ -85,46 +81,61 @@ def _vec3(a2: np.ndarray) -> np.ndarray:
     return out
 
 
-def _field_data(items: Iterable[tuple[str, np.ndarray]]) -> str:
-    parts = []
+def _add_field_data(V, data, items) -> None:
+    fd = data.GetFieldData()
     for name, v in items:
-        v = np.atleast_1d(np.asarray(v))
-        parts.append(_data_array(name, v, 1, tuples=v.size))
-    if not parts:
-        return ""
-    return "<FieldData>\n" + "".join(parts) + "</FieldData>\n"
+        fd.AddArray(_array(V, name, np.atleast_1d(np.asarray(v))))
 
 
-def _polydata(points: np.ndarray, point_data: list[tuple[str, np.ndarray, int]], field: list, lines=None) -> str:
+def _polydata(V, points: np.ndarray, point_data, field, lines=None):
+    """vtkPolyData of ``points`` (n, 3): one vertex per point, or one polyline through ``lines``."""
+    poly = V["vtkPolyData"]()
+    pts = V["vtkPoints"]()
+    pts.SetData(_array(V, "Points", points, 3))
+    poly.SetPoints(pts)
+    cells = V["vtkCellArray"]()
     n = points.shape[0]
-    s = [_HEADER.format(kind="PolyData"), "<PolyData>\n", _field_data(field)]
     if lines is None:
-        nverts, nlines = n, 0
+        offsets, conn = np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int64)
     else:
-        nverts, nlines = 0, 1
-    s.append(f'<Piece NumberOfPoints="{n}" NumberOfVerts="{nverts}" NumberOfLines="{nlines}" '
-             'NumberOfStrips="0" NumberOfPolys="0">\n')
-    if point_data:
-        scal = [nm for nm, _, c in point_data if c == 1]
-        vec = [nm for nm, _, c in point_data if c == 3]
-        hdr = "<PointData"
-        if scal:
-            hdr += f" Scalars={quoteattr(scal[0])}"
-        if vec:
-            hdr += f" Vectors={quoteattr(vec[0])}"
-        s.append(hdr + ">\n")
-        for nm, a, c in point_data:
-            s.append(_data_array(nm, a, c))
-        s.append("</PointData>\n")
-    s.append("<Points>\n" + _data_array("Points", points, 3) + "</Points>\n")
+        offsets, conn = np.array([0, len(lines)], dtype=np.int64), np.asarray(lines, dtype=np.int64)
+    cells.SetData(_array(V, "offsets", offsets), _array(V, "connectivity", conn))
     if lines is None:
-        s.append("<Verts>\n" + _data_array("connectivity", np.arange(n)) + _data_array("offsets", np.arange(1, n + 1))
-                 + "</Verts>\n")
+        poly.SetVerts(cells)
     else:
-        s.append("<Lines>\n" + _data_array("connectivity", lines) + _data_array("offsets", np.array([len(lines)]))
-                 + "</Lines>\n")
-    s.append("</Piece>\n</PolyData>\n</VTKFile>\n")
-    return "".join(s)
+        poly.SetLines(cells)
+    pd = poly.GetPointData()
+    for name, a, ncomp in point_data:
+        pd.AddArray(_array(V, name, a, ncomp))
+    scalars = [nm for nm, _, c in point_data if c == 1]
+    vectors = [nm for nm, _, c in point_data if c == 3]
+    if scalars:
+        pd.SetActiveScalars(scalars[0])
+    if vectors:
+        pd.SetActiveVectors(vectors[0])
+    _add_field_data(V, poly, field)
+    return poly
+
+
+def _write_vtk(V, writer_class, data, path: Path) -> Path:
+    """Write ``data`` with one of VTK's XML writers: binary, zlib, appended; atomically (temporary sibling, rename)."""
+    tmp = temp_sibling(path)
+    w = V[writer_class]()
+    w.SetFileName(str(tmp))
+    w.SetInputData(data)
+    w.SetDataModeToAppended()
+    w.SetCompressorTypeToZLib()
+    w.SetHeaderTypeToUInt64()
+    try:
+        if w.Write() != 1:
+            raise fail(path, "VTK could not write the file")
+        commit(tmp, path)
+    except OSError as exc:
+        raise fail(path, f"cannot write ({exc.strerror or exc})") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
 
 
 def _edges(c: np.ndarray) -> np.ndarray:
@@ -152,7 +163,7 @@ def _prepare_dir(out_dir: Path, names: list[str], force: bool) -> None:
         raise fail(out_dir, f"cannot create the directory ({exc.strerror or exc})") from None
 
 
-def _write(path: Path, text: str) -> Path:
+def _write_text(path: Path, text: str) -> Path:
     try:
         text.encode("ascii")
         write_text_atomic(path, text)  # temporary sibling, fsync, rename
@@ -189,6 +200,7 @@ def export_vtk(src_path, out_dir, *, force: bool = False, stride: int = 1) -> li
 
 
 def _export_trajectory(src: Path, out: Path, force: bool, stride: int) -> list[Path]:
+    V = _vtk()
     run = read_trajectory(src)
     stem = src.stem
     idx = list(range(0, run.n_frames, stride))
@@ -213,13 +225,15 @@ def _export_trajectory(src: Path, out: Path, force: bool, stride: int) -> list[P
         if fr.angular_velocity is not None:
             pdata.insert(3, ("angular_velocity", fr.angular_velocity, 1))
         field = [("TimeValue", np.array([fr.time])), ("step", np.array([fr.step], dtype=np.int64))]
-        written.append(_write(out / f"{stem}_{k:06d}.vtp", _polydata(_vec3(fr.position), pdata, field)))
+        written.append(_write_vtk(V, "vtkXMLPolyDataWriter", _polydata(V, _vec3(fr.position), pdata, field),
+                                  out / f"{stem}_{k:06d}.vtp"))
     # drum wall
     m = 128
     ang = np.linspace(0.0, 2.0 * math.pi, m, endpoint=False)
     wall = np.stack([cx + drum.radius * np.cos(ang), cz + drum.radius * np.sin(ang)], axis=1)
     field = [("radius", np.array([drum.radius])), ("omega", np.array([drum.omega]))]
-    drum_path = _write(out / f"{stem}_drum.vtp", _polydata(_vec3(wall), [], field, lines=np.r_[np.arange(m), 0]))
+    wall_poly = _polydata(V, _vec3(wall), [], field, lines=np.r_[np.arange(m), 0])
+    drum_path = _write_vtk(V, "vtkXMLPolyDataWriter", wall_poly, out / f"{stem}_drum.vtp")
     # collection
     rows = [
         f'<DataSet timestep="{float(run.times[k])!r}" group="" part="0" file={quoteattr(p.name)}/>\n'
@@ -230,11 +244,12 @@ def _export_trajectory(src: Path, out: Path, force: bool, stride: int) -> list[P
         f"<!-- {escape(str(src.name))}: {len(written)} frames, lab frame, SI; VTK Y = lab z (up) -->\n"
         "<Collection>\n" + "".join(rows) + "</Collection>\n</VTKFile>\n"
     )
-    pvd_path = _write(out / f"{stem}.pvd", pvd)
+    pvd_path = _write_text(out / f"{stem}.pvd", pvd)
     return [pvd_path, drum_path, *written]
 
 
 def _export_fields(src: Path, out: Path, force: bool) -> list[Path]:
+    V = _vtk()
     fields, closure = read_fields(src)
     stem = src.stem
     names = [f"{stem}.vtr"] + ([f"{stem}_snapshot.vtp"] if fields.snapshot is not None else [])
@@ -277,18 +292,22 @@ def _export_fields(src: Path, out: Path, force: bool) -> list[Path]:
             if tuple(dims) == ("z", "x") and a.shape == (nz, nx):
                 cells.append((str(key), flat(a), 1))
     xe, ze = _edges(np.asarray(fields.x)[ix]), _edges(np.asarray(fields.z)[iz])
-    ext = f"0 {nx} 0 {nz} 0 0"
-    s = [_HEADER.format(kind="RectilinearGrid"), f'<RectilinearGrid WholeExtent="{ext}">\n', _field_data(field)]
-    s.append(f'<Piece Extent="{ext}">\n<CellData Scalars="T" Vectors="velocity">\n')
+    grid = V["vtkRectilinearGrid"]()
+    grid.SetDimensions(nx + 1, nz + 1, 1)
+    grid.SetXCoordinates(_array(V, "x", xe))
+    grid.SetYCoordinates(_array(V, "z", ze))
+    grid.SetZCoordinates(_array(V, "unused", np.array([0.0])))
+    cd = grid.GetCellData()
     for nm, a, c in cells:
-        s.append(_data_array(nm, a, c))
-    s.append("</CellData>\n<Coordinates>\n")
-    s.append(_data_array("x", xe) + _data_array("z", ze) + _data_array("unused", np.array([0.0])))
-    s.append("</Coordinates>\n</Piece>\n</RectilinearGrid>\n</VTKFile>\n")
-    written = [_write(out / f"{stem}.vtr", "".join(s))]
+        cd.AddArray(_array(V, nm, a, c))
+    cd.SetActiveScalars("T")
+    cd.SetActiveVectors("velocity")
+    _add_field_data(V, grid, field)
+    written = [_write_vtk(V, "vtkXMLRectilinearGridWriter", grid, out / f"{stem}.vtr")]
     if fields.snapshot is not None:
         sn = fields.snapshot
         pts = _vec3(np.stack([np.asarray(sn.x), np.asarray(sn.z)], axis=1))
         pdata = [("T", np.asarray(sn.T), 1), ("nu", np.asarray(sn.nu), 1), ("q", np.asarray(sn.q), 1)]
-        written.append(_write(out / f"{stem}_snapshot.vtp", _polydata(pts, pdata, [])))
+        snap = _polydata(V, pts, pdata, [])
+        written.append(_write_vtk(V, "vtkXMLPolyDataWriter", snap, out / f"{stem}_snapshot.vtp"))
     return written
