@@ -12,7 +12,9 @@ When the files carry time-block error bars (``drumflow analyze`` of one trajecto
 over blocks of its frames), it also checks them against the spread between packings: per quantity
 the RMS of the single-run errors, the ratio SD / RMS with its 95 % interval (from the SD's
 chi-square), and ``block_factor`` = max(1, ratio), the factor by which the report scales a single
-run's time-block error so that it covers the packing spread.
+run's time-block error so that it covers the packing spread.  ``--factors-also OTHER.json ...``
+takes, per quantity, the largest factor of this ensemble and of other ensembles' files (another
+speed), so that the factor covers every ensemble measured.
 
 The report uses ``block_factor`` for one packing with time blocks and ``relative_sd`` for one
 without (divided by sqrt(n_runs) for a file that merges n_runs packings): docs/method.md, "Error bars".
@@ -71,6 +73,8 @@ def main(argv=None) -> int:
     ap.add_argument("fields", nargs="+", type=Path, help="one fields file per packing")
     ap.add_argument("--out", type=Path, required=True, help="JSON to write")
     ap.add_argument("--source", default="", help="what the packings are, recorded in the JSON")
+    ap.add_argument("--factors-also", nargs="*", type=Path, default=[],
+                    help="other ensembles' JSON (this script's output): block_factor is the largest over all")
     args = ap.parse_args(argv)
     from drumflow.io import read_fields
 
@@ -89,7 +93,15 @@ def main(argv=None) -> int:
         first = next(r for _, r in items if getattr(r, "spread", None) is not None).spread
         doc["time_blocks"] = {"n_blocks": int(first.n_subsets), "frames_per_block": first.frames_per_subset,
                               "method": "delete-one jackknife over consecutive blocks of frames of one run"}
+        sources = {"this ensemble": dict(blocks)}
+        for other in args.factors_also:
+            theirs = json.loads(other.read_text()).get("block_factor", {})
+            sources[str(other)] = theirs
+            for name, f in theirs.items():
+                if name in blocks:
+                    blocks[name] = max(blocks[name], float(f))
         doc["block_factor"] = blocks
+        doc["block_factor_from"] = sources
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=1) + "\n")
     return 0
