@@ -146,7 +146,9 @@ def study_keys(items: Sequence) -> list[str]:
     """
     configs = [_config(f) for f, _ in items]
     keys = set().union(*configs) if configs else set()
-    varied = [k for k in sorted(keys) if k != "seed" and len({repr(c.get(k)) for c in configs}) > 1]
+    # a key counts where a file records it: a file that does not (made before drumflow kept its
+    # configuration, or an import) is not taken to differ in it
+    varied = [k for k in sorted(keys) if k != "seed" and len({repr(c[k]) for c in configs if k in c}) > 1]
     return varied
 
 

@@ -107,6 +107,9 @@ def _point_label(f: Fields, keys) -> str:
     return ", ".join(f"{k} = {cfg.get(k)!r}" for k in keys if k != "drum.rpm")
 
 
+MAX_TAG = 60  # characters of a figure's per-point tag
+
+
 def _tag(f: Fields, used: set, keys=()) -> str:
     t = speed_tag(f.omega_rpm)
     cfg = f.attrs.get("sim_config") or {}
@@ -114,6 +117,10 @@ def _tag(f: Fields, used: set, keys=()) -> str:
         if k != "drum.rpm" and k in cfg:
             v = cfg[k]
             t += f"_{k.rsplit('.', 1)[-1]}{v:g}" if isinstance(v, float) else f"_{k.rsplit('.', 1)[-1]}{v}"
+    if len(t) > MAX_TAG:  # many keys: a short tag with a digest of the rest (figure file names stay short)
+        import hashlib
+
+        t = f"{t[:MAX_TAG - 9]}_{hashlib.sha1(t.encode()).hexdigest()[:8]}"
     base, i = t, 2
     while t in used:
         t = f"{base}_{i}"

@@ -118,3 +118,27 @@ def test_files_of_one_point_are_packings_and_give_the_standard_error(speeds):
     k = pts[0].quantities["K_pile"]
     assert (k.source, k.n_packings) == ("packings", 2)
     assert k.value == pytest.approx(1.1) and k.error == pytest.approx(np.std([1.0, 1.2], ddof=1) / np.sqrt(2))
+
+
+def test_a_file_that_records_no_configuration_does_not_make_every_key_a_study_key(speeds):
+    """Fields written before drumflow kept sim_config beside ones that keep it: only the speed varies
+    (a key counts where files record it); a key recorded with two values still varies."""
+    (f2, r2), (f6, r6) = speeds[0], speeds[3]
+    cfg = {"materials.friction_bead": 0.4, "beads.count": 7183}
+    bare = dataclasses.replace(f2, attrs={k: v for k, v in f2.attrs.items() if k != "sim_config"})
+    full = dataclasses.replace(f6, attrs={**f6.attrs, "sim_config": cfg})
+    assert study_keys([(bare, r2), (full, r6)]) == ["drum.rpm"]
+    other = dataclasses.replace(f6, omega_rpm=f6.omega_rpm, attrs={**f6.attrs, "sim_config": {**cfg, "beads.count": 9}})
+    assert study_keys([(bare, r2), (full, r6), (other, r6)]) == ["beads.count", "drum.rpm"]
+
+
+def test_figure_tags_stay_short_whatever_the_keys():
+    from drumflow.plots.report import MAX_TAG, _tag
+    from tests.closure.manufactured import exp_layer_fields
+
+    f = exp_layer_fields(R=12.0, with_snapshot=False)
+    keys = [f"group.key_number_{k}" for k in range(30)]
+    f = dataclasses.replace(f, attrs={"sim_config": {k: 0.123456 for k in keys}})
+    used: set = set()
+    a, b = _tag(f, used, keys), _tag(f, used, keys)
+    assert len(a) <= MAX_TAG and a.startswith("rpm6_key_number_0") and b == a + "_2"
