@@ -28,7 +28,8 @@ from .types import TEMPERATURES, DrumflowError
 __all__ = ["AnalysisOptions", "simulate_to_file", "run_is_complete", "coarse_grain_files",
            "fields_options", "analyze_files", "report_files", "closure_file", "ClosureIncomplete",
            "sim_config_hash", "config_differences", "check_run_config", "fields_config_hash",
-           "stored_fields_hash", "RESULT_NEUTRAL_KEYS", "flat_config", "report", "early_recording"]
+           "stored_fields_hash", "RESULT_NEUTRAL_KEYS", "flat_config", "report", "early_recording",
+           "steady_state_record"]
 
 CHECKPOINT_EVERY = 10  # frames between checkpoints (and after settling, and at the end)
 VELOCITIES = ("end", "step_mean")
@@ -269,7 +270,8 @@ def simulate_to_file(config, out, *, force: bool = False, resume: bool = False,
         target = temp_sibling(out) if out.exists() else out  # --force: the old file stays until replaced
         writer = TrajectoryWriter(target, sim.drum, sim.diameter, config_json=config.to_json(),
                                   force=force or target != out, with_step_mean_velocity=True,
-                                  config_hash=sim_config_hash(config), label=out)
+                                  config_hash=sim_config_hash(config), label=out,
+                                  steady_state=steady_state_record(flat_config(json.loads(config.to_json()))))
     diverged = _diverged_errors()
     try:
         with writer:
@@ -504,22 +506,32 @@ def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptio
     return fields, result
 
 
-def early_recording(config: dict) -> str:
-    """'' or why the recorded frames of a run with this (flat) configuration start before its flow is
-    steady: fewer transient turns than the spin-up measured at the nearest measured speed
-    (drumflow/data/transient.json; docs/results.md, "Steady state")."""
+def steady_state_record(config: dict) -> dict | None:
+    """What a trajectory records of its steady state (docs/formats.md, section 3): after how many turns
+    its frames start, and the end of the spin-up measured at the nearest measured speed
+    (drumflow/data/transient.json); None when nothing is measured."""
     from .io.reference import read_transient
 
     measured = read_transient()
     turns, rpm = config.get("protocol.transient_turns"), config.get("drum.rpm")
     if not measured or turns is None or rpm is None:
-        return ""
+        return None
     nearest = min(measured, key=lambda s: abs(s - abs(float(rpm))))
-    if float(turns) >= measured[nearest]:
+    return {"recording_starts_after_turns": float(turns), "measured_transient_turns": float(measured[nearest]),
+            "measured_at_rpm": float(nearest), "steady": bool(float(turns) >= measured[nearest]),
+            "source": "drumflow/data/transient.json (studies/transient_study.py, MSER-5; docs/results.md 'Steady state')"}
+
+
+def early_recording(config: dict) -> str:
+    """'' or why the recorded frames of a run with this (flat) configuration start before its flow is
+    steady: fewer transient turns than the spin-up measured at the nearest measured speed
+    (drumflow/data/transient.json; docs/results.md, "Steady state")."""
+    rec = steady_state_record(config)
+    if rec is None or rec["steady"]:
         return ""
-    return (f"recording starts after {float(turns):g} transient turns, before the end of the spin-up measured at "
-            f"{nearest:g} rpm ({measured[nearest]:.2f} turns; docs/results.md, 'Steady state'): the first frames "
-            "are not steady flow")
+    return (f"recording starts after {rec['recording_starts_after_turns']:g} transient turns, before the end of the "
+            f"spin-up measured at {rec['measured_at_rpm']:g} rpm ({rec['measured_transient_turns']:.2f} turns; "
+            "docs/results.md, 'Steady state'): the first frames are not steady flow")
 
 
 def _warn_early_recording(config: dict, log) -> None:

@@ -29,3 +29,9 @@ def test_analyze_warns_once_for_a_run_recorded_in_its_transient(monkeypatch, tmp
     pipeline.analyze_files([run], tmp_path / "f.nc", log=messages.append)
     early = [m for m in messages if "recording starts after 0.02 transient turns" in m]
     assert len(early) == 1 and early[0].startswith("warning: ")
+    # the trajectory records it too: when its frames start and the spin-up measured near its speed
+    from drumflow.io import read_trajectory
+
+    rec = read_trajectory(run).steady_state
+    assert rec["recording_starts_after_turns"] == 0.02 and rec["measured_at_rpm"] == 10.0
+    assert rec["measured_transient_turns"] == 0.26 and rec["steady"] is False and "transient.json" in rec["source"]

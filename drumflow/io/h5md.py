@@ -136,6 +136,9 @@ class TrajectoryWriter:
                 the hash of the configuration that produces this file
     label     : the name error messages give the file (default ``path``; a writer of a
                 temporary file that will replace ``label`` names ``label``)
+    steady_state : optional mapping stored as JSON in the /parameters/drum attribute
+                ``steady_state`` (docs/formats.md, section 3): when the recorded frames start and
+                when the flow was measured to be steady at that speed
 
     ``write(frame)`` appends a :class:`~drumflow.types.Frame`;
     ``write_checkpoint(arrays, attrs)`` stores solver state to resume from.
@@ -158,8 +161,10 @@ class TrajectoryWriter:
         flush_every: int = 1,
         config_hash: str | None = None,
         label=None,
+        steady_state: Mapping[str, Any] | None = None,
     ):
         self.path = Path(path)
+        self.steady_state = dict(steady_state) if steady_state else None
         self.label = Path(label) if label is not None else None
         self.config_hash = config_hash
         self.drum = drum
@@ -265,6 +270,8 @@ class TrajectoryWriter:
             drum_grp.attrs["config"] = config
             if self.config_hash is not None:
                 drum_grp.attrs["config_hash"] = str(self.config_hash)
+            if self.steady_state is not None:
+                drum_grp.attrs["steady_state"] = json.dumps(_jsonable(self.steady_state), sort_keys=True)
             f.flush()
         except DrumflowError:
             self.close()
@@ -660,13 +667,14 @@ class H5MDRun:
     Stands in for :class:`drumflow.types.Run`: ``drum``, ``diameter`` (m),
     ``frames()`` (a fresh iterator of :class:`Frame` per call), ``n_frames``.
     Also ``path``, ``config_json``, ``config_hash`` (None for files written before
-    drumflow stored one), ``steps``, ``times`` (s), ``ids`` (or None),
+    drumflow stored one), ``steady_state`` (the dict the simulation recorded, or None), ``steps``, ``times`` (s), ``ids`` (or None),
     ``has_angular_velocity``, ``frame(k)``.  Holds no open file handle (it can
     be pickled to worker processes).
     """
 
     def __init__(self, path: Path, drum: Drum, diameter: np.ndarray, n_frames: int, config_json: str,
-                 steps: np.ndarray, times: np.ndarray, ids, layout: _Layout, config_hash: str | None = None):
+                 steps: np.ndarray, times: np.ndarray, ids, layout: _Layout, config_hash: str | None = None,
+                 steady_state: dict | None = None):
         self.path = path
         self.drum = drum
         self.diameter = diameter
@@ -677,6 +685,7 @@ class H5MDRun:
         self.ids = ids
         self._layout = layout
         self.config_hash = config_hash
+        self.steady_state = steady_state
 
     @property
     def n_beads(self) -> int:
@@ -1013,6 +1022,12 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
         stored_hash = None
         if DRUM_GROUP in f and "config_hash" in f[DRUM_GROUP].attrs:
             stored_hash = str(_attr_read(f[DRUM_GROUP].attrs["config_hash"]))
+        steady = None
+        if DRUM_GROUP in f and "steady_state" in f[DRUM_GROUP].attrs:
+            try:
+                steady = json.loads(str(_attr_read(f[DRUM_GROUP].attrs["steady_state"])))
+            except ValueError:
+                raise fail(path, "/parameters/drum attribute steady_state is not valid JSON") from None
 
         layout = _Layout(
             group=g,
@@ -1048,7 +1063,7 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
                 raise fail(path, f"cannot read the frames ({exc})") from None
 
     return H5MDRun(path=path, drum=the_drum, diameter=d, n_frames=n, config_json=config,
-                   steps=steps, times=times, ids=ids, layout=layout, config_hash=stored_hash)
+                   steps=steps, times=times, ids=ids, layout=layout, config_hash=stored_hash, steady_state=steady)
 
 
 def _scan_nonfinite_cols(ds, n, cols) -> tuple[int, str]:
