@@ -519,7 +519,8 @@ def steady_state_record(config: dict) -> dict | None:
     nearest = min(measured, key=lambda s: abs(s - abs(float(rpm))))
     return {"recording_starts_after_turns": float(turns), "measured_transient_turns": float(measured[nearest]),
             "measured_at_rpm": float(nearest), "steady": bool(float(turns) >= measured[nearest]),
-            "source": "drumflow/data/transient.json (studies/transient_study.py, MSER-5; docs/results.md 'Steady state')"}
+            "source": "drumflow/data/transient.json (studies/transient_study.py, MSER-5; "
+                      "docs/results.md 'Steady state')"}
 
 
 def early_recording(config: dict) -> str:

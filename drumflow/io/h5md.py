@@ -667,7 +667,8 @@ class H5MDRun:
     Stands in for :class:`drumflow.types.Run`: ``drum``, ``diameter`` (m),
     ``frames()`` (a fresh iterator of :class:`Frame` per call), ``n_frames``.
     Also ``path``, ``config_json``, ``config_hash`` (None for files written before
-    drumflow stored one), ``steady_state`` (the dict the simulation recorded, or None), ``steps``, ``times`` (s), ``ids`` (or None),
+    drumflow stored one), ``steady_state`` (the dict the simulation recorded, or None),
+    ``steps``, ``times`` (s), ``ids`` (or None),
     ``has_angular_velocity``, ``frame(k)``.  Holds no open file handle (it can
     be pickled to worker processes).
     """
