@@ -1,6 +1,7 @@
-"""The documentation site builds with warnings as errors, its tutorial notebook executed
-(docs/conf.py, ``make docs``): every page, the API reference, the tutorial's outputs and figures,
-and the gallery's images are there."""
+"""The documentation site builds with warnings as errors, its tutorial and gallery notebooks
+executed (docs/conf.py, ``make docs``): every page, the API reference, the tutorial's outputs
+(a tiny drum simulated, analysed, read with xarray and VTK; a real run's closure and error bars)
+and the gallery's figures, drawn at build time from docs/data."""
 
 import re
 import subprocess
@@ -25,7 +26,9 @@ def test_the_site_builds_without_warnings_and_runs_the_tutorial(tmp_path):
         assert (out / f"{page}.html").is_file(), page
     tutorial = (out / "tutorial.html").read_text()
     assert re.search(r"K over 6 packings: 1\.\d+ \+- 0\.0\d+", tutorial)  # a cell's output, computed
-    assert len(re.findall(r"<img", tutorial)) >= 3  # the figures the cells drew
+    assert "closure: every step ok" in tutorial  # the tiny drum went through every step
+    assert re.search(r"\d+ files; 300 beads in the first frame; \d+ cells in the fields grid", tutorial)  # VTK read
+    assert len(re.findall(r"<img", tutorial)) >= 4  # the figures the cells drew
     gallery = (out / "gallery.html").read_text()
     images = re.findall(r'<img[^>]+src="([^"]+)"', gallery)
     assert len(images) >= 12 and all((out / src).is_file() for src in images)
