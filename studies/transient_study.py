@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drumflow.closure.steady import halves_z, mser  # MSER-5 and the halves test (docs/method.md)
+from drumflow.closure.steady import halves_z, head_z, mser  # MSER-5, the head and halves tests (docs/method.md)
 
 FLOW_THRESHOLD = 0.2  # sqrt(g d): flowing where the drum-frame speed exceeds it, as the phase threshold
 
@@ -78,8 +78,8 @@ def run_speed(args, rpm: float) -> Path:
         "drum.rpm": rpm, "seed": args.seed, "solver.threads": args.threads, "protocol.transient_turns": 0.0,
         "protocol.record_turns": args.turns, "protocol.frames": args.frames})
     out = args.out / f"rpm{rpm:g}.h5"
-    if out.exists():  # made with these options, or refused naming the keys that differ
-        pipeline.check_run_config(out, cfg, "use another --out")
+    if out.exists() and not args.analyze_only:  # made with these options, or refused naming the keys that differ
+        pipeline.check_run_config(out, cfg, "use another --out")  # (--analyze-only takes each file as it is)
     if not args.analyze_only and not pipeline.run_is_complete(out):
         pipeline.simulate_to_file(cfg, out, resume=out.exists(), progress=True)
     return out
@@ -103,6 +103,7 @@ def analyze_speed(path: Path, rpm: float) -> dict:
         z = halves_z(y[d:])
         ok = bool(z < 2.0)  # the remainder's halves agree within 2 combined blocking errors
         out["series"][name] = {"values": y.tolist(), "mser_frames": d, "mser_turns": float(turns[d] if d else 0.0),
+                               "head_z": head_z(y, d),  # the cut head against the rest: is the cut a transient?
                                "steady_mean": float(np.mean(y[d:])), "halves_z": z, "stationary": ok}
         cut = max(cut, d)
     out["turns"] = turns.tolist()
@@ -143,7 +144,8 @@ def main(argv=None) -> int:
         results.append(analyze_speed(path, rpm))
         r = results[-1]
         print(f"{rpm:g} rpm: transient {r['transient_turns']:.2f} turns ({r['transient_frames']} frames); "
-              + ", ".join(f"{n} {s['mser_turns']:.2f} (z {s['halves_z']:.2f})" for n, s in r["series"].items()))
+              + ", ".join(f"{n} {s['mser_turns']:.2f} (head z {s['head_z']:.1f}, halves z {s['halves_z']:.2f})"
+                          for n, s in r["series"].items()))
     (args.out / "transient.json").write_text(json.dumps(results, indent=1))
     figure(results, args.out / "transient.png")
     return 0
