@@ -34,8 +34,9 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
+from .._atomic import atomic_output
 from ..types import DrumflowError
-from ._common import commit, fail, h5file, hdf5_error, require_hdf5, temp_sibling, write_text_atomic
+from ._common import fail, h5file, hdf5_error, require_hdf5, write_text_atomic
 from .fields import GRID_VARIABLES, read_fields
 from .h5md import read_trajectory
 
@@ -119,22 +120,15 @@ def _polydata(V, points: np.ndarray, point_data, field, lines=None):
 
 def _write_vtk(V, writer_class, data, path: Path) -> Path:
     """Write ``data`` with one of VTK's XML writers: binary, zlib, appended; atomically (temporary sibling, rename)."""
-    tmp = temp_sibling(path)
-    w = V[writer_class]()
-    w.SetFileName(str(tmp))
-    w.SetInputData(data)
-    w.SetDataModeToAppended()
-    w.SetCompressorTypeToZLib()
-    w.SetHeaderTypeToUInt64()
-    try:
+    with atomic_output(path) as tmp:
+        w = V[writer_class]()
+        w.SetFileName(str(tmp))
+        w.SetInputData(data)
+        w.SetDataModeToAppended()
+        w.SetCompressorTypeToZLib()
+        w.SetHeaderTypeToUInt64()
         if w.Write() != 1:
             raise fail(path, "VTK could not write the file")
-        commit(tmp, path)
-    except OSError as exc:
-        raise fail(path, f"cannot write ({exc.strerror or exc})") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
