@@ -251,11 +251,14 @@ def _parser() -> argparse.ArgumentParser:
         _add_sweep_options(sub.add_parser(verb, help=text))
 
     p = sub.add_parser("import",
-                       help="convert LAMMPS/LIGGGHTS dumps, a CSV or another tool's H5MD into an H5MD trajectory",
+                       help="convert LAMMPS/LIGGGHTS dumps, a CSV, VTK particle files or another tool's H5MD into an "
+                            "H5MD trajectory",
                        description="Convert another code's trajectory into drumflow's H5MD layout (docs/formats.md).")
     p.add_argument("source", type=Path, nargs="+", help="the file(s), .gz allowed; several dump or CSV files are "
                                                         "read in the order given")
-    p.add_argument("--format", choices=["lammps", "liggghts", "csv", "h5md"], required=True)
+    p.add_argument("--format", choices=["lammps", "liggghts", "csv", "h5md", "vtk"], required=True,
+                   help="vtk: .vtu/.vtp/.vtm/.vtk files or one .pvd, as LIGGGHTS, Yade, LMGC90 and MercuryDPM write "
+                        "them (docs/formats.md, section 7)")
     p.add_argument("--out", required=True, type=Path)
     g = p.add_argument_group("the drum (lab frame of the drum plane, x right, z up)")
     g.add_argument("--drum-radius", type=float, metavar="R", help="drum inner radius (m); needed but for h5md files "
@@ -267,15 +270,19 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--gravity", type=float, default=9.81, metavar="G", help="|g| (m/s^2), along -z (default 9.81)")
     g = p.add_argument_group("reading the source")
     g.add_argument("--timestep", type=float, metavar="S", help="lammps/liggghts: the LAMMPS timestep, in the dump's "
-                   "time units; time = step x S for frames without ITEM: TIME (LAMMPS's default)")
+                   "time units; time = step x S for frames without ITEM: TIME (LAMMPS's default); vtk: time = S x "
+                   "the number in each file's name (over any time the files give)")
     g.add_argument("--units", metavar="NAME", help="lammps/liggghts: the dump's unit style si|cgs|micro|nano "
-                   "(default: its ITEM: UNITS, else si); csv: si|mm|cgs|micro|nano (default si)")
+                   "(default: its ITEM: UNITS, else si); csv, vtk: si|mm|cgs|micro|nano (default si)")
     g.add_argument("--first-step", type=int, metavar="N", help="skip the frames before step N (e.g. the filling phase)")
-    g.add_argument("--plane", metavar="AB", help="lammps/liggghts/h5md: the two source axes of the drum plane, "
+    g.add_argument("--plane", metavar="AB", help="lammps/liggghts/h5md/vtk: the two source axes of the drum plane, "
                    "xz|xy|yz (default for dumps: the two that vary when the third is constant, as in a 2D LAMMPS "
                    "run, else xz; 3D h5md files need it)")
     g.add_argument("--columns", metavar="FIELD=NAME,...", help="csv: the file's column names for drumflow's fields "
-                   "frame,time,id,x,z,vx,vz,diameter|radius,omega,step (default: those names)")
+                   "frame,time,id,x,z,vx,vz,diameter|radius,omega,step (default: those names); vtk: the point "
+                   "arrays for id,velocity,radius|diameter,omega (default: each code's names)")
+    g.add_argument("--bodies", type=Path, metavar="FILE", help="vtk: LMGC90's BODIES.DAT, for the radii its VTK "
+                   "files lack")
     g.add_argument("--group", metavar="NAME", help="h5md: the /particles group (default: beads, or the only one)")
     g.add_argument("--diameter", type=float, metavar="D", help="h5md: bead diameter (m) when the file has none")
     p.add_argument("--force", action="store_true", help="replace an existing output")
@@ -360,7 +367,8 @@ def _dispatch(args) -> int:
         drum = cli_drum(args.format, radius=args.drum_radius, center=args.drum_center, omega=args.omega,
                         rpm=args.rpm, gravity=args.gravity)
         options = cli_options(args.format, timestep=args.timestep, units=args.units, first_step=args.first_step,
-                              plane=args.plane, columns=args.columns, group=args.group, diameter=args.diameter)
+                              plane=args.plane, columns=args.columns, group=args.group, diameter=args.diameter,
+                              bodies=args.bodies)
         run = import_trajectory(args.source, args.out, args.format, drum, force=args.force, **options)
         print(json.dumps({"out": str(args.out), "beads": run.n_beads, "frames": run.n_frames,
                           "steps": [int(run.steps[0]), int(run.steps[-1])],

@@ -29,13 +29,14 @@ import numpy as np
 
 from .._faults import hit
 from ..types import Drum, DrumflowError, Frame
-from ._common import commit, config_hash, fail, plane_axes, prepare_output, require_file, temp_sibling, unit_system
+from ._common import config_hash, fail, plane_axes, prepare_output, require_file, temp_sibling, unit_system
+from ._ingest import check_inside, finish
 from .h5md import H5MDRun, TrajectoryWriter, copy_trajectory, read_trajectory
 
 __all__ = ["import_lammps", "import_csv", "import_h5md", "import_trajectory", "parse_columns", "cli_options",
            "cli_drum", "IMPORT_FORMATS", "CSV_FIELDS"]
 
-IMPORT_FORMATS = ("lammps", "liggghts", "csv", "h5md")
+IMPORT_FORMATS = ("lammps", "liggghts", "csv", "h5md", "vtk")
 
 
 def _check_first_step(first_step) -> None:
@@ -83,17 +84,6 @@ def _guarded(path: Path, frames: Iterator) -> Iterator:
         raise fail(path, f"is corrupt: not a valid gzip stream ({exc}); copy it again or regenerate it") from None
     except OSError as exc:
         raise fail(path, f"cannot read ({exc.strerror or exc})") from None
-
-
-def _finish(writer, tmp: Path, out: Path) -> H5MDRun:
-    """Close an import's temporary file and move it onto ``out`` (fsync, rename): never a partial ``out``."""
-    writer.close()
-    try:
-        commit(tmp, out)
-    except OSError as exc:
-        _remove(tmp)
-        raise fail(out, f"cannot write the file ({exc.strerror or exc})") from None
-    return read_trajectory(out)
 
 
 def _sources(src) -> list[Path]:
@@ -392,7 +382,7 @@ def import_lammps(
                         raise fail(where, f"every atom has the same {flat[0]} in step {fr.step}: {flat[0]} is not an "
                                           f"axis of the drum plane; check --plane (now {plane}; a LAMMPS 2D run is xy)")
                     if check_drum:
-                        _check_inside(where, pos, d, drum, f"--plane (now {plane}), --units")
+                        check_inside(where, pos, d, drum, f"--plane (now {plane}), --units")
                     ref_ids, ref_d = ids_sorted, d
                     cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "lammps",
                                                      "plane": plane, "units": units or fr.units or "si",
@@ -402,7 +392,7 @@ def import_lammps(
                                               config_hash=config_hash(cfg), label=out)
                 else:
                     if check_drum:
-                        _check_inside(where, pos, d, drum, f"--plane (now {plane}), --units")
+                        check_inside(where, pos, d, drum, f"--plane (now {plane}), --units")
                     what = _id_change(ref_ids, ids_sorted)
                     if what:
                         raise fail(where, f"step {fr.step} has {ids.size} atoms, the first frame {ref_ids.size} "
@@ -424,7 +414,7 @@ def import_lammps(
     if writer is None:
         raise fail(sources[0], "no frames found"
                    + (f" at or after step {first_step} (--first-step)" if first_step is not None else ""))
-    return _finish(writer, tmp, out)
+    return finish(writer, tmp, out)
 
 
 def _auto_plane(fr: _DumpFrame) -> str:
@@ -444,18 +434,6 @@ def _remove(path: Path) -> None:
         path.unlink()
     except OSError:
         pass
-
-
-def _check_inside(where, pos, d, drum: Drum, hint: str) -> None:
-    r = np.hypot(pos[:, 0] - drum.center[0], pos[:, 1] - drum.center[1]) + 0.5 * d
-    outside = r > drum.radius * 1.02 + 1e-12
-    if outside.any():
-        k = int(outside.sum())
-        raise fail(
-            where,
-            f"{k} of {pos.shape[0]} beads lie outside the drum (radius {drum.radius} m, centre {tuple(drum.center)} m; "
-            f"farthest edge at {r.max():.4g} m from the centre); check {hint} and --drum-radius/--drum-center",
-        )
 
 
 # --------------------------------------------------------------------------- CSV
@@ -682,7 +660,7 @@ def import_csv(
                         j = int(order[np.flatnonzero(bad)[0]])
                         raise fail(f"{path}:{lines[j]}", f"column {cols[size] + 1} ({size!r}): must be positive")
                     if check_drum:
-                        _check_inside(where, pos, d, drum, "--units")
+                        check_inside(where, pos, d, drum, "--units")
                     ref_ids, ref_d = ids_sorted, d
                     cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "csv",
                                                      "units": units or "si", "columns": mapping,
@@ -692,7 +670,7 @@ def import_csv(
                                               config_hash=config_hash(cfg), label=out)
                 else:
                     if check_drum:
-                        _check_inside(where, pos, d, drum, "--units")
+                        check_inside(where, pos, d, drum, "--units")
                     what = _id_change(ref_ids, ids_sorted)
                     if what:
                         raise fail(where, f"frame {fkey} has {ids.size} beads, the first frame {ref_ids.size} ({what})")
@@ -714,7 +692,7 @@ def import_csv(
         if first_step is not None and last is not None:
             raise fail(sources[0], f"no frames at or after step {first_step} (--first-step)")
         raise fail(sources[0], "no data rows after the header")
-    return _finish(writer, tmp, out)
+    return finish(writer, tmp, out)
 
 
 # --------------------------------------------------------------------------- H5MD from other tools
@@ -825,7 +803,7 @@ def _diameters(diameter, n_beads: int | None):
 
 
 def import_trajectory(src, out, fmt: str, drum: Drum | None, **options) -> H5MDRun:
-    """Dispatch on ``fmt`` ('lammps', 'liggghts', 'csv' or 'h5md') for ``drumflow import``."""
+    """Dispatch on ``fmt`` ('lammps', 'liggghts', 'csv', 'h5md' or 'vtk') for ``drumflow import``."""
     key = str(fmt).lower()
     if key in ("lammps", "liggghts", "dump"):
         if drum is None:
@@ -839,6 +817,13 @@ def import_trajectory(src, out, fmt: str, drum: Drum | None, **options) -> H5MDR
         return import_csv(src, out, drum, **options)
     if key == "h5md":
         return import_h5md(src, out, drum, **options)
+    if key == "vtk":
+        if drum is None:
+            raise DrumflowError("--format vtk needs the drum: --drum-radius R (with --drum-center X Z, "
+                                "--omega W or --rpm X, --gravity G)")
+        from .vtk_particles import import_vtk
+
+        return import_vtk(src, out, drum, **options)
     raise DrumflowError(f"--format {fmt!r} is unknown: allowed {', '.join(IMPORT_FORMATS)}")
 
 
@@ -850,6 +835,7 @@ _FORMAT_OPTIONS = {
     "liggghts": ("timestep", "units", "first_step", "plane"),
     "csv": ("units", "first_step", "columns"),
     "h5md": ("first_step", "plane", "group", "diameter"),
+    "vtk": ("timestep", "units", "first_step", "plane", "columns", "bodies"),
 }
 
 

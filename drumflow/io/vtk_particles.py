@@ -1,0 +1,310 @@
+"""Particle series in VTK files: ``drumflow import --format vtk`` (docs/formats.md, section 7).
+
+The files are read with VTK's own readers (the ``vtk`` extra): XML PolyData ``.vtp``,
+UnstructuredGrid ``.vtu`` (with or without cells), multiblock ``.vtm``/``.vtmb`` (the block
+named ``rigids``, else the first with points), legacy ``.vtk``, and a ``.pvd`` collection (its
+``timestep`` is the time of each file).  One file is one frame; several files are ordered by
+the last number in their names (the step or iteration the codes put there).
+
+Arrays are found by name, the first present of (``--columns FIELD=NAME`` overrides):
+
+=========  ===========================================================================
+field      names tried, with the codes that write them
+=========  ===========================================================================
+id         ``id`` (LAMMPS/LIGGGHTS, drumflow), ``ids`` (Yade), ``Ids`` (LMGC90), ``Id`` (MercuryDPM)
+velocity   ``v`` (LIGGGHTS), ``linVelVec`` (Yade), ``Velocy`` (LMGC90), ``Velocity`` (MercuryDPM),
+           ``velocity`` (drumflow)
+radius     ``radius`` (LIGGGHTS), ``radii`` (Yade), ``Radius`` (MercuryDPM); or diameter: ``diameter``
+omega      ``omega`` (LIGGGHTS), ``angVelVec`` (Yade), ``AngularVelocity`` (MercuryDPM), ``angular_velocity``
+           (drumflow, a scalar), ``Spin Z`` (LMGC90, a scalar); optional
+=========  ===========================================================================
+
+A 3-vector spin gives the drum plane's counter-clockwise spin as for the text dumps (``-omega_y``
+for the plane xz, ``+omega_z`` for xy); a scalar is taken as that spin already.  Time: the
+``.pvd``'s ``timestep``, else the file's own (a ``TimeValue`` field, MercuryDPM's ``<!-- time T-->``
+comment), else step x ``--timestep``; ``--timestep`` given wins over all (LIGGGHTS's ``.pvd``
+counts frames, not seconds).  LMGC90 writes no radius: ``--bodies BODIES.DAT`` gives it, from the
+``byrd=`` of each body's DISKx contactor (bodies numbered from 1 in file order, as its ``Ids``).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..types import Drum, DrumflowError
+from ._common import fail, plane_axes, require_file, unit_system
+from ._ingest import Particles, ingest
+from .h5md import H5MDRun
+
+__all__ = ["import_vtk", "read_bodies_radii", "VTK_FIELDS"]
+
+VTK_FIELDS = {
+    "id": ("id", "ids", "Ids", "Id", "ID"),
+    "velocity": ("v", "linVelVec", "Velocy", "Velocity", "velocity", "vel"),
+    "radius": ("radius", "radii", "Radius"),
+    "diameter": ("diameter", "Diameter"),
+    "omega": ("omega", "angVelVec", "AngularVelocity", "angular_velocity", "Spin Z", "Spin"),
+}
+_SUFFIXES = (".vtu", ".vtp", ".vtm", ".vtmb", ".vtk")
+_TIME_COMMENT = re.compile(r"<!--\s*time\s+([-+0-9.eEdD]+)\s*-->")
+
+
+def _vtk():
+    try:
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        from vtkmodules.vtkIOLegacy import vtkGenericDataObjectReader
+        from vtkmodules.vtkIOXML import (
+            vtkXMLMultiBlockDataReader,
+            vtkXMLPolyDataReader,
+            vtkXMLUnstructuredGridReader,
+        )
+    except ImportError:
+        raise DrumflowError("--format vtk needs the vtk package: pip install 'drumflow[vtk]' (or pip install vtk)") \
+            from None
+    return {"vtk_to_numpy": vtk_to_numpy, ".vtu": vtkXMLUnstructuredGridReader, ".vtp": vtkXMLPolyDataReader,
+            ".vtm": vtkXMLMultiBlockDataReader, ".vtmb": vtkXMLMultiBlockDataReader, ".vtk": vtkGenericDataObjectReader}
+
+
+def _number(path: Path) -> int | None:
+    """The last integer in a file name (the step or iteration DEM codes write there)."""
+    found = re.findall(r"\d+", path.stem)  # Yade's spheres.<iter>.vtu: the stem keeps the iteration
+    return int(found[-1]) if found else None
+
+
+def _pvd(path: Path) -> list[tuple[float, Path]]:
+    """(time, file) of every DataSet of a .pvd collection, in file order."""
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise fail(path, f"is not a readable .pvd collection ({exc})") from None
+    sets = root.findall("./Collection/DataSet")
+    if root.get("type") != "Collection" or not sets:
+        raise fail(path, "is not a .pvd collection (no <Collection> of <DataSet> elements)")
+    out = []
+    for k, ds in enumerate(sets):
+        name, t = ds.get("file"), ds.get("timestep")
+        if not name:
+            raise fail(path, f"DataSet {k} has no file attribute")
+        try:
+            time = float(t) if t is not None else float(k)
+        except ValueError:
+            raise fail(path, f"DataSet {k}: timestep {t!r} is not a number") from None
+        out.append((time, path.parent / name))
+    return out
+
+
+def _frames_of(sources: Sequence[Path]) -> list[tuple[float | None, Path]]:
+    """(time from a .pvd or None, file) in recording order."""
+    if len(sources) == 1 and sources[0].suffix.lower() == ".pvd":
+        return _pvd(sources[0])
+    for p in sources:
+        if p.suffix.lower() not in _SUFFIXES:
+            raise fail(p, f"is not a VTK file this importer reads ({', '.join(_SUFFIXES)}, or one .pvd)")
+    numbered = [(_number(p), k, p) for k, p in enumerate(sources)]
+    if all(n is not None for n, _, _ in numbered):
+        numbered.sort()
+    return [(None, p) for _, _, p in numbered]
+
+
+def _dataset(V, path: Path):
+    """The dataset of one file with points (a multiblock: the block named rigids, else the first with points)."""
+    require_file(path, "a VTK file")
+    reader = V[path.suffix.lower()]()
+    reader.SetFileName(str(path))
+    reader.Update()
+    data = reader.GetOutput()
+    if data is None or reader.GetErrorCode() != 0:
+        raise fail(path, "VTK could not read it (damaged, or not the format its name says)")
+    if data.IsA("vtkMultiBlockDataSet"):
+        blocks = []
+        for k in range(data.GetNumberOfBlocks()):
+            name = data.GetMetaData(k).Get(data.NAME()) if data.HasMetaData(k) else None
+            blocks.append((name, data.GetBlock(k)))
+        chosen = next((b for n, b in blocks if n == "rigids"), None)
+        if chosen is None:
+            chosen = next((b for _, b in blocks if b is not None and b.IsA("vtkPointSet")
+                           and b.GetNumberOfPoints() > 0), None)
+        if chosen is None:
+            raise fail(path, f"no block with points (blocks: {', '.join(str(n) for n, _ in blocks) or 'none'})")
+        data = chosen
+    if not data.IsA("vtkPointSet") or data.GetNumberOfPoints() == 0:
+        raise fail(path, "holds no points")
+    return data
+
+
+def _arrays(V, data) -> dict[str, np.ndarray]:
+    pd = data.GetPointData()
+    return {pd.GetArrayName(k): V["vtk_to_numpy"](pd.GetArray(k)) for k in range(pd.GetNumberOfArrays())
+            if pd.GetArrayName(k)}
+
+
+def _file_time(V, data, path: Path) -> float | None:
+    """A time the file holds itself: a TimeValue field array, or MercuryDPM's comment."""
+    fd = data.GetFieldData()
+    arr = fd.GetArray("TimeValue") if fd is not None else None
+    if arr is not None and arr.GetNumberOfTuples() >= 1:
+        return float(V["vtk_to_numpy"](arr).reshape(-1)[0])
+    if path.suffix.lower() in (".vtu", ".vtp"):
+        with open(path, "rb") as fh:
+            head = fh.read(512).decode("latin-1")
+        m = _TIME_COMMENT.search(head)
+        if m:
+            return float(m.group(1).replace("D", "E").replace("d", "e"))
+    return None
+
+
+def _find(arrays: dict, field: str, mapping: dict, path: Path, required: bool = True):
+    if field in mapping:
+        name = mapping[field]
+        if name not in arrays:
+            raise fail(path, f"--columns {field}={name}: no point array {name!r} (arrays: {', '.join(arrays)})")
+        return name
+    for name in VTK_FIELDS[field]:
+        if name in arrays:
+            return name
+    if required:
+        raise fail(path, f"no point array for the {field} ({' or '.join(VTK_FIELDS[field])}); name it with "
+                         f"--columns {field}=NAME (arrays: {', '.join(arrays) or 'none'})")
+    return None
+
+
+def read_bodies_radii(path) -> dict[int, float]:
+    """Body number (from 1, in file order) -> radius (file units) of its first DISKx contactor, from an
+    LMGC90 bodies file (BODIES.DAT / BODIES.OUT: ``$bdyty`` blocks, ``DISKx ... byrd= r``)."""
+    path = Path(path)
+    require_file(path, "an LMGC90 bodies file")
+    radii: dict[int, float] = {}
+    body = 0
+    with open(path, encoding="latin-1") as fh:
+        for line in fh:
+            s = line.strip()
+            if s.startswith("$bdyty"):
+                body += 1
+            elif s.startswith("DISKx") and "byrd=" in s and body and body not in radii:
+                text = s.split("byrd=", 1)[1].split()[0].replace("D", "E").replace("d", "e")
+                try:
+                    radii[body] = float(text)
+                except ValueError:
+                    raise fail(path, f"body {body}: byrd= {text!r} is not a number") from None
+    if not radii:
+        raise fail(path, "holds no DISKx contactor with byrd= (is it an LMGC90 BODIES.DAT?)")
+    return radii
+
+
+def _parse_columns(spec) -> dict[str, str]:
+    if spec is None:
+        return {}
+    if isinstance(spec, dict):
+        pairs = dict(spec)
+    else:
+        pairs = {}
+        for item in str(spec).split(","):
+            if "=" not in item:
+                raise DrumflowError(f"--columns {spec!r}: {item!r} is not FIELD=NAME")
+            k, v = item.split("=", 1)
+            pairs[k.strip()] = v.strip()
+    unknown = sorted(set(pairs) - set(VTK_FIELDS))
+    if unknown:
+        raise DrumflowError(f"--columns: unknown field {unknown[0]!r} for --format vtk; allowed "
+                            f"{', '.join(VTK_FIELDS)}")
+    return pairs
+
+
+def import_vtk(src, out, drum: Drum, *, force: bool = False, plane: str | None = None, units: str | None = None,
+               timestep: float | None = None, first_step: int | None = None, columns=None, bodies=None,
+               check_drum: bool = True) -> H5MDRun:
+    """Import a particle series in VTK files (see the module docstring) into H5MD.
+
+    src       : one .pvd collection, or the frame files (one per frame; ordered by the number in
+                their names)
+    plane     : the two source axes of the drum plane (default: the two that vary when the third is
+                constant, as in a 2D run; refused when all three vary)
+    units     : si (default), mm, cgs, micro, nano: the files' lengths and times
+    timestep  : time = step x timestep, the step being the number in the file name (or the frame
+                index); overrides the times the files give
+    first_step : skip the frames before this step
+    columns   : {field: array name} or 'id=Ids,velocity=Velocy,...' for names of another layout
+    bodies    : LMGC90's BODIES.DAT, for the radii its VTK files lack
+    """
+    V = _vtk()
+    sources = [Path(p) for p in ([src] if isinstance(src, (str, Path)) else src)]
+    if not sources:
+        raise DrumflowError("import: no source file given")
+    mapping = _parse_columns(columns)
+    length, tscale = unit_system(units, sources[0])
+    if timestep is not None and not (np.isfinite(timestep) and timestep > 0):
+        raise DrumflowError(f"--timestep {timestep!r} is out of range: allowed (0, inf) (file time units)")
+    if first_step is not None and int(first_step) < 0:
+        raise DrumflowError(f"--first-step {first_step!r} is out of range: allowed [0, inf)")
+    radii_by_body = read_bodies_radii(bodies) if bodies is not None else None
+    files = _frames_of(sources)
+    config = json.dumps({"source": [str(p) for p in sources], "format": "vtk", "plane": plane, "units": units or "si",
+                         "timestep": timestep, "first_step": first_step, "columns": mapping,
+                         "bodies": None if bodies is None else str(bodies)})
+
+    def frames() -> Iterator[Particles]:
+        axes = None if plane is None else plane_axes(plane, sources[0])
+        for k, (pvd_time, path) in enumerate(files):
+            step = _number(path)
+            if step is None:  # no number in the name: the frame's index
+                step = k
+            if first_step is not None and step < first_step:
+                continue
+            data = _dataset(V, path)
+            pts = V["vtk_to_numpy"](data.GetPoints().GetData()).astype(float)
+            arrays = _arrays(V, data)
+            if axes is None:  # from the first frame: the plane is the two axes that vary
+                flat = [i for i in range(3) if np.ptp(pts[:, i]) == 0.0]
+                if len(flat) != 1:
+                    raise fail(path, "the particles vary along x, y and z: name the drum plane with --plane xz|xy|yz")
+                a, b = [i for i in range(3) if i != flat[0]]
+                axes = plane_axes("xyz"[a] + "xyz"[b], path)
+            a, b, c, sign = axes
+            where = str(path)
+            ids = arrays[_find(arrays, "id", mapping, path)].reshape(-1)
+            if not np.all(ids == np.round(ids)):
+                raise fail(path, "the particle ids are not integers")
+            vel3 = arrays[_find(arrays, "velocity", mapping, path)]
+            if vel3.ndim != 2 or vel3.shape[1] < 2:
+                raise fail(path, "the velocity array is not a vector")
+            r_name = _find(arrays, "radius", mapping, path, required=False)
+            d_name = None if r_name else _find(arrays, "diameter", mapping, path, required=False)
+            if r_name:
+                d = 2.0 * arrays[r_name].reshape(-1)
+            elif d_name:
+                d = arrays[d_name].reshape(-1).astype(float)
+            elif radii_by_body is not None:
+                missing = [int(i) for i in ids if int(i) not in radii_by_body]
+                if missing:
+                    raise fail(path, f"particle id {missing[0]} has no DISKx radius in --bodies {bodies}")
+                d = 2.0 * np.array([radii_by_body[int(i)] for i in ids])
+            else:
+                raise fail(path, "no radius or diameter array (LMGC90 writes none: pass --bodies BODIES.DAT; "
+                                 "other layouts: --columns radius=NAME)")
+            w_name = _find(arrays, "omega", mapping, path, required=False)
+            spin = None
+            if w_name is not None:
+                w = arrays[w_name]
+                spin = (sign * w[:, c] if w.ndim == 2 and w.shape[1] == 3 else w.reshape(-1)) / tscale
+            if timestep is not None:
+                t = step * float(timestep) * tscale
+            elif pvd_time is not None:
+                t = pvd_time * tscale
+            else:
+                own = _file_time(V, data, path)
+                if own is None:
+                    raise fail(path, "the file holds no time (no .pvd, no TimeValue, no '<!-- time -->'): pass "
+                                     "--timestep S, time = step x S with the step in the file name")
+                t = own * tscale
+            vel = vel3[:, [a, b]].astype(float) * (length / tscale)
+            yield Particles(where=where, step=int(step), time=float(t), ids=ids.astype(np.int64),
+                            position=pts[:, [a, b]] * length, velocity=vel, diameter=d * length, spin=spin)
+
+    return ingest(frames(), out, drum, config, force=force, check_drum=check_drum,
+                  hint=f"--plane (now {plane or 'from the data'}), --units")
