@@ -392,12 +392,13 @@ def _floor_html(result) -> str:
     """The floors of the scatter about F and G per phase, with their intervals, as a table."""
     rows = ["<h2>Statistics: the scatter about F and G</h2><p>A floor compatible with zero says the scatter is "
             "statistical; a floor above zero is a departure from T = F(ψ) and from the G relation that more data "
-            "will not remove (docs/results.md, 'Statistics').</p><table><tr><th>quantity, phase</th>"
-            "<th>noise per independent frame</th><th>floor</th><th>95 % interval</th><th>n_eff per frame</th></tr>"]
+            "will not remove (docs/results.md, 'Statistics').</p><table><tr><th>quantity, phase</th><th>unit</th>"
+            "<th>noise per independent frame (unit)</th><th>floor (unit)</th><th>95 % interval of the floor (unit)</th>"
+            "<th>n_eff per frame (-)</th></tr>"]
     for key, fit in (result.get("fits") or {}).items():
         lo, hi = fit["floor_interval"]
-        rows.append(f"<tr><td>{html.escape(key.replace('_', ', '))}</td><td>{_fmt(fit['noise'])} "
-                    f"{html.escape(fit.get('units', ''))}</td><td>{_fmt(fit['floor'])}</td><td>[{_fmt(lo)}, "
+        rows.append(f"<tr><td>{html.escape(key.replace('_', ', '))}</td><td>{html.escape(fit.get('units', ''))}</td>"
+                    f"<td>{_fmt(fit['noise'])}</td><td>{_fmt(fit['floor'])}</td><td>[{_fmt(lo)}, "
                     f"{_fmt(hi)}]</td><td>{_fmt(fit.get('n_eff_per_frame'))}</td></tr>")
     return "".join(rows) + "</table>"
 
@@ -408,11 +409,11 @@ def _study_html(study) -> str:
     rows = [f"<h2>Study: {html.escape(', '.join(keys))}</h2>",
             "<p>Error bars: the standard error over a point's packings where it has two or more (of their mean, "
             "or the jackknife of a file that merges them); for one packing, the jackknife over blocks of its "
-            "frames, scaled where the paper drum's 6 rpm packings showed it to understate their spread "
+            "frames, scaled where the paper drum's 6 and 15 rpm packings showed it to understate their spread "
             "(<code>drumflow/data/seed_spread.json</code>); for a file without time blocks, that packing "
             "spread (relative) where known, else the fit's standard error (which understates it). The source "
             "is given per cell.</p>",
-            "<table><tr>" + "".join(f"<th>{html.escape(k)}</th>" for k in keys)
+            "<table><tr>" + "".join(f"<th>{html.escape(k)}{' (rpm)' if k == 'drum.rpm' else ''}</th>" for k in keys)
             + "".join(f"<th>{html.escape(STUDY_QUANTITIES[n][0])} ({html.escape(STUDY_QUANTITIES[n][1])})</th>"
                       for n in STUDY_QUANTITIES) + "</tr>"]
     for p in study["points"]:

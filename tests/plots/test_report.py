@@ -19,6 +19,47 @@ ALL_SPEEDS = ["F_all", "G_all", "K_table", "flow_vs_speed", "collapse",
 STUDY = ["study_trends", "study_families"]  # two speeds or more are a study of the speed
 
 
+def _tables(page: str) -> list[list[list[str]]]:
+    """Every <table> of an HTML page as rows of cell texts (the standard library's parser: the page must
+    parse, every table closed)."""
+    from html.parser import HTMLParser
+
+    class Tables(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.tables, self.open_tables = [], 0
+            self.row = self.cell = None
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "table":
+                self.tables.append([])
+                self.open_tables += 1
+            elif tag == "tr":
+                self.row = []
+            elif tag in ("td", "th"):
+                self.cell = []
+
+        def handle_endtag(self, tag):
+            if tag in ("td", "th") and self.cell is not None:
+                self.row.append("".join(self.cell).strip())
+                self.cell = None
+            elif tag == "tr" and self.row is not None:
+                self.tables[-1].append(self.row)
+                self.row = None
+            elif tag == "table":
+                self.open_tables -= 1
+
+        def handle_data(self, data):
+            if self.cell is not None:
+                self.cell.append(data)
+
+    parser = Tables()
+    parser.feed(page)
+    parser.close()
+    assert parser.open_tables == 0, "a <table> is not closed"
+    return parser.tables
+
+
 def _check_outputs(out_dir: Path, result, expected_names, formats):
     assert set(result["figures"]) == set(expected_names)
     for name in expected_names:
@@ -38,6 +79,14 @@ def _check_outputs(out_dir: Path, result, expected_names, formats):
     shown = set(re.findall(r'<img src="([^"]+)"', page))
     for name in expected_names:  # every figure appears on the page
         assert f"{name}.png" in shown
+    assert "<script" not in page and "@import" not in page  # offline: nothing to fetch, no script to run
+    tables = _tables(page)
+    assert tables
+    for rows in tables:  # every table parses: a header row, then rows of as many cells, none empty
+        assert len(rows) >= 2 and rows[0], rows[:1]
+        for row in rows[1:]:
+            assert len(row) == len(rows[0]), (rows[0], row)
+            assert all(cell for cell in row), row
     return page
 
 
