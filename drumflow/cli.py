@@ -312,89 +312,118 @@ def main(argv=None) -> int:
         return 130
 
 
-def _dispatch(args) -> int:
+def _simulate(args) -> int:
     from . import pipeline
 
-    if args.verb == "simulate":
-        cfg = None
-        if args.resume and args.out.exists() and all(getattr(args, k) is None for k in _SIM_OPTIONS):
-            cfg = _resume_config(args)  # continue it as it was started
-        if cfg is None:
-            cfg = _config(args)  # with options: they must be the ones it was started with
-        summary = pipeline.simulate_to_file(cfg, args.out, force=args.force, resume=args.resume,
-                                         progress=not args.no_progress)
-        print(json.dumps(summary, indent=1))
-        print(f"wrote {args.out}", file=sys.stderr)
-        return 0
-    if args.verb in ("analyze", "closure"):
-        warn = lambda msg: print(f"drumflow {args.verb}: {msg}", file=sys.stderr)  # noqa: E731
-        try:
-            if args.verb == "analyze":
-                fields, result = pipeline.analyze_files(args.runs, args.out, _analysis(args), force=args.force,
-                                                        progress=not args.no_progress,
-                                                        require_closure=args.require_closure, log=warn)
-            else:
-                fields, result = pipeline.closure_file(args.fields, args.out, _closure_options(args), force=args.force,
-                                                       require_closure=args.require_closure, log=warn)
-        except pipeline.ClosureIncomplete as exc:
-            print(f"drumflow {args.verb}: error: {exc}", file=sys.stderr)
-            return EXIT_CLOSURE_INCOMPLETE
-        print(f"theta = {fields.theta_deg:.2f} deg, K = {result.K:.3f} +- {result.K_err:.3f}, "
-              f"nu* = {result.nu_star:.4f} +- {result.nu_star_err:.4f}, R2_F = {result.R2_F:.3f}, "
-              f"R2_G = {result.R2_G:.3f}")
-        print(f"wrote {args.out or args.fields}", file=sys.stderr)
-        return 0
-    if args.verb == "report":
-        written = pipeline.report_files(args.fields, args.out, force=args.force, formats=tuple(args.formats))
-        print(f"wrote {len(written['files'])} files into {args.out} (open {written['html']})", file=sys.stderr)
-        return 0
-    if args.verb in ("sweep", "reproduce"):
-        from .sweep import run_sweep
+    cfg = None
+    if args.resume and args.out.exists() and all(getattr(args, k) is None for k in _SIM_OPTIONS):
+        cfg = _resume_config(args)  # continue it as it was started
+    if cfg is None:
+        cfg = _config(args)  # with options: they must be the ones it was started with
+    summary = pipeline.simulate_to_file(cfg, args.out, force=args.force, resume=args.resume,
+                                        progress=not args.no_progress)
+    print(json.dumps(summary, indent=1))
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
 
-        cfg = _config(args, allow_study=True)
-        speeds, runs, axes = _study(args)
-        result = run_sweep(cfg, speeds, runs, args.out, workers=args.workers, scheduler=args.scheduler,
-                           force=args.force, analyze=True, report=args.verb == "reproduce",
-                           analysis=_analysis(args), axes=axes)
-        if args.verb == "sweep":
-            print(json.dumps(result, indent=1, default=str))
+
+def _analyze(args) -> int:
+    """analyze and closure: the fields and their closure, one line of numbers; exit 3 when the closure
+    was required and is incomplete (docs/formats.md, section 8)."""
+    from . import pipeline
+
+    warn = lambda msg: print(f"drumflow {args.verb}: {msg}", file=sys.stderr)  # noqa: E731
+    try:
+        if args.verb == "analyze":
+            fields, result = pipeline.analyze_files(args.runs, args.out, _analysis(args), force=args.force,
+                                                    progress=not args.no_progress,
+                                                    require_closure=args.require_closure, log=warn)
         else:
-            print(_reproduce_lines(result, args.out))
-        return 0
-    if args.verb == "import":
-        from .io.importers import cli_drum, cli_options, import_trajectory
+            fields, result = pipeline.closure_file(args.fields, args.out, _closure_options(args), force=args.force,
+                                                   require_closure=args.require_closure, log=warn)
+    except pipeline.ClosureIncomplete as exc:
+        print(f"drumflow {args.verb}: error: {exc}", file=sys.stderr)
+        return EXIT_CLOSURE_INCOMPLETE
+    print(f"theta = {fields.theta_deg:.2f} deg, K = {result.K:.3f} +- {result.K_err:.3f}, "
+          f"nu* = {result.nu_star:.4f} +- {result.nu_star_err:.4f}, R2_F = {result.R2_F:.3f}, "
+          f"R2_G = {result.R2_G:.3f}")
+    print(f"wrote {args.out or args.fields}", file=sys.stderr)
+    return 0
 
-        drum = cli_drum(args.format, radius=args.drum_radius, center=args.drum_center, omega=args.omega,
-                        rpm=args.rpm, gravity=args.gravity)
-        options = cli_options(args.format, timestep=args.timestep, units=args.units, first_step=args.first_step,
-                              plane=args.plane, columns=args.columns, group=args.group, diameter=args.diameter,
-                              bodies=args.bodies)
-        run = import_trajectory(args.source, args.out, args.format, drum, force=args.force, **options)
-        print(json.dumps({"out": str(args.out), "beads": run.n_beads, "frames": run.n_frames,
-                          "steps": [int(run.steps[0]), int(run.steps[-1])],
-                          "time_s": [float(run.times[0]), float(run.times[-1])],
-                          "drum": {"radius_m": run.drum.radius, "center_m": list(run.drum.center),
-                                   "omega_rad_s": run.drum.omega, "gravity_m_s2": list(run.drum.gravity)}}, indent=1))
-        print(f"wrote {args.out}: {run.n_frames} frames of {run.n_beads} beads", file=sys.stderr)
-        return 0
-    if args.verb == "config":
-        import tomllib
 
-        from .presets import render
+def _report(args) -> int:
+    from . import pipeline
 
-        cfg = _config(args)
-        name = args.preset
-        if name is None and args.config is not None:
-            name = tomllib.loads(args.config.read_text()).get("preset")
-        sys.stdout.write(render(cfg, name or "paper"))
-        return 0
-    if args.verb == "export-vtk":
-        from .io import export_vtk
+    written = pipeline.report_files(args.fields, args.out, force=args.force, formats=tuple(args.formats))
+    print(f"wrote {len(written['files'])} files into {args.out} (open {written['html']})", file=sys.stderr)
+    return 0
 
-        written = export_vtk(args.source, args.out, force=args.force)
-        print(f"wrote {len(written)} files into {args.out}", file=sys.stderr)
-        return 0
-    raise DrumflowError(f"unknown verb {args.verb!r}")  # argparse already refuses this
+
+def _sweep(args) -> int:
+    """sweep and reproduce (which adds the report and prints a few lines instead of the sweep's record)."""
+    from .sweep import run_sweep
+
+    cfg = _config(args, allow_study=True)
+    speeds, runs, axes = _study(args)
+    result = run_sweep(cfg, speeds, runs, args.out, workers=args.workers, scheduler=args.scheduler,
+                       force=args.force, analyze=True, report=args.verb == "reproduce",
+                       analysis=_analysis(args), axes=axes)
+    if args.verb == "sweep":
+        print(json.dumps(result, indent=1, default=str))
+    else:
+        print(_reproduce_lines(result, args.out))
+    return 0
+
+
+def _import(args) -> int:
+    from .io.importers import cli_drum, cli_options, import_trajectory
+
+    drum = cli_drum(args.format, radius=args.drum_radius, center=args.drum_center, omega=args.omega,
+                    rpm=args.rpm, gravity=args.gravity)
+    options = cli_options(args.format, timestep=args.timestep, units=args.units, first_step=args.first_step,
+                          plane=args.plane, columns=args.columns, group=args.group, diameter=args.diameter,
+                          bodies=args.bodies)
+    run = import_trajectory(args.source, args.out, args.format, drum, force=args.force, **options)
+    print(json.dumps({"out": str(args.out), "beads": run.n_beads, "frames": run.n_frames,
+                      "steps": [int(run.steps[0]), int(run.steps[-1])],
+                      "time_s": [float(run.times[0]), float(run.times[-1])],
+                      "drum": {"radius_m": run.drum.radius, "center_m": list(run.drum.center),
+                               "omega_rad_s": run.drum.omega, "gravity_m_s2": list(run.drum.gravity)}}, indent=1))
+    print(f"wrote {args.out}: {run.n_frames} frames of {run.n_beads} beads", file=sys.stderr)
+    return 0
+
+
+def _print_config(args) -> int:
+    import tomllib
+
+    from .presets import render
+
+    cfg = _config(args)
+    name = args.preset
+    if name is None and args.config is not None:
+        name = tomllib.loads(args.config.read_text()).get("preset")
+    sys.stdout.write(render(cfg, name or "paper"))
+    return 0
+
+
+def _export_vtk(args) -> int:
+    from .io import export_vtk
+
+    written = export_vtk(args.source, args.out, force=args.force)
+    print(f"wrote {len(written)} files into {args.out}", file=sys.stderr)
+    return 0
+
+
+# verb -> what runs it (each a thin layer over the Python API)
+VERBS = {"simulate": _simulate, "analyze": _analyze, "closure": _analyze, "report": _report, "sweep": _sweep,
+         "reproduce": _sweep, "import": _import, "config": _print_config, "export-vtk": _export_vtk}
+
+
+def _dispatch(args) -> int:
+    run = VERBS.get(args.verb)
+    if run is None:  # argparse already refuses this
+        raise DrumflowError(f"unknown verb {args.verb!r}")
+    return run(args)
 
 
 if __name__ == "__main__":  # pragma: no cover

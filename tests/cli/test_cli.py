@@ -53,3 +53,13 @@ def test_console_script_help():
     assert out.returncode == 0
     for verb in ("simulate", "analyze", "report", "sweep", "reproduce", "import", "export-vtk"):
         assert verb in out.stdout
+
+
+def test_every_verb_of_the_parser_has_its_runner_and_no_other():
+    """The dispatch table and the parser name the same verbs (a verb added to one only fails here)."""
+    import argparse
+
+    from drumflow.cli import VERBS, _parser
+
+    (sub,) = [a for a in _parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    assert set(sub.choices) == set(VERBS)

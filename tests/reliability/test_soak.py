@@ -61,7 +61,7 @@ def test_soak_quick_drum(tmp_path, rpm, turns):
 # simulate_to_file checkpoints after settling, every pipeline.CHECKPOINT_EVERY frames and at the end;
 # a checkpoint goes to one of two slots /checkpoint/a, /checkpoint/b of the trajectory file, the
 # attribute /checkpoint@current names the complete one, and the slot's _n_frames the frames written
-# when it was taken (drumflow/io/h5md.py, TrajectoryWriter.write_checkpoint).
+# when it was taken (drumflow/io/h5md/writer.py, TrajectoryWriter.write_checkpoint).
 
 TINY_FRAMES = 25  # TINY's protocol.frames
 
