@@ -16,7 +16,7 @@ Methods, in short (details in each module):
   cells clipped by the drum wall and by a disk of 1 d about each bead (the
   free-surface cap); q from the circulation around the cell dilated by 2,
   over the dilated area; beads on the wall or the cap get no q.
-- psi (:mod:`.fields`): exact integral of the piecewise-linear vx profile of
+- psi (:mod:`.stream`): exact integral of the piecewise-linear vx profile of
   each column from the exact wall height.
 """
 
@@ -38,7 +38,7 @@ from .core import (
     fields_from_accumulators,
     subset_fields,
 )
-from .fields import phase_map, stream_function
+from .stream import phase_map, stream_function
 from .voronoi import VoronoiCells, voronoi_cells
 
 __all__ = [

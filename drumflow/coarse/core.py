@@ -27,8 +27,8 @@ from ._kernels import bilinear
 from ._validate import check_frame, check_run, compare_drums, run_label
 from .accumulators import GridAccumulator
 from .axes import AnalysisGrid, _progress, analysis_grid, free_surface_slope, time_blocks
-from .fields import phase_map, stream_function
 from .observables import OBSERVABLES, frame_observables
+from .stream import phase_map, stream_function
 from .voronoi import voronoi_cells
 
 __all__ = ["coarse_grain", "accumulate_run", "accumulate_local_temperature",
