@@ -4,7 +4,8 @@
   (returns an :class:`H5MDRun` that streams frames from disk),
   :func:`read_checkpoint`, :func:`copy_trajectory`
 - imports from other tools: :func:`import_lammps`, :func:`import_csv`,
-  :func:`import_h5md`, :func:`import_trajectory`
+  :func:`import_h5md`, :func:`import_vtk` (VTK particle files; needs the vtk extra),
+  :func:`import_trajectory`
 - fields, NetCDF-4 with CF attributes: :func:`write_fields`, :func:`read_fields`
 - ParaView: :func:`export_vtk`
 
@@ -25,6 +26,7 @@ from .h5md import (
 )
 from .importers import IMPORT_FORMATS, import_csv, import_h5md, import_lammps, import_trajectory
 from .vtk import export_vtk
+from .vtk_particles import import_vtk
 
 __all__ = [
     "TrajectoryWriter",
@@ -38,6 +40,7 @@ __all__ = [
     "import_lammps",
     "import_csv",
     "import_h5md",
+    "import_vtk",
     "import_trajectory",
     "IMPORT_FORMATS",
     "write_fields",

@@ -22,7 +22,7 @@ from ..types import Drum, Frame
 from ._common import config_hash, fail, prepare_output
 from .h5md import H5MDRun, TrajectoryWriter, read_trajectory
 
-__all__ = ["Particles", "ingest", "check_inside", "finish"]
+__all__ = ["Particles", "ingest", "check_inside", "finish", "id_change"]
 
 
 @dataclass(frozen=True)
@@ -70,11 +70,26 @@ def finish(writer, tmp: Path, out: Path) -> H5MDRun:
     return read_trajectory(out)
 
 
-def ingest(frames: Iterable[Particles], out, drum: Drum, config_json: str, *, force: bool = False,
-           check_drum: bool = True, hint: str = "--plane, --units") -> H5MDRun:
-    """Check and write ``frames`` (in recording order) as the H5MD trajectory ``out``."""
+def id_change(ref_ids: np.ndarray, ids: np.ndarray) -> str | None:
+    """None if a frame holds exactly the first frame's (sorted) ids, else what changed."""
+    if ids.shape == ref_ids.shape and not np.any(ids != ref_ids):
+        return None
+    missing = np.setdiff1d(ref_ids, ids)
+    extra = np.setdiff1d(ids, ref_ids)
+    return f"id {missing[0]} missing" if missing.size else f"new id {extra[0]}"
+
+
+def ingest(frames: Iterable[Particles], out, drum: Drum, config_json, *, force: bool = False,
+           check_drum: bool = True, hint: str = "--plane, --units", noun: str = "particles") -> H5MDRun:
+    """Check and write ``frames`` (in recording order) as the H5MD trajectory ``out``.
+
+    config_json : the JSON recorded as the trajectory's configuration, or a callable giving it at the
+                  first frame (a reader that learns its plane or units there)
+    noun        : what the messages call the particles ("atoms" for a LAMMPS dump, "beads", ...)
+    """
     out = prepare_output(out, force, "trajectory file")
     tmp = temp_sibling(out)
+    single = noun[:-1] if noun.endswith("s") else noun  # "atom", "bead", "particle"
     writer = None
     ref_ids = ref_d = None
     last_step = None
@@ -87,7 +102,7 @@ def ingest(frames: Iterable[Particles], out, drum: Drum, config_json: str, *, fo
             ids_sorted = ids[order].astype(np.int64)
             dup = np.flatnonzero(np.diff(ids_sorted) == 0)
             if dup.size:
-                raise fail(p.where, f"particle id {ids_sorted[dup[0]]} appears twice")
+                raise fail(p.where, f"{single} id {ids_sorted[dup[0]]} appears twice")
             pos = np.asarray(p.position, float)[order]
             vel = np.asarray(p.velocity, float)[order]
             d = np.asarray(p.diameter, float)[order]
@@ -95,31 +110,33 @@ def ingest(frames: Iterable[Particles], out, drum: Drum, config_json: str, *, fo
             for name, a in (("position", pos), ("velocity", vel), ("size", d), ("angular velocity", spin)):
                 if a is not None and not np.isfinite(a).all():
                     k = int(np.flatnonzero(~np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1))[0])
-                    raise fail(p.where, f"the {name} of particle id {ids_sorted[k]} is not finite")
+                    raise fail(p.where, f"the {name} of {single} id {ids_sorted[k]} is not finite")
             if last_step is not None and p.step <= last_step:
                 raise fail(p.where, f"step {p.step} comes after step {last_step} (files out of order?)")
             if check_drum:
                 check_inside(p.where, pos, d, drum, hint)
             if writer is None:
                 if np.any(d <= 0):
-                    raise fail(p.where, f"the size of particle id {ids_sorted[int(np.argmin(d))]} is not positive")
+                    raise fail(p.where, f"the size of {single} id {ids_sorted[int(np.argmin(d))]} is not positive")
                 flat = [ax for ax, col in (("x", 0), ("z", 1)) if ids.size > 1 and np.ptp(pos[:, col]) == 0.0]
                 if flat:
-                    raise fail(p.where, f"every particle has the same {flat[0]}: it is not an axis of the drum "
-                                        f"plane; check {hint}")
+                    raise fail(p.where, f"every {single} has the same {flat[0]} in step {p.step}: it is not an "
+                                        f"axis of the drum plane; check {hint}")
                 ref_ids, ref_d = ids_sorted, d
-                writer = TrajectoryWriter(tmp, drum, d, config_json=config_json, force=True,
+                cfg = config_json() if callable(config_json) else config_json
+                writer = TrajectoryWriter(tmp, drum, d, config_json=cfg, force=True,
                                           with_angular_velocity=spin is not None, ids=ids_sorted,
-                                          config_hash=config_hash(config_json), label=out)
+                                          config_hash=config_hash(cfg), label=out)
             else:
-                if ids_sorted.size != ref_ids.size or np.any(ids_sorted != ref_ids):
-                    raise fail(p.where, f"holds {ids.size} particles, the first frame {ref_ids.size} (other ids): "
-                                        "particles must not be inserted or deleted")
-                if not np.allclose(d, ref_d, rtol=1e-6, atol=0.0):
-                    j = int(np.flatnonzero(~np.isclose(d, ref_d, rtol=1e-6, atol=0.0))[0])
-                    raise fail(p.where, f"the diameter of particle id {ref_ids[j]} changes")
+                what = id_change(ref_ids, ids_sorted)
+                if what:
+                    raise fail(p.where, f"step {p.step} has {ids.size} {noun}, the first frame {ref_ids.size} "
+                                        f"({what}); {noun} must not be inserted or deleted")
+                if not np.allclose(d, ref_d, rtol=1e-9, atol=0.0):
+                    j = int(np.flatnonzero(~np.isclose(d, ref_d, rtol=1e-9, atol=0.0))[0])
+                    raise fail(p.where, f"the diameter of {single} id {ref_ids[j]} changes in step {p.step}")
                 if (spin is None) == writer.with_angular_velocity:
-                    raise fail(p.where, "an angular velocity in some frames only")
+                    raise fail(p.where, f"step {p.step}: an angular velocity in some frames only")
             writer.write(Frame(step=int(p.step), time=float(p.time), position=pos, velocity=vel,
                                angular_velocity=spin))
             hit("import")

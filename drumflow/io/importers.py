@@ -1,7 +1,9 @@
 """Import trajectories from other tools into drumflow's H5MD layout (``drumflow import``, docs/formats.md).
 
-Every importer streams frame by frame into :class:`~drumflow.io.h5md.TrajectoryWriter`
-(one frame in memory at a time) and returns the written file opened with
+Every text importer is a reader that yields one frame at a time as :class:`~drumflow.io._ingest.Particles`
+(each value checked where it stands in the file); :func:`~drumflow.io._ingest.ingest` makes the checks
+every format shares and writes the H5MD file (``--format vtk`` is such a reader too, in
+:mod:`drumflow.io.vtk_particles`).  Each returns the written file opened with
 :func:`~drumflow.io.h5md.read_trajectory`.  Errors are one-line
 :class:`~drumflow.types.DrumflowError` messages naming the file, the line
 number and, where it applies, the column.  An option at fault is named by its
@@ -27,11 +29,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .._faults import hit
-from ..types import Drum, DrumflowError, Frame
-from ._common import config_hash, fail, plane_axes, prepare_output, require_file, temp_sibling, unit_system
-from ._ingest import check_inside, finish
-from .h5md import H5MDRun, TrajectoryWriter, copy_trajectory, read_trajectory
+from ..types import Drum, DrumflowError
+from ._common import fail, plane_axes, prepare_output, require_file, unit_system
+from ._ingest import Particles, ingest
+from .h5md import H5MDRun, copy_trajectory, read_trajectory
 
 __all__ = ["import_lammps", "import_csv", "import_h5md", "import_trajectory", "parse_columns", "cli_options",
            "cli_drum", "IMPORT_FORMATS", "CSV_FIELDS"]
@@ -52,15 +53,6 @@ def _check_timestep(timestep) -> None:
     ok = isinstance(timestep, (int, float, np.floating, np.integer)) and not isinstance(timestep, bool)
     if not ok or not np.isfinite(timestep) or timestep <= 0:
         raise DrumflowError(f"--timestep {timestep!r} is out of range: allowed (0, inf) in the dump's time units")
-
-
-def _id_change(ref_ids: np.ndarray, ids: np.ndarray) -> str | None:
-    """None if a frame holds exactly the first frame's (sorted) ids, else what changed."""
-    if ids.shape == ref_ids.shape and not np.any(ids != ref_ids):
-        return None
-    missing = np.setdiff1d(ref_ids, ids)
-    extra = np.setdiff1d(ids, ref_ids)
-    return f"id {missing[0]} missing" if missing.size else f"new id {extra[0]}"
 
 
 def _open_text(path: Path):
@@ -287,134 +279,107 @@ def import_lammps(
     sources = _sources(src)
     _check_first_step(first_step)
     _check_timestep(timestep)
-    axes = None if plane is None else plane_axes(plane, sources[0])
+    if plane is not None:
+        plane_axes(plane, sources[0])
     if units is not None:
         unit_system(units, sources[0])
     out = prepare_output(out, force, "trajectory file")
-    tmp = temp_sibling(out)  # written there, moved onto out when complete
+    found = {}  # what the first frame decides: the plane and the unit style, recorded in the configuration
+
+    def config() -> str:
+        return config_json or json.dumps({"source": [str(p) for p in sources], "format": "lammps",
+                                          "plane": found["plane"], "units": found["units"], "timestep": timestep,
+                                          "first_step": first_step})
+
+    return ingest(_dump_particles(sources, plane, units, timestep, first_step, found), out, drum, config,
+                  force=True, check_drum=check_drum, hint=f"--plane (now {plane or 'from the first frame'}), --units",
+                  noun="atoms")
+
+
+def _dump_particles(sources, plane, units, timestep, first_step, found) -> Iterator[Particles]:
+    """The frames of LAMMPS/LIGGGHTS text dumps as Particles, each value checked where it stands."""
+    axes = None if plane is None else plane_axes(plane, sources[0])
     ax = "xyz"
-    writer = None
-    ref_ids = ref_d = None
     last_step = None
     length = tscale = None
-    n_written = 0
-    try:
-        for path in sources:
-            for fr in _guarded(path, _iter_dump(path, first_step)):
-                if fr.data is None:
-                    continue
-                where = f"{path}:{fr.line}"
-                if last_step is not None and fr.step == last_step:
-                    continue
-                if last_step is not None and fr.step < last_step:
-                    raise fail(where, f"step {fr.step} comes after step {last_step} (files out of order?)")
-                if length is None:
-                    style = units if units is not None else (fr.units or "si")
-                    if units is not None and fr.units and fr.units.lower() != str(units).lower().replace("lammps-", ""):
-                        raise fail(where, f"dump says ITEM: UNITS {fr.units} but --units {units} was given")
-                    length, tscale = unit_system(style, where)
-                if axes is None:
-                    plane = _auto_plane(fr)
-                    axes = plane_axes(plane, where)
-                a, b, c, sign = axes
-                i_id = _col(fr, ["id"], "the atom ids")
-                pos_cols = []
-                for k in (a, b):
-                    nm = ax[k]
-                    j = _col(fr, [nm, nm + "u", nm + "s", nm + "su"], f"the {nm} position")
-                    scaled = fr.columns[j].endswith("s") or fr.columns[j].endswith("su")
-                    pos_cols.append((j, scaled, k))
-                i_v = [_col(fr, ["v" + ax[k]], f"the {ax[k]} velocity") for k in (a, b)]
-                i_r = _col(fr, ["radius"], "", required=False)
-                i_d = _col(fr, ["diameter"], "", required=False)
-                if i_r is None and i_d is None:
-                    _col(fr, ["radius", "diameter"], "the bead size")
-                i_w = _col(fr, ["omega" + ax[c]], "", required=False)
-                data = fr.data
-                used = [i_id, *(j for j, _, _ in pos_cols), *i_v, *(j for j in (i_r, i_d, i_w) if j is not None)]
-                bad = ~np.isfinite(data[:, used])
-                if bad.any():  # named "inf" or "nan" as in the file, with its line and column
-                    r, k = (int(v[0]) for v in np.nonzero(bad))
-                    j = used[k]
-                    raise fail(f"{path}:{fr.atoms_line + r}",
-                               f"column {j + 1} ({fr.columns[j]!r}): {float(data[r, j])!r} is not finite")
-                ids_f = data[:, i_id]
-                ids = ids_f.astype(np.int64)
-                if np.any(ids != ids_f):
-                    j = int(np.flatnonzero(ids != ids_f)[0])
-                    raise fail(f"{path}:{fr.atoms_line + j}",
-                               f"column {i_id + 1} ('id'): {ids_f[j]!r} is not an integer")
-                order = np.argsort(ids, kind="stable")
-                ids_sorted = ids[order]
-                dup = np.flatnonzero(np.diff(ids_sorted) == 0)
-                if dup.size:
-                    raise fail(where, f"atom id {ids_sorted[dup[0]]} appears twice in step {fr.step}")
-                d = (2.0 * data[:, i_r] if i_d is None else data[:, i_d])[order] * length
-                pos = np.empty((ids.size, 2))
-                for col, (j, scaled, k) in enumerate(pos_cols):
-                    v = data[:, j]
-                    if scaled:
-                        if fr.box is None or fr.triclinic:
-                            raise fail(where, f"scaled coordinate column {fr.columns[j]!r} needs orthogonal "
-                                              "ITEM: BOX BOUNDS")
-                        lo, hi = fr.box[k]
-                        v = lo + v * (hi - lo)
-                    pos[:, col] = v[order] * length
-                vel = np.stack([data[order, i_v[0]], data[order, i_v[1]]], axis=1) * (length / tscale)
-                spin = None if i_w is None else sign * data[order, i_w] / tscale
-                if fr.time is not None:
-                    t = fr.time * tscale
-                elif timestep is not None:
-                    t = fr.step * float(timestep) * tscale
-                else:
-                    raise fail(where, "the dump has no 'ITEM: TIME' (LAMMPS's default); pass --timestep S, the LAMMPS "
-                                      "timestep in the dump's time units, to compute time = step x S")
-                if writer is None:
-                    if ids.size == 0:
-                        raise fail(where, f"step {fr.step} holds no atoms")
-                    bad = ~(np.isfinite(d) & (d > 0))
-                    if bad.any():
-                        raise fail(f"{path}:{fr.atoms_line + int(order[np.flatnonzero(bad)[0]])}",
-                                   "bead size is not positive")
-                    flat = [ax[k] for col, (_, _, k) in enumerate(pos_cols)
-                            if ids.size > 1 and np.ptp(pos[:, col]) == 0.0]
-                    if flat:
-                        raise fail(where, f"every atom has the same {flat[0]} in step {fr.step}: {flat[0]} is not an "
-                                          f"axis of the drum plane; check --plane (now {plane}; a LAMMPS 2D run is xy)")
-                    if check_drum:
-                        check_inside(where, pos, d, drum, f"--plane (now {plane}), --units")
-                    ref_ids, ref_d = ids_sorted, d
-                    cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "lammps",
-                                                     "plane": plane, "units": units or fr.units or "si",
-                                                     "timestep": timestep, "first_step": first_step})
-                    writer = TrajectoryWriter(tmp, drum, d, config_json=cfg, force=True,
-                                              with_angular_velocity=spin is not None, ids=ids_sorted,
-                                              config_hash=config_hash(cfg), label=out)
-                else:
-                    if check_drum:
-                        check_inside(where, pos, d, drum, f"--plane (now {plane}), --units")
-                    what = _id_change(ref_ids, ids_sorted)
-                    if what:
-                        raise fail(where, f"step {fr.step} has {ids.size} atoms, the first frame {ref_ids.size} "
-                                          f"({what}); atoms must not be inserted or deleted")
-                    if not np.allclose(d, ref_d, rtol=1e-9, atol=0.0):
-                        j = int(np.flatnonzero(~np.isclose(d, ref_d, rtol=1e-9, atol=0.0))[0])
-                        raise fail(where, f"diameter of atom id {ref_ids[j]} changes in step {fr.step}")
-                    if (spin is None) == writer.with_angular_velocity:
-                        raise fail(where, f"step {fr.step}: column omega{ax[c]} present in some frames only")
-                writer.write(Frame(step=fr.step, time=t, position=pos, velocity=vel, angular_velocity=spin))
-                hit("import")
-                last_step = fr.step
-                n_written += 1
-    except BaseException:
-        if writer is not None:
-            writer.close()
-        _remove(tmp)
-        raise
-    if writer is None:
-        raise fail(sources[0], "no frames found"
-                   + (f" at or after step {first_step} (--first-step)" if first_step is not None else ""))
-    return finish(writer, tmp, out)
+    n_yielded = 0
+    for path in sources:
+        for fr in _guarded(path, _iter_dump(path, first_step)):
+            if fr.data is None:
+                continue
+            where = f"{path}:{fr.line}"
+            if last_step is not None and fr.step == last_step:
+                continue  # the same frame again at a file boundary
+            if last_step is not None and fr.step < last_step:
+                raise fail(where, f"step {fr.step} comes after step {last_step} (files out of order?)")
+            if length is None:
+                style = units if units is not None else (fr.units or "si")
+                if units is not None and fr.units and fr.units.lower() != str(units).lower().replace("lammps-", ""):
+                    raise fail(where, f"dump says ITEM: UNITS {fr.units} but --units {units} was given")
+                length, tscale = unit_system(style, where)
+                found["units"] = units or fr.units or "si"
+            if axes is None:
+                plane = _auto_plane(fr)
+                axes = plane_axes(plane, where)
+            found["plane"] = plane
+            a, b, c, sign = axes
+            i_id = _col(fr, ["id"], "the atom ids")
+            pos_cols = []
+            for k in (a, b):
+                nm = ax[k]
+                j = _col(fr, [nm, nm + "u", nm + "s", nm + "su"], f"the {nm} position")
+                scaled = fr.columns[j].endswith("s") or fr.columns[j].endswith("su")
+                pos_cols.append((j, scaled, k))
+            i_v = [_col(fr, ["v" + ax[k]], f"the {ax[k]} velocity") for k in (a, b)]
+            i_r = _col(fr, ["radius"], "", required=False)
+            i_d = _col(fr, ["diameter"], "", required=False)
+            if i_r is None and i_d is None:
+                _col(fr, ["radius", "diameter"], "the bead size")
+            i_w = _col(fr, ["omega" + ax[c]], "", required=False)
+            data = fr.data
+            used = [i_id, *(j for j, _, _ in pos_cols), *i_v, *(j for j in (i_r, i_d, i_w) if j is not None)]
+            bad = ~np.isfinite(data[:, used])
+            if bad.any():  # named "inf" or "nan" as in the file, with its line and column
+                r, k = (int(v[0]) for v in np.nonzero(bad))
+                j = used[k]
+                raise fail(f"{path}:{fr.atoms_line + r}",
+                           f"column {j + 1} ({fr.columns[j]!r}): {float(data[r, j])!r} is not finite")
+            ids_f = data[:, i_id]
+            ids = ids_f.astype(np.int64)
+            if np.any(ids != ids_f):
+                j = int(np.flatnonzero(ids != ids_f)[0])
+                raise fail(f"{path}:{fr.atoms_line + j}", f"column {i_id + 1} ('id'): {ids_f[j]!r} is not an integer")
+            if ids.size == 0:
+                raise fail(where, f"step {fr.step} holds no atoms")
+            d = 2.0 * data[:, i_r] * length if i_d is None else data[:, i_d] * length
+            if n_yielded == 0 and not (np.isfinite(d) & (d > 0)).all():
+                raise fail(f"{path}:{fr.atoms_line + int(np.flatnonzero(~(d > 0))[0])}", "bead size is not positive")
+            pos = np.empty((ids.size, 2))
+            for col, (j, scaled, k) in enumerate(pos_cols):
+                v = data[:, j]
+                if scaled:
+                    if fr.box is None or fr.triclinic:
+                        raise fail(where, f"scaled coordinate column {fr.columns[j]!r} needs orthogonal "
+                                          "ITEM: BOX BOUNDS")
+                    lo, hi = fr.box[k]
+                    v = lo + v * (hi - lo)
+                pos[:, col] = v * length
+            vel = np.stack([data[:, i_v[0]], data[:, i_v[1]]], axis=1) * (length / tscale)
+            spin = None if i_w is None else sign * data[:, i_w] / tscale
+            if fr.time is not None:
+                t = fr.time * tscale
+            elif timestep is not None:
+                t = fr.step * float(timestep) * tscale
+            else:
+                raise fail(where, "the dump has no 'ITEM: TIME' (LAMMPS's default); pass --timestep S, the LAMMPS "
+                                  "timestep in the dump's time units, to compute time = step x S")
+            n_yielded += 1
+            last_step = fr.step
+            yield Particles(where=where, step=fr.step, time=t, ids=ids, position=pos, velocity=vel, diameter=d,
+                            spin=spin)
+    if n_yielded == 0:
+        raise fail(sources[0], "no frames found" + (f" at or after step {first_step} (--first-step)"
+                                                    if first_step is not None else ""))
 
 
 def _auto_plane(fr: _DumpFrame) -> str:
@@ -427,13 +392,6 @@ def _auto_plane(fr: _DumpFrame) -> str:
     if len(flat) == 1:
         return "".join(nm for k, nm in enumerate("xyz") if k != flat[0])
     return "xz"
-
-
-def _remove(path: Path) -> None:
-    try:
-        path.unlink()
-    except OSError:
-        pass
 
 
 # --------------------------------------------------------------------------- CSV
@@ -601,98 +559,73 @@ def import_csv(
     _check_first_step(first_step)
     length, tscale = unit_system(units, sources[0])
     out = prepare_output(out, force, "trajectory file")
-    tmp = temp_sibling(out)  # written there, moved onto out when complete
-    writer = None
-    ref_ids = ref_d = None
+    cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "csv", "units": units or "si",
+                                     "columns": mapping, "first_step": first_step})
+    return ingest(_csv_particles(sources, mapping, length, tscale, first_step), out, drum, cfg, force=True,
+                  check_drum=check_drum, hint="--units", noun="beads")
+
+
+def _csv_particles(sources, mapping, length, tscale, first_step) -> Iterator[Particles]:
+    """The frames of CSV files as Particles, each value checked where it stands (file, line, column)."""
     last = None
-    try:
-        for path in sources:
-            for fkey, lines, rows, cols in _guarded(path, _iter_csv(path, mapping)):
-                where = f"{path}:{lines[0]}"
-                frame_no = int(_csv_block(path, lines[:1], rows[:1], cols["frame"], "frame", int)[0])
-                ids = _csv_block(path, lines, rows, cols["id"], "id", int)
-                order = np.argsort(ids, kind="stable")
-                ids_sorted = ids[order]
-                dup = np.flatnonzero(np.diff(ids_sorted) == 0)
-                if dup.size:
-                    j = int(order[dup[0] + 1])
+    n_yielded = 0
+    for path in sources:
+        for fkey, lines, rows, cols in _guarded(path, _iter_csv(path, mapping)):
+            where = f"{path}:{lines[0]}"
+            frame_no = int(_csv_block(path, lines[:1], rows[:1], cols["frame"], "frame", int)[0])
+            ids = _csv_block(path, lines, rows, cols["id"], "id", int)
+            order = np.argsort(ids, kind="stable")
+            ids_sorted = ids[order]
+            dup = np.flatnonzero(np.diff(ids_sorted) == 0)
+            if dup.size:
+                j = int(order[dup[0] + 1])
+                raise fail(f"{path}:{lines[j]}",
+                           f"column {cols['id'] + 1} ('id'): id {ids_sorted[dup[0]]} appears twice in frame {fkey}")
+
+            def get(name, path=path, lines=lines, rows=rows, cols=cols):
+                return _csv_block(path, lines, rows, cols[name], name)
+
+            times = get("time")
+            if np.any(times != times[0]):
+                j = int(np.flatnonzero(times != times[0])[0])
+                raise fail(f"{path}:{lines[j]}",
+                           f"column {cols['time'] + 1} ('time'): {rows[j][cols['time']]!r} "
+                           f"differs from the frame's time {rows[0][cols['time']]!r}")
+            if "step" in cols:
+                steps = _csv_block(path, lines, rows, cols["step"], "step", int)
+                if np.any(steps != steps[0]):
+                    j = int(np.flatnonzero(steps != steps[0])[0])
+                    raise fail(f"{path}:{lines[j]}", f"column {cols['step'] + 1} ('step'): differs within frame {fkey}")
+                step = int(steps[0])
+            else:
+                step = frame_no
+            if last is not None and frame_no <= last:
+                raise fail(where, f"column {cols['frame'] + 1} ('frame'): frame {frame_no} comes after frame {last}")
+            last = frame_no
+            if first_step is not None and step < first_step:
+                continue
+            pos = np.stack([get("x"), get("z")], axis=1) * length
+            vel = np.stack([get("vx"), get("vz")], axis=1) * (length / tscale)
+            size = "diameter" if "diameter" in cols else "radius"
+            d = get(size) * (length if size == "diameter" else 2.0 * length)
+            spin = get("omega") / tscale if "omega" in cols else None
+            for name, arr in (("x", pos[:, 0]), ("z", pos[:, 1]), ("vx", vel[:, 0]), ("vz", vel[:, 1]),
+                              (size, d)) + ((("omega", spin),) if spin is not None else ()):
+                bad = ~np.isfinite(arr)
+                if bad.any():
+                    j = int(np.flatnonzero(bad)[0])
                     raise fail(f"{path}:{lines[j]}",
-                               f"column {cols['id'] + 1} ('id'): id {ids_sorted[dup[0]]} appears twice in frame {fkey}")
-                # this frame's column, in id order (the loop variables bound: get is used within this iteration only)
-                get = lambda name, path=path, lines=lines, rows=rows, cols=cols, order=order: (  # noqa: E731
-                    _csv_block(path, lines, rows, cols[name], name)[order])
-                times = _csv_block(path, lines, rows, cols["time"], "time")
-                if np.any(times != times[0]):
-                    j = int(np.flatnonzero(times != times[0])[0])
-                    raise fail(f"{path}:{lines[j]}",
-                               f"column {cols['time'] + 1} ('time'): {rows[j][cols['time']]!r} "
-                               f"differs from the frame's time {rows[0][cols['time']]!r}")
-                if "step" in cols:
-                    steps = _csv_block(path, lines, rows, cols["step"], "step", int)
-                    if np.any(steps != steps[0]):
-                        j = int(np.flatnonzero(steps != steps[0])[0])
-                        raise fail(f"{path}:{lines[j]}",
-                                   f"column {cols['step'] + 1} ('step'): differs within frame {fkey}")
-                    step = int(steps[0])
-                else:
-                    step = frame_no
-                if last is not None and frame_no <= last:
-                    raise fail(where,
-                               f"column {cols['frame'] + 1} ('frame'): frame {frame_no} comes after frame {last}")
-                if first_step is not None and step < first_step:
-                    last = frame_no
-                    continue
-                pos = np.stack([get("x"), get("z")], axis=1) * length
-                vel = np.stack([get("vx"), get("vz")], axis=1) * (length / tscale)
-                d = get("diameter") * length if "diameter" in cols else 2.0 * get("radius") * length
-                spin = get("omega") / tscale if "omega" in cols else None
-                size = "diameter" if "diameter" in cols else "radius"
-                for name, arr in (("x", pos[:, 0]), ("z", pos[:, 1]), ("vx", vel[:, 0]), ("vz", vel[:, 1]),
-                                  (size, d)) + ((("omega", spin),) if spin is not None else ()):
-                    bad = ~np.isfinite(arr)
-                    if bad.any():
-                        j = int(order[np.flatnonzero(bad)[0]])
-                        raise fail(f"{path}:{lines[j]}",
-                                   f"column {cols[name] + 1} ({name!r}): {rows[j][cols[name]]!r} is not finite")
-                if writer is None:
-                    bad = d <= 0
-                    if bad.any():
-                        j = int(order[np.flatnonzero(bad)[0]])
-                        raise fail(f"{path}:{lines[j]}", f"column {cols[size] + 1} ({size!r}): must be positive")
-                    if check_drum:
-                        check_inside(where, pos, d, drum, "--units")
-                    ref_ids, ref_d = ids_sorted, d
-                    cfg = config_json or json.dumps({"source": [str(p) for p in sources], "format": "csv",
-                                                     "units": units or "si", "columns": mapping,
-                                                     "first_step": first_step})
-                    writer = TrajectoryWriter(tmp, drum, d, config_json=cfg, force=True,
-                                              with_angular_velocity=spin is not None, ids=ids_sorted,
-                                              config_hash=config_hash(cfg), label=out)
-                else:
-                    if check_drum:
-                        check_inside(where, pos, d, drum, "--units")
-                    what = _id_change(ref_ids, ids_sorted)
-                    if what:
-                        raise fail(where, f"frame {fkey} has {ids.size} beads, the first frame {ref_ids.size} ({what})")
-                    if not np.allclose(d, ref_d, rtol=1e-9, atol=0.0):
-                        j = int(np.flatnonzero(~np.isclose(d, ref_d, rtol=1e-9, atol=0.0))[0])
-                        row = int(order[j])
-                        raise fail(f"{path}:{lines[row]}",
-                                   f"column {cols[size] + 1} ({size!r}): bead id {ref_ids[j]} changes diameter")
-                writer.write(Frame(step=step, time=float(times[0]) * tscale, position=pos, velocity=vel,
-                                   angular_velocity=spin))
-                hit("import")
-                last = frame_no
-    except BaseException:
-        if writer is not None:
-            writer.close()
-        _remove(tmp)
-        raise
-    if writer is None:
+                               f"column {cols[name] + 1} ({name!r}): {rows[j][cols[name]]!r} is not finite")
+            if n_yielded == 0 and np.any(d <= 0):
+                j = int(np.flatnonzero(d <= 0)[0])
+                raise fail(f"{path}:{lines[j]}", f"column {cols[size] + 1} ({size!r}): must be positive")
+            n_yielded += 1
+            yield Particles(where=where, step=step, time=float(times[0]) * tscale, ids=ids, position=pos,
+                            velocity=vel, diameter=d, spin=spin)
+    if n_yielded == 0:
         if first_step is not None and last is not None:
             raise fail(sources[0], f"no frames at or after step {first_step} (--first-step)")
         raise fail(sources[0], "no data rows after the header")
-    return finish(writer, tmp, out)
 
 
 # --------------------------------------------------------------------------- H5MD from other tools
