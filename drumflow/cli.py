@@ -256,9 +256,9 @@ def _parser() -> argparse.ArgumentParser:
                        description="Convert another code's trajectory into drumflow's H5MD layout (docs/formats.md).")
     p.add_argument("source", type=Path, nargs="+", help="the file(s), .gz allowed; several dump or CSV files are "
                                                         "read in the order given")
-    p.add_argument("--format", choices=["lammps", "liggghts", "csv", "h5md", "vtk"], required=True,
+    p.add_argument("--format", choices=["lammps", "liggghts", "csv", "h5md", "vtk", "lmgc90"], required=True,
                    help="vtk: .vtu/.vtp/.vtm/.vtk files or one .pvd, as LIGGGHTS, Yade, LMGC90 and MercuryDPM write "
-                        "them (docs/formats.md, section 7)")
+                        "them; lmgc90: LMGC90's OUTBOX/DOF.OUT.* files, with --bodies (docs/formats.md, section 7)")
     p.add_argument("--out", required=True, type=Path)
     g = p.add_argument_group("the drum (lab frame of the drum plane, x right, z up)")
     g.add_argument("--drum-radius", type=float, metavar="R", help="drum inner radius (m); needed but for h5md files "
@@ -281,8 +281,8 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--columns", metavar="FIELD=NAME,...", help="csv: the file's column names for drumflow's fields "
                    "frame,time,id,x,z,vx,vz,diameter|radius,omega,step (default: those names); vtk: the point "
                    "arrays for id,velocity,radius|diameter,omega (default: each code's names)")
-    g.add_argument("--bodies", type=Path, metavar="FILE", help="vtk: LMGC90's BODIES.DAT, for the radii its VTK "
-                   "files lack")
+    g.add_argument("--bodies", type=Path, metavar="FILE", help="lmgc90 (needed), vtk: LMGC90's BODIES.DAT, for the "
+                   "radii (and the reference positions of DOF.OUT) its output files lack")
     g.add_argument("--group", metavar="NAME", help="h5md: the /particles group (default: beads, or the only one)")
     g.add_argument("--diameter", type=float, metavar="D", help="h5md: bead diameter (m) when the file has none")
     p.add_argument("--force", action="store_true", help="replace an existing output")

@@ -37,7 +37,7 @@ from .h5md import H5MDRun, copy_trajectory, read_trajectory
 __all__ = ["import_lammps", "import_csv", "import_h5md", "import_trajectory", "parse_columns", "cli_options",
            "cli_drum", "IMPORT_FORMATS", "CSV_FIELDS"]
 
-IMPORT_FORMATS = ("lammps", "liggghts", "csv", "h5md", "vtk")
+IMPORT_FORMATS = ("lammps", "liggghts", "csv", "h5md", "vtk", "lmgc90")
 
 
 def _check_first_step(first_step) -> None:
@@ -736,7 +736,7 @@ def _diameters(diameter, n_beads: int | None):
 
 
 def import_trajectory(src, out, fmt: str, drum: Drum | None, **options) -> H5MDRun:
-    """Dispatch on ``fmt`` ('lammps', 'liggghts', 'csv', 'h5md' or 'vtk') for ``drumflow import``."""
+    """Dispatch on ``fmt`` (one of IMPORT_FORMATS) for ``drumflow import``."""
     key = str(fmt).lower()
     if key in ("lammps", "liggghts", "dump"):
         if drum is None:
@@ -757,6 +757,13 @@ def import_trajectory(src, out, fmt: str, drum: Drum | None, **options) -> H5MDR
         from .vtk_particles import import_vtk
 
         return import_vtk(src, out, drum, **options)
+    if key == "lmgc90":
+        if drum is None:
+            raise DrumflowError("--format lmgc90 needs the drum: --drum-radius R (with --drum-center X Z, "
+                                "--omega W or --rpm X, --gravity G)")
+        from .lmgc90 import import_lmgc90
+
+        return import_lmgc90(src, out, drum, **options)
     raise DrumflowError(f"--format {fmt!r} is unknown: allowed {', '.join(IMPORT_FORMATS)}")
 
 
@@ -769,6 +776,7 @@ _FORMAT_OPTIONS = {
     "csv": ("units", "first_step", "columns"),
     "h5md": ("first_step", "plane", "group", "diameter"),
     "vtk": ("timestep", "units", "first_step", "plane", "columns", "bodies"),
+    "lmgc90": ("units", "first_step", "bodies"),
 }
 
 

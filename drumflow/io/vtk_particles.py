@@ -41,8 +41,9 @@ from ..types import Drum, DrumflowError
 from ._common import fail, plane_axes, require_file, unit_system
 from ._ingest import Particles, ingest
 from .h5md import H5MDRun
+from .lmgc90 import read_bodies_radii
 
-__all__ = ["import_vtk", "read_bodies_radii", "VTK_FIELDS"]
+__all__ = ["import_vtk", "VTK_FIELDS"]
 
 VTK_FIELDS = {
     "id": ("id", "ids", "Ids", "Id", "ID"),
@@ -172,29 +173,6 @@ def _find(arrays: dict, field: str, mapping: dict, path: Path, required: bool = 
         raise fail(path, f"no point array for the {field} ({' or '.join(VTK_FIELDS[field])}); name it with "
                          f"--columns {field}=NAME (arrays: {', '.join(arrays) or 'none'})")
     return None
-
-
-def read_bodies_radii(path) -> dict[int, float]:
-    """Body number (from 1, in file order) -> radius (file units) of its first DISKx contactor, from an
-    LMGC90 bodies file (BODIES.DAT / BODIES.OUT: ``$bdyty`` blocks, ``DISKx ... byrd= r``)."""
-    path = Path(path)
-    require_file(path, "an LMGC90 bodies file")
-    radii: dict[int, float] = {}
-    body = 0
-    with open(path, encoding="latin-1") as fh:
-        for line in fh:
-            s = line.strip()
-            if s.startswith("$bdyty"):
-                body += 1
-            elif s.startswith("DISKx") and "byrd=" in s and body and body not in radii:
-                text = s.split("byrd=", 1)[1].split()[0].replace("D", "E").replace("d", "e")
-                try:
-                    radii[body] = float(text)
-                except ValueError:
-                    raise fail(path, f"body {body}: byrd= {text!r} is not a number") from None
-    if not radii:
-        raise fail(path, "holds no DISKx contactor with byrd= (is it an LMGC90 BODIES.DAT?)")
-    return radii
 
 
 def _parse_columns(spec) -> dict[str, str]:
