@@ -12,6 +12,7 @@ DATA = Path(__file__).resolve().parents[2] / "docs" / "data"
 SPEEDS = (2, 4, 5, 6, 10, 15)
 
 
+@pytest.mark.slow  # 40 s: the whole report of six speeds (make slow); the docs gallery draws the same fields by default
 def test_committed_fields_regenerate_the_report(tmp_path):
     files = sorted(DATA.glob("fields_rpm*.nc"))
     assert [f.name for f in files] == sorted(f"fields_rpm{s}.nc" for s in SPEEDS)

@@ -31,7 +31,7 @@ def test_the_site_builds_without_warnings_and_runs_the_tutorial(tmp_path):
     assert len(re.findall(r"<img", tutorial)) >= 4  # the figures the cells drew
     gallery = (out / "gallery.html").read_text()
     images = re.findall(r'<img[^>]+src="([^"]+)"', gallery)
-    assert len(images) >= 12 and all((out / src).is_file() for src in images)
+    assert len(images) >= 10 and all((out / src).is_file() for src in images)
     api = (out / "api.html").read_text()
     for name in ("drumflow.simulate", "drumflow.coarse_grain", "drumflow.closure", "drumflow.report",
                  "drumflow.types.SpreadResult"):

@@ -16,6 +16,7 @@ STUDIES = {
 }
 
 
+@pytest.mark.slow  # 25 s each: a whole study report (make slow); tests/closure/test_trends.py tests the study
 @pytest.mark.parametrize("name", sorted(STUDIES))
 def test_committed_study_fields_regenerate_the_study_report(name, tmp_path):
     key, xs = STUDIES[name]
