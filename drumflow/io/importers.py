@@ -738,33 +738,30 @@ def _diameters(diameter, n_beads: int | None):
 def import_trajectory(src, out, fmt: str, drum: Drum | None, **options) -> H5MDRun:
     """Dispatch on ``fmt`` (one of IMPORT_FORMATS) for ``drumflow import``."""
     key = str(fmt).lower()
-    if key in ("lammps", "liggghts", "dump"):
-        if drum is None:
-            raise DrumflowError(f"--format {key} needs the drum: --drum-radius R (with --drum-center X Z, "
-                                "--omega W or --rpm X, --gravity G)")
-        return import_lammps(src, out, drum, **options)
-    if key == "csv":
-        if drum is None:
-            raise DrumflowError("--format csv needs the drum: --drum-radius R (with --drum-center X Z, "
-                                "--omega W or --rpm X, --gravity G)")
-        return import_csv(src, out, drum, **options)
-    if key == "h5md":
-        return import_h5md(src, out, drum, **options)
-    if key == "vtk":
-        if drum is None:
-            raise DrumflowError("--format vtk needs the drum: --drum-radius R (with --drum-center X Z, "
-                                "--omega W or --rpm X, --gravity G)")
-        from .vtk_particles import import_vtk
+    key = "lammps" if key in ("liggghts", "dump") else key
+    if key not in _IMPORTERS:
+        raise DrumflowError(f"--format {fmt!r} is unknown: allowed {', '.join(IMPORT_FORMATS)}")
+    if drum is None and key != "h5md":  # an H5MD file may carry its drum
+        raise DrumflowError(f"--format {str(fmt).lower()} needs the drum: --drum-radius R (with --drum-center X Z, "
+                            "--omega W or --rpm X, --gravity G)")
+    return _IMPORTERS[key]()(src, out, drum, **options)
 
-        return import_vtk(src, out, drum, **options)
-    if key == "lmgc90":
-        if drum is None:
-            raise DrumflowError("--format lmgc90 needs the drum: --drum-radius R (with --drum-center X Z, "
-                                "--omega W or --rpm X, --gravity G)")
-        from .lmgc90 import import_lmgc90
 
-        return import_lmgc90(src, out, drum, **options)
-    raise DrumflowError(f"--format {fmt!r} is unknown: allowed {', '.join(IMPORT_FORMATS)}")
+def _vtk_importer():
+    from .vtk_particles import import_vtk
+
+    return import_vtk
+
+
+def _lmgc90_importer():
+    from .lmgc90 import import_lmgc90
+
+    return import_lmgc90
+
+
+# format -> (a function returning) its importer; vtk and lmgc90 load their modules when used
+_IMPORTERS = {"lammps": lambda: import_lammps, "csv": lambda: import_csv, "h5md": lambda: import_h5md,
+              "vtk": _vtk_importer, "lmgc90": _lmgc90_importer}
 
 
 # --------------------------------------------------------------------------- the command line's options
