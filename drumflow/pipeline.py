@@ -610,7 +610,9 @@ def closure_file(path, out=None, closure_options=None, *, force: bool = False, r
     fields = with_threshold(fields, opts.threshold)
     if opts.threshold is not None:
         opts = _replace(opts, threshold=None)  # applied; the file records the fields' own threshold
-    result = _closure_quiet(fields, opts)
+    from .closure import steady_state
+
+    result = replace(_closure_quiet(fields, opts), steady=steady_state(fields))  # from the file's own series
     spread = getattr(old, "spread", None)
     if spread is not None:
         # the subsets' closure cannot be rerun without the trajectories: their error bars stay only

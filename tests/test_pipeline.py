@@ -302,8 +302,21 @@ def test_closure_file_keeps_the_subsets_error_bars_only_under_the_same_options(t
     notes = []
     _, kept = pipeline.closure_file(src, tmp_path / "same.nc", {"tol": 1e-6}, log=notes.append)
     assert notes == [] and kept.spread is not None
+    assert kept.steady is None  # these fields hold no per-frame series: nothing to test
     np.testing.assert_array_equal(read_fields(tmp_path / "same.nc")[1].spread.K_pile, spread.K_pile)
     for k, opts in enumerate(({"n_bins": 20}, {"threshold": 0.5})):
         _, dropped = pipeline.closure_file(src, tmp_path / f"other{k}.nc", opts, log=notes.append)
         assert dropped.spread is None and read_fields(tmp_path / f"other{k}.nc")[1].spread is None
         assert len(notes) == k + 1 and "error bars are dropped" in notes[-1]
+
+
+def test_closure_file_keeps_the_steady_state_test_of_the_per_frame_series(tmp_path, fields):
+    """The stationarity test needs only the fields' per-frame series, which the file keeps: rerunning the
+    closure redoes it (it was dropped with the old closure)."""
+    n = 60
+    series = {"time_s": np.arange(n) * 0.1, "run": np.zeros(n), "kinetic_energy": np.linspace(0.2, 0.21, n),
+              "slope_deg": np.full(n, 19.0), "layer_d": np.full(n, 20.0)}
+    src = write_fields(tmp_path / "f.nc", replace(fields, series=series))
+    _, result = pipeline.closure_file(src, tmp_path / "g.nc", log=lambda m: None)
+    assert result.steady is not None and list(result.steady.frames) == [n]
+    assert read_fields(tmp_path / "g.nc")[1].steady.unsteady_runs() == result.steady.unsteady_runs()
