@@ -70,7 +70,7 @@ def _rss_mb() -> float:
 
 def flowing_state(cfg, spinup_turns: float, cache: Path, log=print):
     """A Simulation in steady flow: settled, then rotated ``spinup_turns`` turns (cached)."""
-    from drumflow.sim import Simulation
+    from drumflow.sim import RunCheckpoint, Simulation
 
     # the state depends on everything but the solver's speed knobs: key the cache by them
     key_cfg = json.loads(cfg.to_json())
@@ -82,7 +82,7 @@ def flowing_state(cfg, spinup_turns: float, cache: Path, log=print):
     if path.exists():
         data = np.load(path, allow_pickle=False)
         arrays = {k: data[k] for k in data.files if k not in ("attrs", "info")}
-        sim = Simulation.from_checkpoint(arrays, json.loads(str(data["attrs"])))
+        sim = Simulation.from_checkpoint(RunCheckpoint.from_store(arrays, json.loads(str(data["attrs"]))))
         info.update(json.loads(str(data["info"])), cached=True)
         return sim, info
     t0 = time.perf_counter()
@@ -103,7 +103,7 @@ def flowing_state(cfg, spinup_turns: float, cache: Path, log=print):
     info["spinup_wall_s"] = time.perf_counter() - t0
     info["spinup_steps"] = n
     cache.mkdir(parents=True, exist_ok=True)
-    arrays, attrs = sim.checkpoint()
+    arrays, attrs = sim.checkpoint().to_store()
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, attrs=json.dumps(attrs), info=json.dumps(info), **arrays)
     os.replace(tmp, path)

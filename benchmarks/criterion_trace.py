@@ -66,11 +66,11 @@ def rebuild_step(state_file, steps_before=50):
     """
     from types import SimpleNamespace
 
-    from drumflow.sim import Simulation, _detect, _nlgs
+    from drumflow.sim import RunCheckpoint, Simulation, _detect, _nlgs
 
     data = np.load(state_file, allow_pickle=False)
     arrays = {k: data[k] for k in data.files if k not in ("attrs", "info")}
-    sim = Simulation.from_checkpoint(arrays, json.loads(str(data["attrs"])))
+    sim = Simulation.from_checkpoint(RunCheckpoint.from_store(arrays, json.loads(str(data["attrs"]))))
     s = sim.solver
     s.omega = sim.config.drum.omega
     s.advance(steps_before - 1)

@@ -44,6 +44,7 @@ def main(argv=None) -> int:
     import numba
 
     import drumflow
+    from drumflow import sim as drumflow_sim
     from drumflow.sim import Simulation
     from drumflow.sim.config import SolverConfig
 
@@ -64,7 +65,9 @@ def main(argv=None) -> int:
     numba.set_num_threads(args.threads)
     walls = []
     for _ in range(args.repeat):  # each repeat starts again from the cached state: the same work
-        sim = Simulation.from_checkpoint(arrays, attrs)
+        typed = getattr(drumflow_sim, "RunCheckpoint", None)  # older source trees took (arrays, attrs)
+        sim = (Simulation.from_checkpoint(typed.from_store(arrays, attrs)) if typed is not None
+               else Simulation.from_checkpoint(arrays, attrs))
         solver = sim.solver
         solver.omega = sim.config.drum.omega
         d = 2.0 * float(sim.state.radius.mean())

@@ -228,50 +228,75 @@ def simulate_to_file(config, out, *, force: bool = False, resume: bool = False,
     reported as a DrumflowError (one line).
     Returns the run summary (fill, NLGS statistics, overlaps, timing).
     """
-    from .io import TrajectoryWriter, read_checkpoint
-    from .io._common import temp_sibling
-    from .sim import Simulation, simulate
-
     out = Path(out)
     log = log or (lambda msg: print(msg, file=sys.stderr))
-    ck = None
+    stored = None
     if resume and out.exists():
-        try:
-            check_run_config(out, config, "use --force to start it again with this configuration, or resume it "
-                                          "with the options it was started with")
-        except DrumflowError:
-            if not force:
-                raise
-            log(f"{out}: not made with this configuration: --force starts it again")
-        else:
-            ck = read_checkpoint(out)
-            if ck is None:
-                log(f"{out}: no checkpoint yet (stopped while settling): starting the run again")
-                force = True
-    if ck is not None:
-        if ck.attrs.get("phase") == "done":
+        stored, force = _resume_point(out, config, force, log)
+    if stored is not None:
+        ck, n_frames = stored
+        if ck.phase == "done":
             log(f"{out}: run already complete, nothing to do")
-            summary = ck.attrs.get("summary") or "{}"
-            return json.loads(summary) if isinstance(summary, str) else dict(summary)
-        attrs = dict(ck.attrs)
-        stored = json.loads(attrs["config"]) if isinstance(attrs.get("config"), str) else None
-        if isinstance(stored, dict) and isinstance(stored.get("solver"), dict):
-            stored["solver"]["threads"] = config.solver.threads  # does not change results (RESULT_NEUTRAL_KEYS)
-            attrs["config"] = json.dumps(stored, sort_keys=True)
-        sim = Simulation.from_checkpoint(ck.arrays, attrs, progress=progress)
-        writer = TrajectoryWriter(out, sim.drum, sim.diameter, append=True)
-        if writer.n_frames > ck.n_frames:
-            writer.truncate(ck.n_frames)
-        log(f"{out}: resuming at t = {sim.state.time:.3f} s, {sim.frames_done} frames done")
+            return dict(ck.summary or {})
+        sim, writer = _resumed_run(out, ck, n_frames, config, progress, log)
     else:
         if out.exists() and not force:
             raise DrumflowError(f"{out}: already exists; use --force to replace it or --resume to continue it")
-        sim = simulate(config, progress=progress)
-        target = temp_sibling(out) if out.exists() else out  # --force: the old file stays until replaced
-        writer = TrajectoryWriter(target, sim.drum, sim.diameter, config_json=config.to_json(),
-                                  force=force or target != out, with_step_mean_velocity=True,
-                                  config_hash=sim_config_hash(config), label=out,
-                                  steady_state=steady_state_record(flat_config(json.loads(config.to_json()))))
+        sim, writer = _new_run(out, config, force, progress)
+    return _run_into(sim, writer, out, log)
+
+
+def _resume_point(out: Path, config, force: bool, log):
+    """((RunCheckpoint, frames at the checkpoint) or None, force) for ``--resume`` of ``out``."""
+    from .io import read_checkpoint
+    from .sim import RunCheckpoint
+
+    try:
+        check_run_config(out, config, "use --force to start it again with this configuration, or resume it "
+                                      "with the options it was started with")
+    except DrumflowError:
+        if not force:
+            raise
+        log(f"{out}: not made with this configuration: --force starts it again")
+        return None, force
+    stored = read_checkpoint(out)
+    if stored is None:
+        log(f"{out}: no checkpoint yet (stopped while settling): starting the run again")
+        return None, True
+    return (RunCheckpoint.from_store(stored.arrays, stored.attrs), stored.n_frames), force
+
+
+def _resumed_run(out: Path, ck, n_frames: int, config, progress: bool, log):
+    """The simulation and writer that continue ``out`` from its checkpoint ``ck``."""
+    from .io import TrajectoryWriter
+    from .sim import Simulation
+
+    # the stored config passed check_run_config; only solver.threads may differ (RESULT_NEUTRAL_KEYS)
+    sim = Simulation.from_checkpoint(ck, threads=config.solver.threads, progress=progress)
+    writer = TrajectoryWriter(out, sim.drum, sim.diameter, append=True)
+    if writer.n_frames > n_frames:
+        writer.truncate(n_frames)
+    log(f"{out}: resuming at t = {sim.state.time:.3f} s, {sim.frames_done} frames done")
+    return sim, writer
+
+
+def _new_run(out: Path, config, force: bool, progress: bool):
+    """A fresh simulation and its writer; with ``force`` on an existing ``out``, a temporary file."""
+    from .io import TrajectoryWriter
+    from .io._common import temp_sibling
+    from .sim import simulate
+
+    sim = simulate(config, progress=progress)
+    target = temp_sibling(out) if out.exists() else out  # --force: the old file stays until replaced
+    writer = TrajectoryWriter(target, sim.drum, sim.diameter, config_json=config.to_json(),
+                              force=force or target != out, with_step_mean_velocity=True,
+                              config_hash=sim_config_hash(config), label=out,
+                              steady_state=steady_state_record(flat_config(json.loads(config.to_json()))))
+    return sim, writer
+
+
+def _run_into(sim, writer, out: Path, log) -> dict:
+    """Iterate ``sim`` to the end of the protocol, writing frames and checkpoints; the summary."""
     diverged = _diverged_errors()
     try:
         with writer:
@@ -342,10 +367,8 @@ def _settle(sim):
 
 
 def _checkpoint(writer, sim, summary=None) -> None:
-    arrays, attrs = sim.checkpoint()
-    if summary is not None:
-        attrs["summary"] = json.dumps(summary)
-    writer.write_checkpoint(arrays, attrs)
+    ck = sim.checkpoint()
+    writer.write_checkpoint(*(ck if summary is None else ck.with_summary(summary)).to_store())
 
 
 # -- coarse-graining ------------------------------------------------------------------------------

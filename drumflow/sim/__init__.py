@@ -16,12 +16,13 @@ from .config import (
     preset,
     with_overrides,
 )
-from .run import Simulation, simulate
+from .run import RunCheckpoint, Simulation, simulate
 from .solver import BeadState, SimulationDiverged, Solver
 
 __all__ = [
     "simulate",
     "Simulation",
+    "RunCheckpoint",
     "SimConfig",
     "DrumConfig",
     "BeadConfig",

@@ -12,6 +12,7 @@ import json
 import math
 import time as _time
 from collections.abc import Iterator
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,11 +21,94 @@ from .config import SimConfig, config_from_dict
 from .fill import FillReport, fill_report, initial_packing
 from .solver import BeadState, Solver, StepStats
 
-__all__ = ["Simulation", "simulate"]
+__all__ = ["RunCheckpoint", "Simulation", "simulate"]
 
 _SETTLE_CHECK = 50  # steps between settling checks
 _TRANSIENT_CHUNK = 500  # steps per solver call in the transient
 TRANSIENT_CHECKPOINT_STEPS = 5000  # steps between checkpoints of the transient (a multiple of the chunk)
+
+
+PHASES = ("fill", "transient", "record", "done")  # the protocol's phases, in order
+
+
+@dataclass(frozen=True, eq=False)
+class RunCheckpoint:
+    """Everything that resumes a run of the protocol exactly (SI units, as in the simulator).
+
+    config        : the run's SimConfig
+    step, time    : solver step count and simulated time (s)
+    phase         : one of PHASES
+    frames_done   : frames recorded so far; transient_done: steps of the transient taken so far
+    rotation_start, settle_time : simulated times (s) where the rotation started, settling ended
+    fill          : FillReport after settling (None before)
+    position, velocity, spin, radius : bead state, (N, 2) m, (N, 2) m/s, (N,) rad/s, (N,) m
+    contact_*     : the contact list and its impulses (warm start of the next step)
+    summary       : the run summary, stored with the last checkpoint of a finished run
+
+    :meth:`to_store` / :meth:`from_store` turn it into the arrays and attributes that
+    ``drumflow.io.TrajectoryWriter.write_checkpoint`` keeps (docs/formats.md, section 3).
+    """
+
+    config: SimConfig
+    step: int
+    time: float
+    phase: str
+    frames_done: int
+    transient_done: int
+    rotation_start: float
+    settle_time: float
+    fill: FillReport | None
+    position: np.ndarray
+    velocity: np.ndarray
+    spin: np.ndarray
+    radius: np.ndarray
+    contact_i: np.ndarray
+    contact_j: np.ndarray
+    contact_pn: np.ndarray
+    contact_pt: np.ndarray
+    summary: dict | None = None
+
+    _ARRAYS = ("position", "velocity", "spin", "radius", "contact_i", "contact_j", "contact_pn", "contact_pt")
+
+    def __post_init__(self):
+        if self.phase not in PHASES:
+            raise DrumflowError(f"checkpoint: phase {self.phase!r} is not one of {', '.join(PHASES)}")
+
+    def with_summary(self, summary: dict) -> RunCheckpoint:
+        return replace(self, summary=dict(summary))
+
+    def to_store(self) -> tuple[dict, dict]:
+        """(arrays, attributes) in the stored layout: config, fill and summary as JSON text."""
+        arrays = {name: getattr(self, name) for name in self._ARRAYS}
+        attrs = {"step": self.step, "time": self.time, "phase": self.phase, "frames_done": self.frames_done,
+                 "transient_done": self.transient_done, "rotation_start": self.rotation_start,
+                 "settle_time": self.settle_time, "config": self.config.to_json(),
+                 "fill": json.dumps(None if self.fill is None else self.fill.__dict__)}
+        if self.summary is not None:
+            attrs["summary"] = json.dumps(self.summary)
+        return arrays, attrs
+
+    @classmethod
+    def from_store(cls, arrays: dict, attrs: dict) -> RunCheckpoint:
+        """Inverse of :meth:`to_store`; a missing entry is refused naming it."""
+        try:
+            fill = _json(attrs.get("fill", "null"))
+            summary = attrs.get("summary")
+            return cls(
+                config=config_from_dict(_json(attrs["config"])), step=int(attrs["step"]),
+                time=float(attrs["time"]), phase=str(attrs["phase"]), frames_done=int(attrs["frames_done"]),
+                transient_done=int(attrs.get("transient_done", 0)),
+                rotation_start=float(attrs["rotation_start"]), settle_time=float(attrs["settle_time"]),
+                fill=FillReport(**fill) if fill else None,
+                summary=None if summary is None else dict(_json(summary)),
+                **{name: np.asarray(arrays[name]) for name in cls._ARRAYS})
+        except KeyError as exc:
+            raise DrumflowError(f"checkpoint: missing entry {exc.args[0]!r}") from None
+
+
+def _json(value):
+    """A stored JSON attribute: text to decode, or already decoded by the reader."""
+    return json.loads(value) if isinstance(value, (str, bytes)) else value
 
 
 class Simulation:
@@ -159,50 +243,50 @@ class Simulation:
         self.wall_time += _time.perf_counter() - t0
 
     # -- checkpoints ----------------------------------------------------------------
-    def checkpoint(self) -> tuple[dict, dict]:
-        """Arrays and attributes that resume this run exactly (see :meth:`from_checkpoint`)."""
+    def checkpoint(self) -> RunCheckpoint:
+        """The state that resumes this run exactly (see :meth:`from_checkpoint`)."""
         st = self.state
         ci, cj, pn, pt = self.solver.contacts()
-        arrays = {"position": st.position.copy(), "velocity": st.velocity.copy(), "spin": st.spin.copy(),
-                  "radius": st.radius.copy(), "contact_i": ci, "contact_j": cj,
-                  "contact_pn": pn, "contact_pt": pt}
-        attrs = {"step": int(st.step), "time": float(st.time), "phase": self.phase,
-                 "frames_done": int(self.frames_done), "transient_done": int(self.transient_done),
-                 "rotation_start": float(self.rotation_start),
-                 "settle_time": float(self.settle_time), "config": self.config.to_json(),
-                 "fill": json.dumps(None if self.fill is None else self.fill.__dict__)}
-        return arrays, attrs
+        return RunCheckpoint(
+            config=self.config, step=int(st.step), time=float(st.time), phase=self.phase,
+            frames_done=int(self.frames_done), transient_done=int(self.transient_done),
+            rotation_start=float(self.rotation_start), settle_time=float(self.settle_time), fill=self.fill,
+            position=st.position.copy(), velocity=st.velocity.copy(), spin=st.spin.copy(),
+            radius=st.radius.copy(), contact_i=ci, contact_j=cj, contact_pn=pn, contact_pt=pt)
 
     @classmethod
-    def from_checkpoint(cls, arrays: dict, attrs: dict, *, progress: bool = False) -> Simulation:
-        """Rebuild a run from :meth:`checkpoint` output; iterating it continues the protocol."""
-        try:
-            cfg = config_from_dict(json.loads(attrs["config"]))
-            sim = cls(cfg, progress=progress)
-            st = sim.state
-            if arrays["position"].shape != st.position.shape:
-                raise DrumflowError("checkpoint: position shape does not match the config's bead count")
-            st.position[:] = arrays["position"]
-            st.velocity[:] = arrays["velocity"]
-            st.spin[:] = arrays["spin"]
-            st.radius[:] = arrays["radius"]
-            st.step = int(attrs["step"])
-            st.time = float(attrs["time"])
-            sim.solver.set_contacts(arrays["contact_i"], arrays["contact_j"], arrays["contact_pn"],
-                                    arrays["contact_pt"])
-            sim.diameter = 2.0 * st.radius.copy()
-            sim.phase = str(attrs["phase"])
-            sim.frames_done = int(attrs["frames_done"])
-            sim.transient_done = int(attrs.get("transient_done", 0))
-            sim.rotation_start = float(attrs["rotation_start"])
-            sim.settle_time = float(attrs["settle_time"])
-            fill = json.loads(attrs.get("fill", "null"))
-            sim.fill = FillReport(**fill) if fill else None
-            if sim.phase != "fill":
-                sim.solver.omega = cfg.drum.omega
-            return sim
-        except KeyError as exc:
-            raise DrumflowError(f"checkpoint: missing entry {exc.args[0]!r}") from None
+    def from_checkpoint(cls, checkpoint: RunCheckpoint, *, threads: int | None = None,
+                        progress: bool = False) -> Simulation:
+        """Rebuild a run from :meth:`checkpoint`; iterating it continues the protocol.
+
+        threads: run on this many numba threads instead of the stored ``solver.threads`` (the
+        thread count never changes results: docs/method.md, "Parallel sweep").
+        """
+        ck = checkpoint
+        cfg = ck.config
+        if threads is not None and threads != cfg.solver.threads:
+            cfg = replace(cfg, solver=replace(cfg.solver, threads=int(threads)))
+        sim = cls(cfg, progress=progress)
+        st = sim.state
+        if ck.position.shape != st.position.shape:
+            raise DrumflowError("checkpoint: position shape does not match the config's bead count")
+        st.position[:] = ck.position
+        st.velocity[:] = ck.velocity
+        st.spin[:] = ck.spin
+        st.radius[:] = ck.radius
+        st.step = ck.step
+        st.time = ck.time
+        sim.solver.set_contacts(ck.contact_i, ck.contact_j, ck.contact_pn, ck.contact_pt)
+        sim.diameter = 2.0 * st.radius.copy()
+        sim.phase = ck.phase
+        sim.frames_done = ck.frames_done
+        sim.transient_done = ck.transient_done
+        sim.rotation_start = ck.rotation_start
+        sim.settle_time = ck.settle_time
+        sim.fill = ck.fill
+        if sim.phase != "fill":
+            sim.solver.omega = cfg.drum.omega
+        return sim
 
     def summary(self) -> dict:
         """Numbers worth reporting about the run (fill, NLGS statistics, timing)."""
