@@ -44,12 +44,20 @@ class DrumflowError(ValueError):
     """A user-facing error: the message names the file, key or value at fault.
 
     The CLI prints it on one line and exits non-zero, without a traceback.
-    reason : what kind of failure, for callers that act on it: "corrupt" (an unreadable
-             file), "locked" (open for writing by another process), "other" (any other
-             file error), or "" (not a file error).
+    reason : what kind of failure, for callers that act on it: one of REASONS --
+             CORRUPT (an unreadable file), LOCKED (open for writing by another process),
+             OTHER_FILE (any other file error), or NOT_A_FILE_ERROR ("").
     """
 
+    CORRUPT = "corrupt"
+    LOCKED = "locked"
+    OTHER_FILE = "other"
+    NOT_A_FILE_ERROR = ""
+    REASONS = (CORRUPT, LOCKED, OTHER_FILE, NOT_A_FILE_ERROR)
+
     def __init__(self, message: str = "", reason: str = ""):
+        if reason not in self.REASONS:
+            raise ValueError(f"DrumflowError.reason: {reason!r} is not one of {self.REASONS}")
         super().__init__(message)
         self.reason = reason
 

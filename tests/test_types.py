@@ -232,3 +232,10 @@ def test_every_part_field_has_a_unique_file_name_and_a_unit():
             assert name not in seen, (name, seen.get(name), cls.__name__)
             seen[name] = cls.__name__
     assert {"K", "nu_star", "psi_bin", "F", "G", "check2d_{r}_converged"} <= set(seen)
+
+
+def test_drumflow_error_reason_is_one_of_the_declared_kinds():
+    assert DrumflowError("x", reason=DrumflowError.CORRUPT).reason == "corrupt"
+    assert DrumflowError("x").reason == DrumflowError.NOT_A_FILE_ERROR
+    with pytest.raises(ValueError, match="DrumflowError.reason: 'broken'"):
+        DrumflowError("x", reason="broken")

@@ -123,17 +123,17 @@ def hdf5_error(path, exc: BaseException, doing: str = "open the HDF5 file") -> D
     low = text.lower()
     if "unable to lock file" in low:
         return _reason(fail(path, "is open for writing by another process (a running simulation?); "
-                                  "read it when the writer has finished"), "locked")
+                                  "read it when the writer has finished"), DrumflowError.LOCKED)
     if "truncated file" in low:
         m = re.search(r"eof\s*=\s*(\d+).*stored_eof\s*=\s*(\d+)", low)
         size = f": {m.group(1)} of the {m.group(2)} bytes its header records" if m else ""
         return _reason(fail(path, f"is corrupt: the file is truncated{size} (an interrupted copy, download or "
-                                  "write); copy it again or regenerate it"), "corrupt")
+                                  "write); copy it again or regenerate it"), DrumflowError.CORRUPT)
     if any(k in low for k in _CORRUPT_MARKERS):
         detail = re.sub(r"^unable to (synchronously )?\w+ \w+ \((.*)\)$", r"\2", text, flags=re.I)
         return _reason(fail(path, f"is corrupt: HDF5 cannot decode it ({detail}); copy it again or regenerate it"),
-                       "corrupt")
-    return _reason(fail(path, f"cannot {doing} ({text})"), "other")
+                       DrumflowError.CORRUPT)
+    return _reason(fail(path, f"cannot {doing} ({text})"), DrumflowError.OTHER_FILE)
 
 
 def _reason(err: DrumflowError, reason: str) -> DrumflowError:
@@ -155,7 +155,7 @@ def require_hdf5(path, expected: str, kind: str = "an HDF5/NetCDF-4") -> Path:
     except OSError:
         ok = False
     if not ok:
-        raise _reason(fail(p, f"not {kind} file (expected {expected})"), "corrupt")
+        raise _reason(fail(p, f"not {kind} file (expected {expected})"), DrumflowError.CORRUPT)
     try:
         h5file(p, "r").close()
     except (OSError, RuntimeError, ValueError) as exc:

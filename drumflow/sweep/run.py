@@ -6,16 +6,17 @@ import json
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 
 from .. import pipeline
 from .._atomic import write_text_atomic
 from ..pipeline import AnalysisOptions
-from ..types import DrumflowError
+from ..types import DrumflowError, speed_tag
 from .executor import Executor
 from .study import Axis, Point, check_points, points
 
-__all__ = ["Member", "plan_sweep", "run_sweep", "rpm_tag"]
+__all__ = ["Member", "MemberResult", "MemberStatus", "plan_sweep", "run_sweep", "rpm_tag"]
 
 
 @dataclass(frozen=True)
@@ -29,9 +30,34 @@ class Member:
     point: Point = Point()
 
 
+class MemberStatus(StrEnum):
+    """What a sweep did with a member (the ``status`` of sweep.json's members, docs/formats.md)."""
+
+    SIMULATED = "simulated"       # simulated now (from scratch or resumed)
+    KEPT = "complete (kept)"      # a finished run with the same configuration was already there
+
+
+@dataclass(frozen=True)
+class MemberResult:
+    """The outcome of one member: its file, status, configuration hash and run summary."""
+
+    path: Path
+    status: MemberStatus
+    config_hash: str
+    summary: dict | None = None
+
+    def to_dict(self) -> dict:
+        """The member's entry of sweep.json."""
+        d = {"path": str(self.path), "status": self.status.value}
+        if self.summary is not None:
+            d["summary"] = self.summary
+        d["config_hash"] = self.config_hash
+        return d
+
+
 def rpm_tag(rpm: float) -> str:
     """A speed's directory name: ``rpm`` + ``%g``, '.' as 'p', '-' as 'm' (docs/formats.md, section 6)."""
-    return f"rpm{rpm:g}".replace("-", "m").replace(".", "p")
+    return speed_tag(rpm)
 
 
 def _config_keys() -> list[str]:
@@ -78,11 +104,11 @@ def _check_members(config, members: Sequence[Member], force: bool, log) -> list[
         try:
             pipeline.check_run_config(m.path, _member_config(config, m), _REFUSAL)
         except DrumflowError as exc:
-            if exc.reason == "corrupt":
+            if exc.reason == DrumflowError.CORRUPT:
                 log(f"{m.path}: {exc}; simulating it again")
                 restart.append(True)
                 continue
-            if exc.reason == "locked":
+            if exc.reason == DrumflowError.LOCKED:
                 raise DrumflowError(f"sweep: {exc} (another sweep into this directory?)") from None
             refused.append(str(exc))
             restart.append(False)
@@ -94,17 +120,17 @@ def _check_members(config, members: Sequence[Member], force: bool, log) -> list[
     return restart
 
 
-def _run_member(config, member: Member, force: bool, progress: bool) -> dict:
+def _run_member(config, member: Member, force: bool, progress: bool) -> MemberResult:
     cfg = _member_config(config, member)
     digest = pipeline.sim_config_hash(cfg)
     member.path.parent.mkdir(parents=True, exist_ok=True)
     if not force and pipeline.run_is_complete(member.path):
         pipeline.check_run_config(member.path, cfg, _REFUSAL)  # checked before the sweep started; again here
-        return {"path": str(member.path), "status": "complete (kept)", "config_hash": digest}
+        return MemberResult(member.path, MemberStatus.KEPT, digest)
     resume = member.path.exists() and not force
     summary = pipeline.simulate_to_file(cfg, member.path, force=force, resume=resume, progress=progress,
                                         log=lambda m: None if not progress else print(m, file=sys.stderr))
-    return {"path": str(member.path), "status": "simulated", "summary": summary, "config_hash": digest}
+    return MemberResult(member.path, MemberStatus.SIMULATED, digest, summary)
 
 
 def _fields_path(out: Path, point: Point, rpm: float) -> Path:
@@ -131,12 +157,11 @@ def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int |
         serial_progress = progress and ex.client is None and len(members) == 1
         results = ex.map(_run_member, [config] * len(members), members, restart,
                          [serial_progress] * len(members), desc="simulate")
-        for m, r in zip(members, results):
-            if m.point.settings:
-                r["point"] = m.point.as_dict()
+        entries = [r.to_dict() | ({"point": m.point.as_dict()} if m.point.settings else {})
+                   for m, r in zip(members, results)]
         manifest = {"config": json.loads(config.to_json()), "config_hash": pipeline.sim_config_hash(config),
                     "speeds": list(map(float, speeds)), "runs": runs, "analysis": analysis.to_dict(),
-                    "members": results}
+                    "members": entries}
         if axes:
             manifest["axes"] = [a.to_dict() for a in axes]
         fields_files = []
@@ -145,9 +170,9 @@ def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int |
             for k, m in enumerate(members):
                 groups.setdefault(_fields_path(out, m.point, m.rpm), []).append(k)
             for nc, idx in groups.items():
-                fresh = any(results[k]["status"] == "simulated" for k in idx)
+                fresh = any(results[k].status is MemberStatus.SIMULATED for k in idx)
                 expected = pipeline.fields_config_hash(analysis.to_dict(), pipeline._closure_dict(None),
-                                                       [results[k]["config_hash"] for k in idx])
+                                                       [results[k].config_hash for k in idx])
                 current = nc.exists() and pipeline.stored_fields_hash(nc) == expected
                 if not (current and not fresh and not force):
                     # replaced only when its members changed (or with force): derived from them
