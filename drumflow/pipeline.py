@@ -23,7 +23,7 @@ from functools import reduce
 from pathlib import Path
 
 from . import _faults
-from .types import TEMPERATURES, DrumflowError
+from .types import TEMPERATURES, DrumflowError, Provenance
 
 __all__ = ["AnalysisOptions", "simulate_to_file", "run_is_complete", "coarse_grain_files",
            "fields_options", "analyze_files", "report_files", "closure_file", "ClosureIncomplete",
@@ -172,8 +172,7 @@ def stored_fields_hash(path) -> str | None:
         fields, _ = read_fields(path)
     except DrumflowError:
         return None
-    value = fields.attrs.get("config_hash")
-    return None if value is None else str(value)
+    return Provenance.of(fields).config_hash
 
 
 def _member_configs(paths) -> tuple[list, dict]:
@@ -452,8 +451,8 @@ def _coarse_grain(paths: Sequence, options: AnalysisOptions, *, map_fn: Callable
     if options.temperature == "local":
         local = reduce(_merge, map_fn(_member_local_temperature, paths, [grid] * n, [acc] * n, vel, bars))
     fields = fields_from_accumulators(acc, grid, threshold=options.threshold, local_temperature=local)
-    fields = replace(fields, attrs={**fields.attrs, "velocity": options.velocity,
-                                    "analysis_options": options.to_dict()})
+    fields = replace(Provenance.of(fields), velocity=options.velocity,
+                     analysis_options=options.to_dict()).applied_to(fields)
     return fields, subsets, kind
 
 
@@ -473,14 +472,12 @@ def _merge(a, b):
 
 
 def _with_config_hash(fields, closure_options, member_hashes):
-    """``fields`` with the attributes config_hash and member_config_hashes (docs/formats.md)."""
-    analysis = fields.attrs.get("analysis_options")
-    attrs = {**fields.attrs, "member_config_hashes": list(member_hashes)}
-    if isinstance(analysis, dict):
-        attrs["config_hash"] = fields_config_hash(analysis, _closure_dict(closure_options), member_hashes)
-    else:  # a fields file from before the analysis options were recorded: its origin is unknown
-        attrs.pop("config_hash", None)
-    return replace(fields, attrs=attrs)
+    """``fields`` with its provenance's config_hash and member_config_hashes (docs/formats.md)."""
+    prov = Provenance.of(fields)
+    digest = None  # a fields file from before the analysis options were recorded: its origin is unknown
+    if prov.analysis_options is not None:
+        digest = fields_config_hash(prov.analysis_options, _closure_dict(closure_options), member_hashes)
+    return replace(prov, member_config_hashes=tuple(member_hashes), config_hash=digest).applied_to(fields)
 
 
 def fields_options(path) -> dict | None:
@@ -491,7 +488,7 @@ def fields_options(path) -> dict | None:
         fields, _ = read_fields(path)
     except DrumflowError:
         return None
-    return fields.attrs.get("analysis_options")
+    return Provenance.of(fields).analysis_options
 
 
 def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptions(), *,
@@ -513,7 +510,7 @@ def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptio
     fields, subsets, kind = _coarse_grain(paths, options, map_fn=map_fn, progress=progress)
     hashes, common = _member_configs(paths)
     if common:  # what the fields were made from: a study report groups fields files by it
-        fields = replace(fields, attrs={**fields.attrs, "sim_config": common})
+        fields = replace(Provenance.of(fields), sim_config=common).applied_to(fields)
     fields = _with_config_hash(fields, closure_options, hashes)
     result = _closure_quiet(fields, closure_options)
     from .closure import steady_state, subset_spread
@@ -624,11 +621,11 @@ def closure_file(path, out=None, closure_options=None, *, force: bool = False, r
                             "or --out NEW.nc")
     if out.resolve() != path.resolve():
         prepare_output(out, force, "fields file")
-    members = fields.attrs.get("member_config_hashes")
-    if isinstance(members, list):
-        fields = _with_config_hash(fields, opts, members)
+    prov = Provenance.of(fields)
+    if prov.member_config_hashes is not None:
+        fields = _with_config_hash(fields, opts, prov.member_config_hashes)
     else:  # written before drumflow recorded the members' hashes: the new closure's origin is unknown too
-        fields = replace(fields, attrs={k: v for k, v in fields.attrs.items() if k != "config_hash"})
+        fields = replace(prov, config_hash=None).applied_to(fields)
     moved_threshold = opts.threshold is not None and float(opts.threshold) != float(fields.threshold)
     fields = with_threshold(fields, opts.threshold)
     if opts.threshold is not None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields as dc_fields
+from dataclasses import dataclass, field, fields as dc_fields, replace
 from typing import Any
 
 import numpy as np
@@ -177,6 +177,55 @@ class Fields:
     variances: Mapping[str, np.ndarray] = field(default_factory=dict)
     series: Mapping[str, np.ndarray] = field(default_factory=dict)
     attrs: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where a Fields came from: kept as global attributes of the fields file (docs/formats.md,
+    section 4), so that a sweep can tell whether a fields file is still the one its members give.
+
+    velocity             : "end" or "step_mean", the bead velocity coarse-grained
+    analysis_options     : the AnalysisOptions used (name -> value)
+    member_config_hashes : config_hash of each trajectory, in order (None for one that has none)
+    config_hash          : hash of the analysis and closure options and the members' hashes
+    sim_config           : the configuration keys (flat, dotted) every member shares
+    None means not recorded (a file from another tool or an older drumflow).
+    """
+
+    velocity: str | None = None
+    analysis_options: Mapping[str, Any] | None = None
+    member_config_hashes: tuple[str | None, ...] | None = None
+    config_hash: str | None = None
+    sim_config: Mapping[str, Any] | None = None
+
+    @classmethod
+    def of(cls, fields: Fields) -> Provenance:
+        a = fields.attrs
+        members = a.get("member_config_hashes")
+        analysis, sim = a.get("analysis_options"), a.get("sim_config")
+        return cls(velocity=None if a.get("velocity") is None else str(a["velocity"]),
+                   analysis_options=dict(analysis) if isinstance(analysis, Mapping) else None,
+                   member_config_hashes=tuple(members) if isinstance(members, (list, tuple)) else None,
+                   config_hash=None if a.get("config_hash") is None else str(a["config_hash"]),
+                   sim_config=dict(sim) if isinstance(sim, Mapping) else None)
+
+    def applied_to(self, fields: Fields) -> Fields:
+        """``fields`` with the attributes that differ from its own provenance set (removed where None);
+        the others, including values this type does not read, are left as they are."""
+        attrs, old = dict(fields.attrs), Provenance.of(fields)
+        for key in _PROVENANCE_KEYS:
+            value = getattr(self, key)
+            if value == getattr(old, key):
+                continue
+            if value is None:
+                attrs.pop(key, None)
+            else:
+                attrs[key] = list(value) if key == "member_config_hashes" else (
+                    dict(value) if isinstance(value, Mapping) else value)
+        return replace(fields, attrs=attrs)
+
+
+_PROVENANCE_KEYS = ("velocity", "analysis_options", "member_config_hashes", "config_hash", "sim_config")
 
 
 # --------------------------------------------------------------------------- closure results

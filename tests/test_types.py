@@ -239,3 +239,17 @@ def test_drumflow_error_reason_is_one_of_the_declared_kinds():
     assert DrumflowError("x").reason == DrumflowError.NOT_A_FILE_ERROR
     with pytest.raises(ValueError, match="DrumflowError.reason: 'broken'"):
         DrumflowError("x", reason="broken")
+
+
+def test_provenance_reads_and_writes_only_what_changed():
+    from drumflow.types import Provenance
+    from tests.io.conftest import make_fields as _fields
+
+    f = _fields(attrs={"velocity": "end", "analysis_options": {"cell": 1.0}, "config_hash": "h", "other": 3})
+    prov = Provenance.of(f)
+    assert prov.velocity == "end" and prov.analysis_options == {"cell": 1.0} and prov.member_config_hashes is None
+    g = dataclasses.replace(prov, member_config_hashes=("a", None), config_hash=None).applied_to(f)
+    assert g.attrs == {"velocity": "end", "analysis_options": {"cell": 1.0}, "other": 3,
+                       "member_config_hashes": ["a", None]}
+    odd = _fields(attrs={"analysis_options": "not a dict"})  # a value it does not read is kept
+    assert Provenance.of(odd).applied_to(odd).attrs == {"analysis_options": "not a dict"}
