@@ -12,14 +12,13 @@ resumes from the checkpoint kept in its own trajectory file.
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import numbers
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
-from functools import reduce
+from functools import partial
 from pathlib import Path
 
 from . import _faults
@@ -371,33 +370,10 @@ def _checkpoint(writer, sim, summary=None) -> None:
 
 
 # -- coarse-graining ------------------------------------------------------------------------------
-def _serial_map(fn, *iterables) -> list:
-    return [fn(*a) for a in zip(*iterables)]
-
-
 def _read(path, velocity):
     from .io import read_trajectory
 
     return read_trajectory(path, velocity=velocity)
-
-
-def _member_density(path, d_mean, velocity, progress=False, blocks=0):
-    from .coarse import surface_density
-
-    return surface_density(_read(path, velocity), d_mean, progress=progress, blocks=blocks)
-
-
-def _member_accumulate(path, grid, snapshot: bool, velocity, progress=False, blocks=0, threshold=0.2):
-    from .coarse import accumulate_run
-
-    return accumulate_run(_read(path, velocity), grid, snapshot_frame=-1 if snapshot else None,
-                          progress=progress, blocks=blocks, threshold=threshold)
-
-
-def _member_local_temperature(path, grid, acc, velocity, progress=False):
-    from .coarse import accumulate_local_temperature
-
-    return accumulate_local_temperature(_read(path, velocity), grid, acc, progress=progress)
 
 
 def coarse_grain_files(paths: Sequence, options: AnalysisOptions = AnalysisOptions(), *,
@@ -410,58 +386,26 @@ def coarse_grain_files(paths: Sequence, options: AnalysisOptions = AnalysisOptio
     (Chan et al.), so the result does not depend on how the files are distributed.
     progress: a bar per pass and file (serial map only; a dask map shows its own).
     """
-    return _coarse_grain(paths, options, map_fn=map_fn, progress=progress)[0]
+    return _coarse_grain(paths, options, map_fn=map_fn, progress=progress).fields
 
 
 def _coarse_grain(paths: Sequence, options: AnalysisOptions, *, map_fn: Callable | None = None,
                   progress: bool = False):
-    """(fields, leave_one_out, kind): the Fields of all files, and the Fields of all but one subset,
-    for each subset, whose jackknife gives the error bars (docs/method.md, "Error bars"): the subsets
-    are the time blocks of one file, or the files of several; () when there are none (time_blocks = 0,
-    local temperature, too few frames)."""
-    from .coarse import fields_from_accumulators, grid_from_density, mean_diameter, subset_fields
+    """drumflow.coarse.CoarseGrained of the files: the fields, and those without each time block of one
+    file or each of several files (docs/method.md, "Error bars"), with the options recorded."""
+    from .coarse import coarse_grain_runs
 
     paths = [str(p) for p in paths]
     if not paths:
         raise DrumflowError("analyze: no trajectory file given")
     options = options if isinstance(options, AnalysisOptions) else AnalysisOptions(**options)
-    n = len(paths)
-    vel = [options.velocity] * n
-    bars = [bool(progress and map_fn is None)] * n
-    blocks = [options.time_blocks if n == 1 and options.temperature == "paper" else 0] * n
-    map_fn = map_fn or _serial_map
-    # every file is opened (and checked: one drum, valid beads) before any pass starts
-    d_mean = mean_diameter([_read(p, options.velocity) for p in paths])
-    densities = map_fn(_member_density, paths, [d_mean] * n, vel, bars, blocks)
-    # each subset's density, taken before the merge (which empties the blocks and grows the first)
-    member_density = list(densities[0].blocks) if n == 1 else [copy.copy(d) for d in densities]
-    density = reduce(_merge, densities)
-    grid = grid_from_density(density, theta_deg=options.theta_deg, cell=options.cell)
-    accs = map_fn(_member_accumulate, paths, [grid] * n, [k == 0 for k in range(n)], vel, bars, blocks,
-                  [options.threshold] * n)
-    subsets, kind = (), ""
-    if options.temperature == "paper" and options.time_blocks:
-        parts = accs[0].blocks if n == 1 else accs
-        if len(parts) >= 2 and len(parts) == len(member_density):
-            subsets = tuple(subset_fields(a, grid, dk, threshold=options.threshold)
-                            for a, dk in _leave_one_out(parts, member_density))
-            kind = "time blocks" if n == 1 else "packings"
-    acc = reduce(_merge, accs)
-    local = None
-    if options.temperature == "local":
-        local = reduce(_merge, map_fn(_member_local_temperature, paths, [grid] * n, [acc] * n, vel, bars))
-    fields = fields_from_accumulators(acc, grid, threshold=options.threshold, local_temperature=local)
-    fields = replace(Provenance.of(fields), velocity=options.velocity,
-                     analysis_options=options.to_dict()).applied_to(fields)
-    return fields, subsets, kind
-
-
-def _leave_one_out(accs, densities):
-    """(accumulator, density) of all subsets but k, for each k (copies: the inputs are kept)."""
-    for k in range(len(accs)):
-        acc = reduce(lambda a, b: a.merge(b), [a.copy() for j, a in enumerate(accs) if j != k])
-        dens = reduce(lambda a, b: a.merge(b), [copy.copy(d) for j, d in enumerate(densities) if j != k])
-        yield acc, dens
+    done = coarse_grain_runs(paths, open_run=partial(_read, velocity=options.velocity),
+                             theta_deg=options.theta_deg, threshold=options.threshold, cell=options.cell,
+                             temperature=options.temperature, time_blocks=options.time_blocks,
+                             map_fn=map_fn, merge=_merge, progress=progress)
+    fields = replace(Provenance.of(done.fields), velocity=options.velocity,
+                     analysis_options=options.to_dict()).applied_to(done.fields)
+    return replace(done, fields=fields)
 
 
 def _merge(a, b):
@@ -507,7 +451,8 @@ def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptio
 
     out = Path(out)
     prepare_output(out, force, "fields file")
-    fields, subsets, kind = _coarse_grain(paths, options, map_fn=map_fn, progress=progress)
+    done = _coarse_grain(paths, options, map_fn=map_fn, progress=progress)
+    fields = done.fields
     hashes, common = _member_configs(paths)
     if common:  # what the fields were made from: a study report groups fields files by it
         fields = replace(Provenance.of(fields), sim_config=common).applied_to(fields)
@@ -515,8 +460,8 @@ def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptio
     result = _closure_quiet(fields, closure_options)
     from .closure import steady_state, subset_spread
 
-    if subsets:
-        result = replace(result, spread=subset_spread(subsets, closure_options, kind=kind,
+    if done.leave_one_out:
+        result = replace(result, spread=subset_spread(done.leave_one_out, closure_options, kind=done.subsets,
                                                      whole_frames=fields.n_frames))
     result = replace(result, steady=steady_state(fields))
     write_fields(out, fields, result, force=force)

@@ -34,15 +34,17 @@ from .axes import (
 from .core import (
     accumulate_local_temperature,
     accumulate_run,
-    coarse_grain,
     fields_from_accumulators,
     subset_fields,
 )
+from .passes import CoarseGrained, coarse_grain, coarse_grain_runs
 from .stream import phase_map, stream_function
 from .voronoi import VoronoiCells, voronoi_cells
 
 __all__ = [
     "coarse_grain",
+    "coarse_grain_runs",
+    "CoarseGrained",
     "analysis_grid",
     "surface_density",
     "grid_from_density",

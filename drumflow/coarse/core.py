@@ -9,10 +9,9 @@ not grow with the number of frames):
 3. only for ``temperature="local"`` (:func:`accumulate_local_temperature`):
    per-bead ``1/2 |c - v(r_i)|^2`` with v bilinearly interpolated.
 
-A sweep calls ``grid = analysis_grid(all runs)`` (or merges
-:func:`surface_density` of each member and calls :func:`grid_from_density`),
-then ``accumulate_run(run, grid)`` per member, ``GridAccumulator.merge``, and
-:func:`fields_from_accumulators`.
+:mod:`.passes` runs them over a set of runs (``coarse_grain``, and the pipeline's files):
+``surface_density`` per run, merged, ``grid_from_density``, then ``accumulate_run`` per run,
+``GridAccumulator.merge``, and :func:`fields_from_accumulators`.
 """
 
 from __future__ import annotations
@@ -21,18 +20,18 @@ from collections import deque
 
 import numpy as np
 
-from drumflow.types import TEMPERATURES, DrumflowError, Fields, Snapshot
+from drumflow.types import DrumflowError, Fields, Snapshot
 
 from ._kernels import bilinear
 from ._validate import check_frame, check_run, compare_drums, run_label
 from .accumulators import GridAccumulator
-from .axes import AnalysisGrid, _progress, analysis_grid, free_surface_slope, time_blocks
+from .axes import AnalysisGrid, _progress, free_surface_slope, time_blocks
 from .observables import OBSERVABLES, frame_observables
 from .stream import phase_map, stream_function
 from .voronoi import voronoi_cells
 
-__all__ = ["coarse_grain", "accumulate_run", "accumulate_local_temperature",
-           "fields_from_accumulators", "subset_fields", "FIELD_NAMES"]
+__all__ = ["accumulate_run", "accumulate_local_temperature", "fields_from_accumulators", "subset_fields",
+           "FIELD_NAMES"]
 
 FIELD_NAMES = ("vx", "vz", "nu", "q")
 CAP_D = 1.0          # free-surface cap radius about each bead (d)
@@ -280,38 +279,3 @@ def subset_fields(acc: GridAccumulator, grid: AnalysisGrid, density, *, threshol
         theta = float(free_surface_slope(density)["theta_deg"])
     return replace(sub, theta_deg=theta, snapshot=None, variances={}, series={},
                    attrs={**sub.attrs, "subset_frames": int(acc.n_frames)})
-
-
-def coarse_grain(runs, *, theta_deg=None, threshold=0.2, cell=1.0, temperature="paper",
-                 progress=False, snapshot_frame=-1) -> Fields:
-    """Coarse-grain runs sharing one drum into Fields (docs/method.md, "Coarse-graining"; paper units).
-
-    runs           : sequence of Run-like objects (drum, diameter (N,) m, frames())
-    theta_deg      : free-surface slope (deg) to use instead of measuring it
-    threshold      : flowing phase where vx > threshold (sqrt(g d))
-    cell           : cell side (units of d)
-    temperature    : "paper" (cell mean subtracted) or "local" (bilinear mean at the bead)
-    snapshot_frame : frame of the first run kept as Fields.snapshot (None for none)
-    """
-    if isinstance(runs, (str, bytes)) or not hasattr(runs, "__iter__"):
-        runs = [runs]
-    runs = list(runs)
-    if not runs:
-        raise DrumflowError("coarse_grain: no runs given")
-    if temperature not in TEMPERATURES:
-        raise DrumflowError(f"temperature {temperature!r} must be one of {TEMPERATURES}")
-    if not np.isfinite(threshold):
-        raise DrumflowError(f"threshold {threshold!r} must be a finite number (sqrt(g d))")
-    labels = [run_label(r, k) for k, r in enumerate(runs)]
-    grid = analysis_grid(runs, theta_deg=theta_deg, cell=cell, progress=progress)
-    acc = None
-    for k, (run, lab) in enumerate(zip(runs, labels)):
-        a = accumulate_run(run, grid, snapshot_frame=snapshot_frame if k == 0 else None,
-                           progress=progress, label=lab, threshold=threshold)
-        acc = a if acc is None else acc.merge(a)
-    local = None
-    if temperature == "local":
-        for run, lab in zip(runs, labels):
-            t = accumulate_local_temperature(run, grid, acc, progress=progress, label=lab)
-            local = t if local is None else local.merge(t)
-    return fields_from_accumulators(acc, grid, threshold=threshold, local_temperature=local)
