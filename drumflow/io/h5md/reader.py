@@ -9,21 +9,14 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import h5py
 import numpy as np
 
 from ...types import Drum, Frame, Run
-from .._common import (
-    fail,
-    h5file,
-    hdf5_error,
-    plane_axes,
-    require_hdf5,
-    unit_factor,
-)
-from ._layout import _DRUM_KEYS, _STEP_FILL, DRUM_GROUP, PARTICLES, VELOCITIES, _attr_read
+from .._common import fail, h5file, hdf5_error, require_hdf5
+from ._layout import _DRUM_KEYS, _STEP_FILL, DRUM_GROUP, VELOCITIES, _attr_read
+from .foreign import Adaptation, diameters, pick_group, projection, with_units
 
 # --------------------------------------------------------------------------- reader
 
@@ -60,31 +53,14 @@ def is_h5md(path) -> bool:
         return False
 
 
-def _series(ds: h5py.Dataset, n: int, where, name: str) -> np.ndarray:
-    """An H5MD step or time dataset as an explicit (n,) array (scalar = fixed interval)."""
-    if ds.ndim == 0:
-        inc = ds[()]
-        off = ds.attrs.get("offset", 0)
-        return off + inc * np.arange(n)
-    if ds.ndim != 1:
-        raise fail(where, f"{name} has shape {ds.shape}, expected (frames,)")
-    return ds[:n]
-
-
 @dataclass(frozen=True)
 class _Layout:
+    """Where an opened file's frames are and how they become drumflow frames."""
+
     group: str
     velocity: str  # the dataset the frames' velocity comes from
     has_av: bool
-    av_vector: bool  # angular_velocity stored as (frames, N, 3)
-    dim: int  # 2 or 3
-    axes: tuple[int, int]  # columns giving the 2D x and z
-    spin_axis: int
-    spin_sign: float
-    f_pos: float
-    f_vel: float
-    f_av: float
-    f_time: float
+    adapt: Adaptation  # plane and units (the identity for drumflow's own files)
 
 
 class H5MDRun:
@@ -137,20 +113,10 @@ class H5MDRun:
         return f"H5MDRun({str(self.path)!r}, n_frames={self.n_frames}, n_beads={self.n_beads}, drum={self.drum})"
 
     def _make_frame(self, k: int, pos, vel, av) -> Frame:
-        lay = self._layout
-        if lay.dim == 3:
-            pos = pos[:, lay.axes]
-            vel = vel[:, lay.axes]
-        pos = np.ascontiguousarray(pos, dtype=np.float64) * lay.f_pos
-        vel = np.ascontiguousarray(vel, dtype=np.float64) * lay.f_vel
-        if av is not None:
-            if lay.av_vector:
-                av = lay.spin_sign * av[:, lay.spin_axis]
-            av = np.asarray(av, dtype=np.float64) * lay.f_av
-        where = f"{self.path}"
+        pos, vel, av = self._layout.adapt.apply(pos, vel, av)
         for a, label in ((pos, "positions"), (vel, "velocities"), (av, "angular velocities")):
             if a is not None and not np.isfinite(a).all():
-                raise fail(where, f"{_nonfinite_word(a)} {label} in frame {k} (step {int(self.steps[k])})")
+                raise fail(self.path, f"{_nonfinite_word(a)} {label} in frame {k} (step {int(self.steps[k])})")
         return Frame(step=int(self.steps[k]), time=float(self.times[k]), position=pos, velocity=vel,
                      angular_velocity=av)
 
@@ -191,23 +157,8 @@ class H5MDRun:
         return Run(drum=self.drum, diameter=self.diameter.copy(), frame_list=tuple(self.frames()))
 
 
-def _pick_group(f: h5py.File, path: Path, group: str | None) -> str:
-    if "particles" not in f or not isinstance(f["particles"], h5py.Group):
-        raise fail(path, "missing group /particles")
-    if group is not None:
-        g = f"/particles/{group}"
-        if g not in f:
-            raise fail(path, f"missing group {g}")
-        return g
-    if "beads" in f["particles"]:
-        return PARTICLES
-    names = [k for k, v in f["particles"].items() if isinstance(v, h5py.Group)]
-    if len(names) == 1:
-        return f"/particles/{names[0]}"
-    raise fail(path, f"missing group {PARTICLES} (particle groups: {', '.join(names) or 'none'}; pass group=)")
 
-
-def _require(f, path, name):
+def _require(f, path, name) -> h5py.Dataset:
     if name not in f:
         raise fail(path, f"missing dataset {name}")
     obj = f[name]
@@ -217,6 +168,7 @@ def _require(f, path, name):
 
 
 def _read_drum(f, path, drum: Drum | None) -> Drum:
+    """``drum`` when given, else the file's /parameters/drum (refused when absent or malformed)."""
     if drum is not None:
         if not isinstance(drum, Drum):
             raise fail(path, "drum must be a drumflow.types.Drum")
@@ -245,55 +197,183 @@ def _read_drum(f, path, drum: Drum | None) -> Drum:
                 gravity=(float(gravity[0]), float(gravity[1])))
 
 
-def _unit_of(ds) -> Any:
-    u = ds.attrs.get("unit")
-    if u is None:
-        u = ds.attrs.get("units")
-    return u
-
-
 def _nonfinite_word(a) -> str:
     """How a block with a non-finite value is named: "inf" when it holds an infinity, else "NaN"."""
     return "inf" if np.isinf(np.asarray(a, dtype=np.float64)).any() else "NaN"
 
 
-def _scan_nonfinite(ds: h5py.Dataset, n: int) -> tuple[int, str]:
-    """(first frame < n holding a NaN/inf, "NaN" or "inf"), reading in blocks of ~16 MiB; (-1, "") if none."""
-    per_frame = int(np.prod(ds.shape[1:])) or 1
-    block = max(1, (1 << 21) // per_frame)
-    for a in range(0, n, block):
-        b = min(n, a + block)
-        chunk = ds[a:b]
-        bad = ~np.isfinite(chunk.reshape(b - a, -1)).all(axis=1)
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            return a + k, _nonfinite_word(chunk[k])
-    return -1, ""
+# --------------------------------------------------------------------------- the time-dependent elements
 
+
+@dataclass(frozen=True)
+class _Element:
+    """One time-dependent H5MD element of the particle group: its value, step and time datasets.
+
+    name : as messages name it (position, velocity, angular_velocity), whichever velocity is read
+    """
+
+    name: str
+    value: h5py.Dataset
+    step: h5py.Dataset
+    time: h5py.Dataset
+
+
+def _elements(f, path: Path, g: str, velocity: str) -> tuple[_Element, ...]:
+    """(position, velocity[, angular_velocity]) of group ``g``; velocity: a key of VELOCITIES."""
+    source = VELOCITIES[velocity]
+    if f"{g}/{source}" not in f:
+        raise fail(path, f"no {g}/{source} in the file: velocity = {velocity!r} needs a "
+                         "trajectory from drumflow's simulator (use velocity 'end')")
+    sources = [("position", "position"), ("velocity", source)]
+    if f"{g}/angular_velocity" in f:
+        sources.append(("angular_velocity", "angular_velocity"))
+    return tuple(_Element(name, *(_require(f, path, f"{g}/{src}/{part}") for part in ("value", "step", "time")))
+                 for name, src in sources)
+
+
+def _shapes(path: Path, g: str, elements) -> tuple[int, int, bool]:
+    """(beads N, dimension 2 or 3, angular velocity stored as 3-vectors) of the value datasets."""
+    pos, vel = elements[0].value, elements[1].value
+    if pos.ndim != 3 or pos.shape[2] not in (2, 3):
+        raise fail(path, f"{g}/position/value has shape {pos.shape}, expected (frames, N, 2)")
+    nb = int(pos.shape[1])
+    if vel.ndim != 3 or vel.shape[1:] != pos.shape[1:]:
+        raise fail(path, f"{g}/velocity/value has shape {vel.shape}, position/value {pos.shape}: "
+                         "N or dimension mismatch")
+    av_vector = False
+    if len(elements) == 3:
+        av = elements[2].value
+        if av.ndim == 3 and av.shape[1] == nb and av.shape[2] == 3:
+            av_vector = True
+        elif not (av.ndim == 2 and av.shape[1] == nb):
+            raise fail(path, f"{g}/angular_velocity/value has shape {av.shape}, expected (frames, {nb})")
+    return nb, int(pos.shape[2]), av_vector
+
+
+def _frame_count(path: Path, g: str, elements) -> int:
+    """The frames every value, step and time dataset holds, tolerant to one trailing partial frame."""
+    lengths = {}
+    for e in elements:
+        lengths[f"{e.name}/value"] = e.value.shape[0]
+        for kind, ds in (("step", e.step), ("time", e.time)):
+            if ds.ndim == 1:
+                lengths[f"{e.name}/{kind}"] = ds.shape[0]
+            elif ds.ndim != 0:
+                raise fail(path, f"{g}/{e.name}/{kind} has shape {ds.shape}, expected (frames,)")
+    n = min(lengths.values())
+    longest = max(lengths, key=lengths.get)
+    if lengths[longest] - n > 1:
+        shortest = min(lengths, key=lengths.get)
+        raise fail(path, f"mismatched frame counts: {g}/{longest} has {lengths[longest]} frames, {g}/{shortest} {n}")
+    return n
+
+
+def _series(ds: h5py.Dataset, n: int, where, name: str) -> np.ndarray:
+    """An H5MD step or time dataset as an explicit (n,) array (scalar = fixed interval)."""
+    if ds.ndim == 0:
+        inc = ds[()]
+        off = ds.attrs.get("offset", 0)
+        return off + inc * np.arange(n)
+    if ds.ndim != 1:
+        raise fail(where, f"{name} has shape {ds.shape}, expected (frames,)")
+    return ds[:n]
+
+
+def _steps_and_times(path: Path, g: str, elements, n: int, allow_empty: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The frames' steps (int64) and times (stored unit), the same for every element, without the trailing
+    frames that still hold the fill values (written partially)."""
+    pos = elements[0]
+    try:
+        steps = np.asarray(_series(pos.step, n, path, f"{g}/position/step"))
+        times = np.asarray(_series(pos.time, n, path, f"{g}/position/time"), dtype=np.float64)
+        for e in elements[1:]:
+            s2 = np.asarray(_series(e.step, n, path, f"{g}/{e.name}/step"))
+            if not np.array_equal(s2, steps):
+                k = int(np.flatnonzero(s2 != steps)[0])
+                raise fail(path, f"{g}/{e.name}/step differs from position/step at frame {k} ({s2[k]} vs {steps[k]})")
+        while n > 0 and (steps[n - 1] == _STEP_FILL or not np.isfinite(times[n - 1])
+                         or not np.isfinite(pos.value[n - 1]).any()):
+            n -= 1
+        steps = steps[:n].astype(np.int64)
+        times = times[:n]
+    except OSError as exc:
+        raise fail(path, f"cannot read step/time ({exc})") from None
+    if n == 0 and not allow_empty:
+        raise fail(path, "empty trajectory (0 frames)")
+    if not np.isfinite(times).all():
+        k = int(np.flatnonzero(~np.isfinite(times))[0])
+        raise fail(path, f"{_nonfinite_word(times[k])} time in frame {k}")
+    return steps, times
+
+
+# --------------------------------------------------------------------------- what the file records besides frames
+
+
+def _ids(f, path: Path, g: str, n_beads: int) -> np.ndarray | None:
+    """The beads' source ids (/particles/<group>/id, written on import), None when absent; refused when
+    an id repeats."""
+    raw = f.get(f"{g}/id")
+    if not (isinstance(raw, h5py.Dataset) and raw.ndim == 1 and raw.shape[0] == n_beads):
+        return None
+    ids = np.asarray(raw[()])
+    order = np.argsort(ids, kind="stable")
+    same = np.flatnonzero(ids[order][1:] == ids[order][:-1])
+    if same.size:
+        j1, j2 = sorted((int(order[same[0]]), int(order[same[0] + 1])))
+        raise fail(path, f"{g}/id: id {ids[j1]} appears twice (beads {j1} and {j2}); every bead needs its own id")
+    return ids
+
+
+def _run_record(f, path: Path) -> tuple[str, str | None, dict | None]:
+    """(configuration JSON, its stored hash or None, the steady-state record or None) of /parameters/drum."""
+    attrs = f[DRUM_GROUP].attrs if DRUM_GROUP in f else {}
+    config = "{}"
+    if "config" in attrs:
+        config = _attr_read(attrs["config"])
+        if not isinstance(config, str):
+            config = str(config)
+    stored_hash = str(_attr_read(attrs["config_hash"])) if "config_hash" in attrs else None
+    steady = None
+    if "steady_state" in attrs:
+        try:
+            steady = json.loads(str(_attr_read(attrs["steady_state"])))
+        except ValueError:
+            raise fail(path, "/parameters/drum attribute steady_state is not valid JSON") from None
+    return config, stored_hash, steady
+
+
+# --------------------------------------------------------------------------- the full scan (validate=True)
 
 # A bead counts as outside the drum when its edge lies beyond 1.02 R: the importers'
 # first-frame check (catching a wrong plane, unit or drum), applied to every frame read.
 OUTSIDE_TOLERANCE = 1.02
 
 
-def _scan_positions(ds: h5py.Dataset, n: int, cols, f_pos: float, diameter: np.ndarray, drum: Drum, path,
-                    steps) -> None:
-    """Every frame's positions finite and every bead inside the drum (one read of the positions)."""
+def _blocks(ds: h5py.Dataset, n: int, columns=None) -> Iterator[tuple[int, np.ndarray]]:
+    """(first frame, frames) of ``ds[:n]`` in blocks of about 16 MiB; ``columns`` picks the last axis's."""
     per_frame = int(np.prod(ds.shape[1:])) or 1
     block = max(1, (1 << 21) // per_frame)
+    for a in range(0, n, block):
+        chunk = ds[a:min(n, a + block)]
+        yield a, (chunk if columns is None else chunk[..., list(columns)])
+
+
+def _first_nonfinite(chunk: np.ndarray) -> int:
+    """The first frame of a block holding a NaN or inf, -1 if none."""
+    bad = ~np.isfinite(chunk.reshape(chunk.shape[0], -1)).all(axis=1)
+    return int(np.flatnonzero(bad)[0]) if bad.any() else -1
+
+
+def _scan_positions(ds, n: int, adapt: Adaptation, diameter: np.ndarray, drum: Drum, path, steps) -> None:
+    """Every frame's positions finite and every bead inside the drum (one read of the positions)."""
     cx, cz = drum.center
     limit = drum.radius * OUTSIDE_TOLERANCE + 1e-12
     half = 0.5 * diameter
-    for a in range(0, n, block):
-        b = min(n, a + block)
-        chunk = ds[a:b]
-        if chunk.shape[-1] != 2:
-            chunk = chunk[..., list(cols)]
-        bad = ~np.isfinite(chunk.reshape(b - a, -1)).all(axis=1)
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
+    for a, chunk in _blocks(ds, n, adapt.columns):
+        k = _first_nonfinite(chunk)
+        if k >= 0:
             raise fail(path, f"{_nonfinite_word(chunk[k])} positions in frame {a + k} (step {int(steps[a + k])})")
-        edge = np.hypot(chunk[..., 0] * f_pos - cx, chunk[..., 1] * f_pos - cz) + half
+        edge = np.hypot(chunk[..., 0] * adapt.f_pos - cx, chunk[..., 1] * adapt.f_pos - cz) + half
         out = edge > limit
         if out.any():
             k, j = (int(v[0]) for v in np.nonzero(out))
@@ -301,6 +381,29 @@ def _scan_positions(ds: h5py.Dataset, n: int, cols, f_pos: float, diameter: np.n
                              f"is {edge[k, j]:.6g} m from the centre {tuple(drum.center)}, the drum radius "
                              f"{drum.radius:g} m (allowed: up to {OUTSIDE_TOLERANCE:g} R); check the drum "
                              "(/parameters/drum or the drum options), the plane and the units")
+
+
+def _scan_finite(ds, n: int, columns, label: str, path, steps) -> None:
+    """Refuse the first frame of ``ds`` holding a NaN or inf, naming it."""
+    for a, chunk in _blocks(ds, n, columns):
+        k = _first_nonfinite(chunk)
+        if k >= 0:
+            raise fail(path, f"{_nonfinite_word(chunk[k])} {label} in frame {a + k} (step {int(steps[a + k])})")
+
+
+def _validate(path, elements, adapt: Adaptation, diameter, drum: Drum, steps) -> None:
+    """Read every frame once: positions finite and inside the drum, velocities and spins finite."""
+    n = steps.size
+    try:
+        _scan_positions(elements[0].value, n, adapt, diameter, drum, path, steps)
+        _scan_finite(elements[1].value, n, adapt.columns, "velocities", path, steps)
+        if len(elements) == 3:
+            _scan_finite(elements[2].value, n, None, "angular velocities", path, steps)
+    except OSError as exc:
+        raise fail(path, f"cannot read the frames ({exc})") from None
+
+
+# --------------------------------------------------------------------------- read_trajectory
 
 
 def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str | None = None,
@@ -328,179 +431,24 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
     path = Path(path)
     if velocity not in VELOCITIES:
         raise fail(path, f"velocity = {velocity!r} is not one of {', '.join(map(repr, VELOCITIES))}")
-    source = {"position": "position", "velocity": VELOCITIES[velocity]}
     with _open_h5(path) as f:
         if "h5md" not in f:
             raise fail(path, "not an H5MD file (no /h5md group)")
-        g = _pick_group(f, path, group)
-        if f"{g}/{source['velocity']}" not in f:
-            raise fail(path, f"no {g}/{source['velocity']} in the file: velocity = {velocity!r} needs a "
-                             "trajectory from drumflow's simulator (use velocity 'end')")
-        names = ["position", "velocity"]
-        vals, steps_ds, times_ds = {}, {}, {}
-        for name in names:
-            vals[name] = _require(f, path, f"{g}/{source[name]}/value")
-            steps_ds[name] = _require(f, path, f"{g}/{source[name]}/step")
-            times_ds[name] = _require(f, path, f"{g}/{source[name]}/time")
-        has_av = f"{g}/angular_velocity" in f
-        if has_av:
-            vals["angular_velocity"] = _require(f, path, f"{g}/angular_velocity/value")
-            steps_ds["angular_velocity"] = _require(f, path, f"{g}/angular_velocity/step")
-            times_ds["angular_velocity"] = _require(f, path, f"{g}/angular_velocity/time")
-            names.append("angular_velocity")
-
-        pos = vals["position"]
-        if pos.ndim != 3 or pos.shape[2] not in (2, 3):
-            raise fail(path, f"{g}/position/value has shape {pos.shape}, expected (frames, N, 2)")
-        dim = int(pos.shape[2])
-        nb = int(pos.shape[1])
-        vel = vals["velocity"]
-        if vel.ndim != 3 or vel.shape[1:] != pos.shape[1:]:
-            raise fail(path, f"{g}/velocity/value has shape {vel.shape}, position/value {pos.shape}: "
-                             "N or dimension mismatch")
-        av_vector = False
-        if has_av:
-            av = vals["angular_velocity"]
-            if av.ndim == 2 and av.shape[1] == nb:
-                av_vector = False
-            elif av.ndim == 3 and av.shape[1] == nb and av.shape[2] == 3:
-                av_vector = True
-            else:
-                raise fail(path, f"{g}/angular_velocity/value has shape {av.shape}, expected (frames, {nb})")
-        if dim == 3 or av_vector:
-            if plane is None:
-                raise fail(path, "3D data; pass plane='xz', 'xy' or 'yz' to select the drum plane")
-            a, b, c, sign = plane_axes(plane, path)
-        else:
-            a, b, c, sign = 0, 1, 2, 1.0
-
-        # frame count: minimum over value/step/time lengths, tolerant to one trailing partial frame
-        lengths = {}
-        for name in names:
-            lengths[f"{name}/value"] = vals[name].shape[0]
-            for kind, dd in (("step", steps_ds[name]), ("time", times_ds[name])):
-                if dd.ndim == 1:
-                    lengths[f"{name}/{kind}"] = dd.shape[0]
-                elif dd.ndim != 0:
-                    raise fail(path, f"{g}/{name}/{kind} has shape {dd.shape}, expected (frames,)")
-        n = min(lengths.values())
-        longest = max(lengths, key=lengths.get)
-        if lengths[longest] - n > 1:
-            shortest = min(lengths, key=lengths.get)
-            raise fail(path, f"mismatched frame counts: {g}/{longest} has {lengths[longest]} frames, "
-                             f"{g}/{shortest} {n}")
-        try:
-            steps = np.asarray(_series(steps_ds["position"], n, path, f"{g}/position/step"))
-            times = np.asarray(_series(times_ds["position"], n, path, f"{g}/position/time"), dtype=np.float64)
-            for name in names[1:]:
-                s2 = np.asarray(_series(steps_ds[name], n, path, f"{g}/{name}/step"))
-                if not np.array_equal(s2, steps):
-                    k = int(np.flatnonzero(s2 != steps)[0])
-                    raise fail(path, f"{g}/{name}/step differs from position/step at frame {k} ({s2[k]} vs {steps[k]})")
-            # drop trailing frames that still hold the fill values (partially written)
-            while n > 0 and (steps[n - 1] == _STEP_FILL or not np.isfinite(times[n - 1])
-                             or not np.isfinite(pos[n - 1]).any()):
-                n -= 1
-            steps = steps[:n].astype(np.int64)
-            times = times[:n]
-        except OSError as exc:
-            raise fail(path, f"cannot read step/time ({exc})") from None
-        if n == 0:
-            if not allow_empty:
-                raise fail(path, "empty trajectory (0 frames)")
-        if not np.isfinite(times).all():
-            k = int(np.flatnonzero(~np.isfinite(times))[0])
-            raise fail(path, f"{_nonfinite_word(times[k])} time in frame {k}")
-
-        if diameter is not None:
-            d = np.asarray(diameter, dtype=np.float64).reshape(-1)
-            f_d = 1.0
-        else:
-            dds = _require(f, path, f"{g}/diameter")
-            d = np.asarray(dds[()], dtype=np.float64)
-            if d.ndim == 2 and d.shape[0] >= 1:  # a time-dependent diameter: take the first
-                d = d[0]
-            f_d = unit_factor(_unit_of(dds), "length", f"{path}: {g}/diameter")
-            d = d * f_d
-        if d.shape != (nb,):
-            raise fail(path, f"{g}/diameter has {d.size} values but position/value has N={nb} beads")
-        if not (np.isfinite(d).all() and (d > 0).all()):
-            j = int(np.flatnonzero(~(np.isfinite(d) & (d > 0)))[0])
-            raise fail(path, f"{g}/diameter of bead {j} is {float(d[j])!r} m: allowed (0, inf) (finite and positive)")
-
-        ids = None
-        if f"{g}/id" in f and isinstance(f[f"{g}/id"], h5py.Dataset):
-            raw = f[f"{g}/id"]
-            if raw.ndim == 1 and raw.shape[0] == nb:
-                ids = np.asarray(raw[()])
-                order = np.argsort(ids, kind="stable")
-                same = np.flatnonzero(ids[order][1:] == ids[order][:-1])
-                if same.size:
-                    j1, j2 = sorted((int(order[same[0]]), int(order[same[0] + 1])))
-                    raise fail(path, f"{g}/id: id {ids[j1]} appears twice (beads {j1} and {j2}); every bead "
-                                     "needs its own id")
-
+        g = pick_group(f, path, group)
+        elements = _elements(f, path, g, velocity)
+        nb, dim, av_vector = _shapes(path, g, elements)
+        adapt = projection(path, plane, dim, av_vector)
+        steps, times = _steps_and_times(path, g, elements, _frame_count(path, g, elements), allow_empty)
+        d = diameters(path, g, nb, None if diameter is not None else _require(f, path, f"{g}/diameter"), diameter)
+        ids = _ids(f, path, g, nb)
         the_drum = _read_drum(f, path, drum)
-        config = "{}"
-        if DRUM_GROUP in f and "config" in f[DRUM_GROUP].attrs:
-            config = _attr_read(f[DRUM_GROUP].attrs["config"])
-            if not isinstance(config, str):
-                config = str(config)
-        stored_hash = None
-        if DRUM_GROUP in f and "config_hash" in f[DRUM_GROUP].attrs:
-            stored_hash = str(_attr_read(f[DRUM_GROUP].attrs["config_hash"]))
-        steady = None
-        if DRUM_GROUP in f and "steady_state" in f[DRUM_GROUP].attrs:
-            try:
-                steady = json.loads(str(_attr_read(f[DRUM_GROUP].attrs["steady_state"])))
-            except ValueError:
-                raise fail(path, "/parameters/drum attribute steady_state is not valid JSON") from None
-
-        layout = _Layout(
-            group=g,
-            velocity=source["velocity"],
-            has_av=has_av,
-            av_vector=av_vector,
-            dim=dim,
-            axes=(a, b),
-            spin_axis=c,
-            spin_sign=sign,
-            f_pos=unit_factor(_unit_of(pos), "length", f"{path}: {g}/position/value"),
-            f_vel=unit_factor(_unit_of(vel), "velocity", f"{path}: {g}/velocity/value"),
-            f_av=(unit_factor(_unit_of(vals["angular_velocity"]), "rate", f"{path}: {g}/angular_velocity/value")
-                  if has_av else 1.0),
-            f_time=unit_factor(_unit_of(times_ds["position"]), "time", f"{path}: {g}/position/time"),
-        )
-        times = times * layout.f_time
-
+        config, stored_hash, steady = _run_record(f, path)
+        has_av = len(elements) == 3
+        adapt = with_units(adapt, path, g, elements[0].value, elements[1].value,
+                           elements[2].value if has_av else None, elements[0].time)
         if validate:
-            try:
-                _scan_positions(vals["position"], n, (a, b), layout.f_pos, d, the_drum, path, steps)
-                for name, label in (("velocity", "velocities"), ("angular_velocity", "angular velocities")):
-                    if name not in vals:
-                        continue
-                    ds = vals[name]
-                    if dim == 3 and name != "angular_velocity":
-                        k, word = _scan_nonfinite_cols(ds, n, (a, b))
-                    else:
-                        k, word = _scan_nonfinite(ds, n)
-                    if k >= 0:
-                        raise fail(path, f"{word} {label} in frame {k} (step {int(steps[k])})")
-            except OSError as exc:
-                raise fail(path, f"cannot read the frames ({exc})") from None
-
-    return H5MDRun(path=path, drum=the_drum, diameter=d, n_frames=n, config_json=config,
-                   steps=steps, times=times, ids=ids, layout=layout, config_hash=stored_hash, steady_state=steady)
-
-
-def _scan_nonfinite_cols(ds, n, cols) -> tuple[int, str]:
-    per_frame = int(np.prod(ds.shape[1:])) or 1
-    block = max(1, (1 << 21) // per_frame)
-    for a in range(0, n, block):
-        b = min(n, a + block)
-        chunk = ds[a:b][..., list(cols)]
-        bad = ~np.isfinite(chunk.reshape(b - a, -1)).all(axis=1)
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            return a + k, _nonfinite_word(chunk[k])
-    return -1, ""
+            _validate(path, elements, adapt, d, the_drum, steps)
+    layout = _Layout(group=g, velocity=VELOCITIES[velocity], has_av=has_av, adapt=adapt)
+    return H5MDRun(path=path, drum=the_drum, diameter=d, n_frames=steps.size, config_json=config,
+                   steps=steps, times=times * adapt.f_time, ids=ids, layout=layout, config_hash=stored_hash,
+                   steady_state=steady)
