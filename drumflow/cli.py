@@ -375,15 +375,97 @@ def _sweep(args) -> int:
     return 0
 
 
-def _import(args) -> int:
-    from .io.importers import cli_drum, cli_options, import_trajectory
+# --------------------------------------------------------------------------- drumflow import
 
-    drum = cli_drum(args.format, radius=args.drum_radius, center=args.drum_center, omega=args.omega,
-                    rpm=args.rpm, gravity=args.gravity)
-    options = cli_options(args.format, timestep=args.timestep, units=args.units, first_step=args.first_step,
-                          plane=args.plane, columns=args.columns, group=args.group, diameter=args.diameter,
-                          bodies=args.bodies)
-    run = import_trajectory(args.source, args.out, args.format, drum, force=args.force, **options)
+# Which ``drumflow import`` options each format takes (the rest are refused, naming the flag).
+_FORMAT_OPTIONS = {
+    "lammps": ("timestep", "units", "first_step", "plane"),
+    "liggghts": ("timestep", "units", "first_step", "plane"),
+    "csv": ("units", "first_step", "columns"),
+    "h5md": ("first_step", "plane", "group", "diameter"),
+    "vtk": ("timestep", "units", "first_step", "plane", "columns", "bodies"),
+    "lmgc90": ("units", "first_step", "bodies"),
+}
+
+# The flags of the importers' keywords that are not --<keyword with dashes> (drumflow.io._options.Option)
+_IMPORT_FLAGS = {"fmt": "--format", "drum.radius": "--drum-radius", "drum.center": "--drum-center",
+                 "drum": "--drum-radius R with --drum-center X Z, --omega W or --rpm X, --gravity G"}
+
+
+def _flag(keyword: str) -> str:
+    """The ``drumflow import`` flag of an importer keyword (``first_step`` -> ``--first-step``)."""
+    return _IMPORT_FLAGS.get(keyword, "--" + keyword.replace("_", "-"))
+
+
+def _import_options(fmt: str, **given) -> dict:
+    """The importer keywords for ``drumflow import --format fmt`` from its flags (None = not given).
+
+    A flag that the format does not take is refused with a one-line error
+    naming the flag and the formats that take it.
+    """
+    from .io import IMPORT_FORMATS
+
+    key = str(fmt).lower()
+    if key not in _FORMAT_OPTIONS:
+        raise DrumflowError(f"--format {fmt!r} is unknown: allowed {', '.join(IMPORT_FORMATS)}")
+    options = {}
+    for name, value in given.items():
+        if value is None:
+            continue
+        if name not in _FORMAT_OPTIONS[key]:
+            takers = [f for f, names in _FORMAT_OPTIONS.items() if name in names]
+            raise DrumflowError(f"{_flag(name)} does not apply to --format {key} "
+                                f"(it is for --format {'|'.join(takers)})")
+        options[name] = value
+    return options
+
+
+def _import_drum(fmt: str, *, radius, center, omega, rpm, gravity):
+    """The drum of ``drumflow import`` from --drum-radius (m), --drum-center (m), --omega (rad/s) or --rpm,
+    --gravity (m/s^2, along -z); None for an h5md source given no --drum-radius (the file's drum)."""
+    import numpy as np
+
+    from .types import Drum
+
+    key = str(fmt).lower()
+    if omega is not None and rpm is not None:
+        raise DrumflowError("give the drum speed once: --omega W (rad/s) or --rpm X, not both")
+    if radius is None:
+        if key != "h5md":
+            raise DrumflowError(f"--format {key} needs the drum: --drum-radius R (m), with --omega W (rad/s) or "
+                                "--rpm X (+ counter-clockwise), and --drum-center X Z, --gravity G if not 0 0 and 9.81")
+        if omega is not None or rpm is not None:
+            raise DrumflowError("--omega/--rpm need --drum-radius (the drum replaces the file's /parameters/drum)")
+        return None
+    if not (np.isfinite(radius) and radius > 0):
+        raise DrumflowError(f"--drum-radius {radius!r} is out of range: allowed (0, inf) m")
+    if not np.isfinite(center).all():
+        raise DrumflowError(f"--drum-center {' '.join(map(str, center))} must be two finite numbers (m)")
+    if not (np.isfinite(gravity) and gravity > 0):
+        raise DrumflowError(f"--gravity {gravity!r} is out of range: allowed (0, inf) m/s^2")
+    if omega is None and rpm is None:
+        raise DrumflowError("the drum speed is missing: pass --omega W (rad/s) or --rpm X "
+                            "(+ counter-clockwise in the drum plane; 0 for a drum at rest)")
+    w = float(omega) if omega is not None else float(rpm) * 2.0 * np.pi / 60.0
+    if not np.isfinite(w):
+        raise DrumflowError(f"--{'omega' if omega is not None else 'rpm'} must be a finite number")
+    return Drum(radius=float(radius), center=(float(center[0]), float(center[1])), omega=w,
+                gravity=(0.0, -float(gravity)))
+
+
+def _import(args) -> int:
+    from .io import import_trajectory
+    from .io._options import OptionError
+
+    drum = _import_drum(args.format, radius=args.drum_radius, center=args.drum_center, omega=args.omega,
+                        rpm=args.rpm, gravity=args.gravity)
+    options = _import_options(args.format, timestep=args.timestep, units=args.units, first_step=args.first_step,
+                              plane=args.plane, columns=args.columns, group=args.group, diameter=args.diameter,
+                              bodies=args.bodies)
+    try:
+        run = import_trajectory(args.source, args.out, args.format, drum, force=args.force, **options)
+    except OptionError as exc:  # the importers name their keywords, the command line its flags
+        raise DrumflowError(exc.naming(_flag)) from None
     print(json.dumps({"out": str(args.out), "beads": run.n_beads, "frames": run.n_frames,
                       "steps": [int(run.steps[0]), int(run.steps[-1])],
                       "time_s": [float(run.times[0]), float(run.times[-1])],

@@ -10,7 +10,7 @@ atomically (temporary sibling, rename).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,11 +18,17 @@ import numpy as np
 
 from .._atomic import commit, temp_sibling
 from .._faults import hit
-from ..types import Drum, Frame
+from ..types import Drum, DrumflowError, Frame
 from ._common import config_hash, fail, prepare_output
+from ._options import Option, OptionError
 from .h5md import H5MDRun, TrajectoryWriter, read_trajectory
 
-__all__ = ["Particles", "ingest", "check_inside", "finish", "id_change"]
+__all__ = ["Particles", "ingest", "check_inside", "finish", "id_change", "source_paths"]
+
+# What a message about a bead outside the drum or a flat axis asks to check: the options of the
+# importer that set the plane and units (text, and the Option each names).
+Hint = Sequence[str | Option]
+PLANE_AND_UNITS: Hint = (Option("plane"), ", ", Option("units"))
 
 
 @dataclass(frozen=True)
@@ -44,17 +50,28 @@ class Particles:
     spin: np.ndarray | None = None
 
 
-def check_inside(where, pos, d, drum: Drum, hint: str) -> None:
+def source_paths(src) -> list[Path]:
+    """An importer's ``src``: one file, or a sequence of files (refused when empty)."""
+    if isinstance(src, (str, Path)):
+        return [Path(src)]
+    paths = [Path(p) for p in src]
+    if not paths:
+        raise DrumflowError("no source file given")
+    return paths
+
+
+def check_inside(where, pos, d, drum: Drum, hint: Hint) -> None:
     """Refuse (one line) beads whose edge lies beyond the drum wall by more than 2 %: a wrong plane,
     unit or drum."""
     r = np.hypot(pos[:, 0] - drum.center[0], pos[:, 1] - drum.center[1]) + 0.5 * d
     outside = r > drum.radius * 1.02 + 1e-12
     if outside.any():
         k = int(outside.sum())
-        raise fail(
+        raise OptionError(
             where,
             f"{k} of {pos.shape[0]} beads lie outside the drum (radius {drum.radius} m, centre {tuple(drum.center)} m; "
-            f"farthest edge at {r.max():.4g} m from the centre); check {hint} and --drum-radius/--drum-center",
+            f"farthest edge at {r.max():.4g} m from the centre); check ", *hint, " and ", Option("drum.radius"), "/",
+            Option("drum.center"),
         )
 
 
@@ -80,11 +97,13 @@ def id_change(ref_ids: np.ndarray, ids: np.ndarray) -> str | None:
 
 
 def ingest(frames: Iterable[Particles], out, drum: Drum, config_json, *, force: bool = False,
-           check_drum: bool = True, hint: str = "--plane, --units", noun: str = "particles") -> H5MDRun:
+           check_drum: bool = True, hint: Hint = PLANE_AND_UNITS,
+           noun: str = "particles") -> H5MDRun:
     """Check and write ``frames`` (in recording order) as the H5MD trajectory ``out``.
 
     config_json : the JSON recorded as the trajectory's configuration, or a callable giving it at the
                   first frame (a reader that learns its plane or units there)
+    hint        : the options a bead outside the drum or a flat axis asks to check (besides the drum)
     noun        : what the messages call the particles ("atoms" for a LAMMPS dump, "beads", ...)
     """
     out = prepare_output(out, force, "trajectory file")
@@ -120,8 +139,8 @@ def ingest(frames: Iterable[Particles], out, drum: Drum, config_json, *, force: 
                     raise fail(p.where, f"the size of {single} id {ids_sorted[int(np.argmin(d))]} is not positive")
                 flat = [ax for ax, col in (("x", 0), ("z", 1)) if ids.size > 1 and np.ptp(pos[:, col]) == 0.0]
                 if flat:
-                    raise fail(p.where, f"every {single} has the same {flat[0]} in step {p.step}: it is not an "
-                                        f"axis of the drum plane; check {hint}")
+                    raise OptionError(p.where, f"every {single} has the same {flat[0]} in step {p.step}: it is not "
+                                               "an axis of the drum plane; check ", *hint)
                 ref_ids, ref_d = ids_sorted, d
                 cfg = config_json() if callable(config_json) else config_json
                 writer = TrajectoryWriter(tmp, drum, d, config_json=cfg, force=True,

@@ -30,6 +30,7 @@ import numpy as np
 from ..types import Drum, DrumflowError
 from ._common import fail, require_file, unit_system
 from ._ingest import Particles, ingest
+from ._options import Option, OptionError
 from .h5md import H5MDRun
 
 __all__ = ["import_lmgc90", "read_bodies", "Body"]
@@ -134,19 +135,20 @@ def _dof_frame(path: Path) -> tuple[int, float, np.ndarray, np.ndarray, np.ndarr
     return step, time, np.array(ids, np.int64), X, V
 
 
-def import_lmgc90(src, out, drum: Drum, *, bodies, force: bool = False, units: str | None = None,
+def import_lmgc90(src, out, drum: Drum, *, bodies=None, force: bool = False, units: str | None = None,
                   first_step: int | None = None, check_drum: bool = True) -> H5MDRun:
-    """Import LMGC90's ``OUTBOX/DOF.OUT.*`` (2D rigid disks) into H5MD, with ``bodies`` (BODIES.DAT) for the
-    reference positions and radii.  units: the files' length and time units (si by default)."""
+    """Import LMGC90's ``OUTBOX/DOF.OUT.*`` (2D rigid disks) into H5MD, with ``bodies`` (BODIES.DAT, needed:
+    refused in one line when None) for the reference positions and radii.  units: the files' length and
+    time units (si by default)."""
     if bodies is None:
-        raise DrumflowError("--format lmgc90 needs the bodies file: --bodies BODIES.DAT (the radii and reference "
-                            "positions)")
+        raise OptionError(None, Option("fmt", "lmgc90", api="import_lmgc90"), " needs the bodies file: ",
+                          Option("bodies", "BODIES.DAT"), " (the radii and reference positions)")
     sources = sorted((Path(p) for p in ([src] if isinstance(src, (str, Path)) else src)), key=_number)
     if not sources:
         raise DrumflowError("import: no source file given")
     length, tscale = unit_system(units, sources[0])
     if first_step is not None and int(first_step) < 0:
-        raise DrumflowError(f"--first-step {first_step!r} is out of range: allowed [0, inf)")
+        raise OptionError(None, Option("first_step", repr(first_step)), " is out of range: allowed [0, inf)")
     table = read_bodies(bodies)
     config = json.dumps({"source": [str(p) for p in sources], "format": "lmgc90", "units": units or "si",
                          "first_step": first_step, "bodies": str(bodies)})
@@ -158,12 +160,12 @@ def import_lmgc90(src, out, drum: Drum, *, bodies, force: bool = False, units: s
                 continue
             missing = [int(i) for i in ids if int(i) not in table]
             if missing:
-                raise fail(path, f"body {missing[0]} is not in --bodies {bodies}")
+                raise OptionError(path, f"body {missing[0]} is not in ", Option("bodies", str(bodies)))
             ref = np.array([table[int(i)].reference for i in ids])
             radius = np.array([table[int(i)].radius for i in ids])
             yield Particles(where=str(path), step=step, time=time * tscale, ids=ids,
                             position=(ref + X[:, :2]) * length, velocity=V[:, :2] * (length / tscale),
                             diameter=2.0 * radius * length, spin=V[:, 2] / tscale)
 
-    return ingest(frames(), out, drum, config, force=force, check_drum=check_drum, hint="--units, --bodies",
-                  noun="disks")
+    return ingest(frames(), out, drum, config, force=force, check_drum=check_drum,
+                  hint=(Option("units"), ", ", Option("bodies")), noun="disks")

@@ -6,7 +6,7 @@ named ``rigids``, else the first with points), legacy ``.vtk``, and a ``.pvd`` c
 ``timestep`` is the time of each file).  One file is one frame; several files are ordered by
 the last number in their names (the step or iteration the codes put there).
 
-Arrays are found by name, the first present of (``--columns FIELD=NAME`` overrides):
+Arrays are found by name, the first present of (``columns``, ``--columns FIELD=NAME``, overrides):
 
 =========  ===========================================================================
 field      names tried, with the codes that write them
@@ -22,8 +22,8 @@ omega      ``omega`` (LIGGGHTS), ``angVelVec`` (Yade), ``AngularVelocity`` (Merc
 A 3-vector spin gives the drum plane's counter-clockwise spin as for the text dumps (``-omega_y``
 for the plane xz, ``+omega_z`` for xy); a scalar is taken as that spin already.  Time: the
 ``.pvd``'s ``timestep``, else the file's own (a ``TimeValue`` field, MercuryDPM's ``<!-- time T-->``
-comment), else step x ``--timestep``; ``--timestep`` given wins over all (LIGGGHTS's ``.pvd``
-counts frames, not seconds).  LMGC90 writes no radius: ``--bodies BODIES.DAT`` gives it, from the
+comment), else step x ``timestep``; ``timestep`` given wins over all (LIGGGHTS's ``.pvd``
+counts frames, not seconds).  LMGC90 writes no radius: ``bodies`` (BODIES.DAT) gives it, from the
 ``byrd=`` of each body's DISKx contactor (bodies numbered from 1 in file order, as its ``Ids``).
 """
 
@@ -33,6 +33,7 @@ import json
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,7 @@ import numpy as np
 from ..types import Drum, DrumflowError
 from ._common import fail, plane_axes, require_file, unit_system
 from ._ingest import Particles, ingest
+from ._options import Option, OptionError
 from .h5md import H5MDRun
 from .lmgc90 import read_bodies_radii
 
@@ -66,8 +68,8 @@ def _vtk():
             vtkXMLUnstructuredGridReader,
         )
     except ImportError:
-        raise DrumflowError("--format vtk needs the vtk package: pip install 'drumflow[vtk]' (or pip install vtk)") \
-            from None
+        raise OptionError(None, Option("fmt", "vtk", api="import_vtk"),
+                          " needs the vtk package: pip install 'drumflow[vtk]' (or pip install vtk)") from None
     return {"vtk_to_numpy": vtk_to_numpy, ".vtu": vtkXMLUnstructuredGridReader, ".vtp": vtkXMLPolyDataReader,
             ".vtm": vtkXMLMultiBlockDataReader, ".vtmb": vtkXMLMultiBlockDataReader, ".vtk": vtkGenericDataObjectReader}
 
@@ -164,14 +166,15 @@ def _find(arrays: dict, field: str, mapping: dict, path: Path, required: bool = 
     if field in mapping:
         name = mapping[field]
         if name not in arrays:
-            raise fail(path, f"--columns {field}={name}: no point array {name!r} (arrays: {', '.join(arrays)})")
+            raise OptionError(path, Option("columns", f"{field}={name}"),
+                              f": no point array {name!r} (arrays: {', '.join(arrays)})")
         return name
     for name in VTK_FIELDS[field]:
         if name in arrays:
             return name
     if required:
-        raise fail(path, f"no point array for the {field} ({' or '.join(VTK_FIELDS[field])}); name it with "
-                         f"--columns {field}=NAME (arrays: {', '.join(arrays) or 'none'})")
+        raise OptionError(path, f"no point array for the {field} ({' or '.join(VTK_FIELDS[field])}); name it with ",
+                          Option("columns", f"{field}=NAME"), f" (arrays: {', '.join(arrays) or 'none'})")
     return None
 
 
@@ -184,14 +187,112 @@ def _parse_columns(spec) -> dict[str, str]:
         pairs = {}
         for item in str(spec).split(","):
             if "=" not in item:
-                raise DrumflowError(f"--columns {spec!r}: {item!r} is not FIELD=NAME")
+                raise OptionError(None, Option("columns", repr(spec)), f": {item!r} is not FIELD=NAME")
             k, v = item.split("=", 1)
             pairs[k.strip()] = v.strip()
     unknown = sorted(set(pairs) - set(VTK_FIELDS))
     if unknown:
-        raise DrumflowError(f"--columns: unknown field {unknown[0]!r} for --format vtk; allowed "
-                            f"{', '.join(VTK_FIELDS)}")
+        raise OptionError(None, Option("columns"), f": unknown field {unknown[0]!r} for ",
+                          Option("fmt", "vtk", api="import_vtk"), f"; allowed {', '.join(VTK_FIELDS)}")
     return pairs
+
+
+@dataclass(frozen=True)
+class _Reading:
+    """What :func:`import_vtk` was asked, resolved once for every frame.
+
+    mapping : field -> array name given; length, tscale : m and s per file unit;
+    radii   : body number -> radius (file units) from ``bodies`` (LMGC90's BODIES.DAT), or None
+    """
+
+    mapping: dict
+    length: float
+    tscale: float
+    timestep: float | None
+    first_step: int | None
+    radii: dict | None
+    bodies: object
+
+
+def _plane_of(pts: np.ndarray, path: Path) -> tuple[int, int, int, float]:
+    """The plane of a first frame: the two axes that vary when the third is constant (as in a 2D run)."""
+    flat = [i for i in range(3) if np.ptp(pts[:, i]) == 0.0]
+    if len(flat) != 1:
+        raise OptionError(path, "the particles vary along x, y and z: name the drum plane with ",
+                          Option("plane", "xz|xy|yz"))
+    a, b = [i for i in range(3) if i != flat[0]]
+    return plane_axes("xyz"[a] + "xyz"[b], path)
+
+
+def _diameters(arrays: dict, ids: np.ndarray, path: Path, how: _Reading) -> np.ndarray:
+    """(N,) diameters (file units): a radius or diameter array, else the bodies file's radii."""
+    r_name = _find(arrays, "radius", how.mapping, path, required=False)
+    d_name = None if r_name else _find(arrays, "diameter", how.mapping, path, required=False)
+    if r_name:
+        return 2.0 * arrays[r_name].reshape(-1)
+    if d_name:
+        return arrays[d_name].reshape(-1).astype(float)
+    if how.radii is not None:
+        missing = [int(i) for i in ids if int(i) not in how.radii]
+        if missing:
+            raise OptionError(path, f"particle id {missing[0]} has no DISKx radius in ",
+                              Option("bodies", str(how.bodies)))
+        return 2.0 * np.array([how.radii[int(i)] for i in ids])
+    raise OptionError(path, "no radius or diameter array (LMGC90 writes none: pass ", Option("bodies", "BODIES.DAT"),
+                      "; other layouts: ", Option("columns", "radius=NAME"), ")")
+
+
+def _time(V, data, path: Path, step: int, pvd_time, how: _Reading) -> float:
+    """The frame's time (s): step x timestep when given, else the .pvd's, else the file's own."""
+    if how.timestep is not None:
+        return step * float(how.timestep) * how.tscale
+    if pvd_time is not None:
+        return pvd_time * how.tscale
+    own = _file_time(V, data, path)
+    if own is None:
+        raise OptionError(path, "the file holds no time (no .pvd, no TimeValue, no '<!-- time -->'): pass ",
+                          Option("timestep", "S"), ", time = step x S with the step in the file name")
+    return own * how.tscale
+
+
+def _particles(V, path: Path, step: int, pvd_time, axes, how: _Reading) -> tuple[Particles, tuple]:
+    """One VTK file as Particles (SI, the plane ``axes``; None: found in this file), and the plane's axes."""
+    data = _dataset(V, path)
+    pts = V["vtk_to_numpy"](data.GetPoints().GetData()).astype(float)
+    arrays = _arrays(V, data)
+    if axes is None:  # from the first frame: the plane is the two axes that vary
+        axes = _plane_of(pts, path)
+    a, b, c, sign = axes
+    ids = arrays[_find(arrays, "id", how.mapping, path)].reshape(-1)
+    if not np.all(ids == np.round(ids)):
+        raise fail(path, "the particle ids are not integers")
+    vel3 = arrays[_find(arrays, "velocity", how.mapping, path)]
+    if vel3.ndim != 2 or vel3.shape[1] < 2:
+        raise fail(path, "the velocity array is not a vector")
+    d = _diameters(arrays, ids, path, how)
+    w_name = _find(arrays, "omega", how.mapping, path, required=False)
+    spin = None
+    if w_name is not None:
+        w = arrays[w_name]
+        spin = (sign * w[:, c] if w.ndim == 2 and w.shape[1] == 3 else w.reshape(-1)) / how.tscale
+    t = _time(V, data, path, step, pvd_time, how)
+    vel = vel3[:, [a, b]].astype(float) * (how.length / how.tscale)
+    return Particles(where=str(path), step=int(step), time=float(t), ids=ids.astype(np.int64),
+                     position=pts[:, [a, b]] * how.length, velocity=vel, diameter=d * how.length, spin=spin), axes
+
+
+def _series(V, files, plane: str | None, where: Path, how: _Reading) -> Iterator[Particles]:
+    """The frames of ``files`` ((time from a .pvd or None, file) in recording order) from ``first_step`` on;
+    ``plane`` None: the plane found in the first frame read."""
+    axes = None if plane is None else plane_axes(plane, where)
+    for k, (pvd_time, path) in enumerate(files):
+        step = _number(path)
+        if step is None:  # no number in the name: the frame's index
+            step = k
+        if how.first_step is not None and step < how.first_step:
+            continue
+        particles, axes = _particles(V, path, step, pvd_time, axes, how)
+        yield particles
 
 
 def import_vtk(src, out, drum: Drum, *, force: bool = False, plane: str | None = None, units: str | None = None,
@@ -217,72 +318,15 @@ def import_vtk(src, out, drum: Drum, *, force: bool = False, plane: str | None =
     mapping = _parse_columns(columns)
     length, tscale = unit_system(units, sources[0])
     if timestep is not None and not (np.isfinite(timestep) and timestep > 0):
-        raise DrumflowError(f"--timestep {timestep!r} is out of range: allowed (0, inf) (file time units)")
+        raise OptionError(None, Option("timestep", repr(timestep)),
+                          " is out of range: allowed (0, inf) (file time units)")
     if first_step is not None and int(first_step) < 0:
-        raise DrumflowError(f"--first-step {first_step!r} is out of range: allowed [0, inf)")
-    radii_by_body = read_bodies_radii(bodies) if bodies is not None else None
+        raise OptionError(None, Option("first_step", repr(first_step)), " is out of range: allowed [0, inf)")
+    how = _Reading(mapping, length, tscale, timestep, first_step,
+                   read_bodies_radii(bodies) if bodies is not None else None, bodies)
     files = _frames_of(sources)
     config = json.dumps({"source": [str(p) for p in sources], "format": "vtk", "plane": plane, "units": units or "si",
                          "timestep": timestep, "first_step": first_step, "columns": mapping,
                          "bodies": None if bodies is None else str(bodies)})
-
-    def frames() -> Iterator[Particles]:
-        axes = None if plane is None else plane_axes(plane, sources[0])
-        for k, (pvd_time, path) in enumerate(files):
-            step = _number(path)
-            if step is None:  # no number in the name: the frame's index
-                step = k
-            if first_step is not None and step < first_step:
-                continue
-            data = _dataset(V, path)
-            pts = V["vtk_to_numpy"](data.GetPoints().GetData()).astype(float)
-            arrays = _arrays(V, data)
-            if axes is None:  # from the first frame: the plane is the two axes that vary
-                flat = [i for i in range(3) if np.ptp(pts[:, i]) == 0.0]
-                if len(flat) != 1:
-                    raise fail(path, "the particles vary along x, y and z: name the drum plane with --plane xz|xy|yz")
-                a, b = [i for i in range(3) if i != flat[0]]
-                axes = plane_axes("xyz"[a] + "xyz"[b], path)
-            a, b, c, sign = axes
-            where = str(path)
-            ids = arrays[_find(arrays, "id", mapping, path)].reshape(-1)
-            if not np.all(ids == np.round(ids)):
-                raise fail(path, "the particle ids are not integers")
-            vel3 = arrays[_find(arrays, "velocity", mapping, path)]
-            if vel3.ndim != 2 or vel3.shape[1] < 2:
-                raise fail(path, "the velocity array is not a vector")
-            r_name = _find(arrays, "radius", mapping, path, required=False)
-            d_name = None if r_name else _find(arrays, "diameter", mapping, path, required=False)
-            if r_name:
-                d = 2.0 * arrays[r_name].reshape(-1)
-            elif d_name:
-                d = arrays[d_name].reshape(-1).astype(float)
-            elif radii_by_body is not None:
-                missing = [int(i) for i in ids if int(i) not in radii_by_body]
-                if missing:
-                    raise fail(path, f"particle id {missing[0]} has no DISKx radius in --bodies {bodies}")
-                d = 2.0 * np.array([radii_by_body[int(i)] for i in ids])
-            else:
-                raise fail(path, "no radius or diameter array (LMGC90 writes none: pass --bodies BODIES.DAT; "
-                                 "other layouts: --columns radius=NAME)")
-            w_name = _find(arrays, "omega", mapping, path, required=False)
-            spin = None
-            if w_name is not None:
-                w = arrays[w_name]
-                spin = (sign * w[:, c] if w.ndim == 2 and w.shape[1] == 3 else w.reshape(-1)) / tscale
-            if timestep is not None:
-                t = step * float(timestep) * tscale
-            elif pvd_time is not None:
-                t = pvd_time * tscale
-            else:
-                own = _file_time(V, data, path)
-                if own is None:
-                    raise fail(path, "the file holds no time (no .pvd, no TimeValue, no '<!-- time -->'): pass "
-                                     "--timestep S, time = step x S with the step in the file name")
-                t = own * tscale
-            vel = vel3[:, [a, b]].astype(float) * (length / tscale)
-            yield Particles(where=where, step=int(step), time=float(t), ids=ids.astype(np.int64),
-                            position=pts[:, [a, b]] * length, velocity=vel, diameter=d * length, spin=spin)
-
-    return ingest(frames(), out, drum, config, force=force, check_drum=check_drum,
-                  hint=f"--plane (now {plane or 'from the data'}), --units")
+    return ingest(_series(V, files, plane, sources[0], how), out, drum, config, force=force, check_drum=check_drum,
+                  hint=(Option("plane", f"(now {plane or 'from the data'})"), ", ", Option("units")))

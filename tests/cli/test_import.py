@@ -196,6 +196,12 @@ CSV = str(DATA / "drum.csv.gz")
     (["{tmp}/3d.h5", "--format", "h5md", "--group", "beads", "--drum-radius", "0.1", "--rpm", "1"], ["--group beads"]),
     (["{tmp}/3d.h5", "--format", "h5md", "--timestep", "1", "--drum-radius", "0.1", "--rpm", "1"],
      ["--timestep does not apply to --format h5md"]),
+    (["{tmp}/3d.h5", DUMP, "--format", "h5md", "--plane", "xz", "--diameter", "0.003"],
+     ["--format h5md reads one source file, got 2"]),
+    (["{tmp}/3d.h5", "--format", "h5md", "--plane", "xz", "--diameter", "-1", "--drum-radius", "0.1", "--rpm", "1"],
+     ["--diameter -1.0 is out of range"]),
+    ([DUMP, "--format", "lmgc90", "--drum-radius", "0.1", "--rpm", "15"],
+     ["--format lmgc90 needs the bodies file: --bodies BODIES.DAT"]),
 ])
 def test_import_mistakes_name_the_flag(argv, words, tmp_path, capsys):
     _h5md_3d(tmp_path / "3d.h5")
@@ -208,6 +214,14 @@ def test_import_mistakes_name_the_flag(argv, words, tmp_path, capsys):
     for py in PYTHON_WORDS:
         assert py not in err[0], (py, err[0])
     assert not (tmp_path / "out.h5").exists()
+
+
+def test_vtk_mistakes_name_the_flag(tmp_path, capsys):
+    pytest.importorskip("vtkmodules")
+    code, _, err = run_cli(["import", DUMP, "--format", "vtk", "--columns", "mass=m", "--drum-radius", "0.1",
+                            "--rpm", "15", "--out", tmp_path / "out.h5"], capsys)
+    assert code == 2 and err == ["drumflow import: error: --columns: unknown field 'mass' for --format vtk; "
+                                 "allowed id, velocity, radius, diameter, omega"]
 
 
 def test_h5md_import_with_plane_diameter_and_first_step(tmp_path, capsys):

@@ -1,11 +1,12 @@
-"""Importer options of ``drumflow import``: CSV column mapping, radius, --first-step, the default plane."""
+"""Importer options of ``drumflow import``: CSV column mapping, radius, first_step, the default plane."""
 
 from __future__ import annotations
 
 import pytest
 
+from drumflow.cli import _import_drum, _import_options
 from drumflow.io import import_csv, import_lammps
-from drumflow.io.importers import cli_drum, cli_options, parse_columns
+from drumflow.io.importers import parse_columns
 from drumflow.types import DrumflowError
 
 from .conftest import DRUM, make_diameter, make_frames
@@ -34,7 +35,7 @@ def test_csv_column_mapping_radius_and_first_step(tmp_path):
     spec = ",".join(f"{k}={v.upper()}" for k, v in mapping.items())  # the --columns form, any case
     run = import_csv(src, tmp_path / "run2.h5", DRUM, columns=spec, first_step=frames[2].step)
     check_import(run, frames[2:], d, IDS)
-    with pytest.raises(DrumflowError, match=r"no frames at or after step 100000 \(--first-step\)"):
+    with pytest.raises(DrumflowError, match=r"no frames at or after step 100000 \(first_step\)"):
         import_csv(src, tmp_path / "run3.h5", DRUM, columns=mapping, first_step=100000)
     assert not (tmp_path / "run3.h5").exists()
 
@@ -50,7 +51,7 @@ def test_csv_column_mapping_radius_and_first_step(tmp_path):
 def test_columns_spec_errors(spec, words):
     with pytest.raises(DrumflowError) as e:
         parse_columns(spec)
-    assert str(e.value).startswith("--columns")
+    assert str(e.value).startswith("columns: ") and "--" not in str(e.value)  # the keyword, not the flag
     for w in words:
         assert w in str(e.value)
 
@@ -93,13 +94,28 @@ def test_lammps_default_plane_follows_the_constant_axis(tmp_path):
 
 
 def test_cli_option_helpers():
-    assert cli_options("lammps", timestep=1e-4, units=None, first_step=5, plane="xy", columns=None) == {
+    assert _import_options("lammps", timestep=1e-4, units=None, first_step=5, plane="xy", columns=None) == {
         "timestep": 1e-4, "first_step": 5, "plane": "xy"}
     with pytest.raises(DrumflowError, match="--group does not apply to --format csv"):
-        cli_options("csv", group="beads")
-    with pytest.raises(DrumflowError, match="--first-step"):
+        _import_options("csv", group="beads")
+    with pytest.raises(DrumflowError, match=r"^first_step 1.5 is out of range"):
         import_lammps("nothing", "x.h5", DRUM, first_step=1.5)
-    drum = cli_drum("csv", radius=0.2, center=(0.1, -0.1), omega=None, rpm=6.0, gravity=9.0)
+    drum = _import_drum("csv", radius=0.2, center=(0.1, -0.1), omega=None, rpm=6.0, gravity=9.0)
     assert drum.radius == 0.2 and drum.center == (0.1, -0.1) and drum.gravity == (0.0, -9.0)
     assert drum.omega == pytest.approx(0.6283185307179586)
-    assert cli_drum("h5md", radius=None, center=(0, 0), omega=None, rpm=None, gravity=9.81) is None
+    assert _import_drum("h5md", radius=None, center=(0, 0), omega=None, rpm=None, gravity=9.81) is None
+
+
+def test_option_errors_name_keywords_and_translate_to_flags():
+    import pickle
+
+    from drumflow.io._options import Option, OptionError
+
+    e = OptionError("f.dump:3", "no 'ITEM: TIME'; pass ", Option("timestep", "S"), ", or check ", Option("first_step"),
+                    " and ", Option("fmt", "vtk", api="import_vtk"))
+    assert isinstance(e, DrumflowError)
+    assert str(e) == "f.dump:3: no 'ITEM: TIME'; pass timestep S, or check first_step and import_vtk"
+    assert e.naming(lambda k: "--" + k.replace("_", "-")) == \
+        "f.dump:3: no 'ITEM: TIME'; pass --timestep S, or check --first-step and --fmt vtk"
+    back = pickle.loads(pickle.dumps(e))
+    assert type(back) is OptionError and str(back) == str(e) and back.parts == e.parts

@@ -125,7 +125,7 @@ def test_lammps_scaled_coordinates_units_and_min_step(tmp_path):
     src.write_text(dump_text(frames, d, IDS, scaled=True, length=0.01, units_item="cgs", box=box_cm))
     run = import_lammps(src, tmp_path / "run.h5", DRUM, first_step=frames[1].step)
     check_import(run, frames[1:], d, IDS, rtol=1e-12)
-    with pytest.raises(DrumflowError, match="ITEM: UNITS cgs but --units si"):
+    with pytest.raises(DrumflowError, match="ITEM: UNITS cgs but units si was given"):
         import_lammps(src, tmp_path / "run2.h5", DRUM, units="si")
 
 
@@ -197,14 +197,15 @@ def test_lammps_error_atoms_change_and_no_time(tmp_path):
     msg = lammps_error(tmp_path, t)
     assert "dump.txt:24:" in msg and "atoms must not be inserted or deleted" in msg
     msg = lammps_error(tmp_path, dump_text(frames, d, IDS, time=False), name="notime")
-    assert "ITEM: TIME" in msg and "--timestep" in msg and "dt=" not in msg
+    assert "ITEM: TIME" in msg and "pass timestep S," in msg and "--" not in msg and "dt=" not in msg
 
 
 def test_lammps_error_wrong_plane_is_caught_by_drum_check(tmp_path):
     frames, d = make_frames(N, 1), make_diameter(N)
     frames2 = [type(f)(f.step, f.time, f.position + 0.2, f.velocity, f.angular_velocity) for f in frames]
     msg = lammps_error(tmp_path, dump_text(frames2, d, IDS))
-    assert "beads lie outside the drum" in msg and "--plane" in msg and "plane=" not in msg
+    assert "beads lie outside the drum" in msg and "check plane (now from the first frame), units and " \
+        "drum.radius/drum.center" in msg and "--" not in msg
 
 
 def test_lammps_error_not_a_dump(tmp_path):
@@ -334,7 +335,7 @@ def test_import_h5md_and_dispatch(tmp_path):
             gg["step"] = np.array([fr.step for fr in frames])
             gg["time"] = np.array([fr.time for fr in frames])
         g["diameter"] = d
-    with pytest.raises(DrumflowError, match="pass --drum-radius R"):
+    with pytest.raises(DrumflowError, match="pass drum$"):
         import_h5md(src, tmp_path / "x.h5")
     run = import_trajectory(src, tmp_path / "x.h5", "h5md", DRUM)
     assert run.drum == DRUM and not run.has_angular_velocity
@@ -343,7 +344,7 @@ def test_import_h5md_and_dispatch(tmp_path):
         np.testing.assert_array_equal(got.velocity, want.velocity)
         assert got.step == want.step and got.time == want.time
     assert read_trajectory(tmp_path / "x.h5").n_frames == 3
-    with pytest.raises(DrumflowError, match="--format .xyz. is unknown"):
+    with pytest.raises(DrumflowError, match="fmt .xyz. is unknown"):
         import_trajectory(src, tmp_path / "y.h5", "xyz", DRUM)
     src_csv = tmp_path / "t.csv"
     src_csv.write_text(csv_text(frames, d, IDS))

@@ -78,7 +78,7 @@ def test_bodies_file_and_refusals(lmgc90_files, tmp_path):
     bodies = read_bodies(d / "BODIES.DAT")
     assert len(bodies) == run.n_beads and bodies[1].radius == pytest.approx(0.5 * run.diameter[0], rel=1e-14)
     dof = sorted((d / "OUTBOX").glob("DOF.OUT.*"))
-    with pytest.raises(DrumflowError, match="needs the bodies file: --bodies BODIES.DAT"):
+    with pytest.raises(DrumflowError, match="^import_lmgc90 needs the bodies file: bodies BODIES.DAT"):
         import_lmgc90(dof, tmp_path / "a.h5", DRUM, bodies=None)
     bad = tmp_path / "DOF.OUT.9"
     bad.write_text("not a DOF file\n")
@@ -86,5 +86,5 @@ def test_bodies_file_and_refusals(lmgc90_files, tmp_path):
         import_lmgc90([bad], tmp_path / "b.h5", DRUM, bodies=d / "BODIES.DAT")
     few = tmp_path / "BODIES.DAT"
     few.write_text("$bdyty\n RBDY2  1\n$tacty\n DISKx  1  color=  BLEUx  byrd=  0.3D-02\n$$$$$$\n")
-    with pytest.raises(DrumflowError, match=r"body 2 is not in --bodies"):
+    with pytest.raises(DrumflowError, match=r"body 2 is not in bodies "):
         import_lmgc90(dof[:1], tmp_path / "c.h5", DRUM, bodies=few)

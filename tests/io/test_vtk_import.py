@@ -201,7 +201,7 @@ def test_lmgc90_display_pvd_of_multiblocks_with_radii_from_bodies_dat(reference,
     run = _import(tmp_path, [display / "lmgc90.pvd"], "--bodies", bodies)
     _same_run(run, frames, ref, rtol=2e-6, steps=False)  # positions and velocities went through Float32
     assert [f.step for f in run.frames()] == list(range(1, N_FRAMES + 1))  # LMGC90 numbers its files, not steps
-    with pytest.raises(DrumflowError, match="no radius or diameter array .* --bodies BODIES.DAT"):
+    with pytest.raises(DrumflowError, match="no radius or diameter array .* pass bodies BODIES.DAT"):
         from drumflow.io.vtk_particles import import_vtk
 
         import_vtk(display / "lmgc90.pvd", tmp_path / "no_radii.h5", DRUM)
@@ -251,13 +251,13 @@ def test_vtk_import_refusals_name_the_fix(reference, tmp_path):
                                                                 "v": (_xy3(fr.velocity), None),
                                                                 "radius": (0.5 * ref.diameter, None)}),
                tmp_path / "b1.vtp")
-    with pytest.raises(DrumflowError, match=r"no point array for the id .* --columns id=NAME"):
+    with pytest.raises(DrumflowError, match=r"no point array for the id .* name it with columns id=NAME"):
         import_vtk([q], tmp_path / "o.h5", DRUM, timestep=DT)
     run = import_vtk([q], tmp_path / "o.h5", DRUM, timestep=DT, columns="id=ident")  # the mapping fixes it
     assert run.n_beads == ref.n_beads
-    with pytest.raises(DrumflowError, match=r"holds no time .* --timestep S"):
+    with pytest.raises(DrumflowError, match=r"holds no time .* pass timestep S,"):
         import_vtk([q], tmp_path / "o2.h5", DRUM, columns="id=ident")
-    with pytest.raises(DrumflowError, match=r"--columns: unknown field 'mass'"):
+    with pytest.raises(DrumflowError, match=r"^columns: unknown field 'mass' for import_vtk"):
         import_vtk([q], tmp_path / "o3.h5", DRUM, columns="mass=m")
     with pytest.raises(DrumflowError, match=r"beads lie outside the drum"):
         import_vtk([q], tmp_path / "o4.h5", Drum(radius=0.01), timestep=DT, columns="id=ident")
