@@ -10,6 +10,7 @@ import numpy as np
 
 from .._atomic import atomic_output, commit, fsync_path, temp_sibling, write_text_atomic  # noqa: F401 (re-exported)
 from ..types import DrumflowError
+from ._options import Option, OptionError
 
 # Unit systems of the importers: name -> (metres per length unit, seconds per time unit).
 UNIT_SYSTEMS: dict[str, tuple[float, float]] = {
@@ -37,7 +38,7 @@ def unit_system(name: str | None, where) -> tuple[float, float]:
     if key == "lammps-si":
         key = "si"
     if key not in UNIT_SYSTEMS:
-        raise fail(where, f"--units {name!r} is unknown: allowed {', '.join(sorted(UNIT_SYSTEMS))}")
+        raise OptionError(where, Option("units", repr(name)), f" is unknown: allowed {', '.join(sorted(UNIT_SYSTEMS))}")
     return UNIT_SYSTEMS[key]
 
 
@@ -208,8 +209,8 @@ def plane_axes(plane: str, where) -> tuple[int, int, int, float]:
     """
     p = str(plane).lower()
     if len(p) != 2 or p[0] == p[1] or any(c not in "xyz" for c in p):
-        raise fail(where, f"--plane {plane!r} is not two different axes of x, y, z: allowed xz, xy, yz "
-                          "(or zx, yx, zy, mirrored)")
+        raise OptionError(where, Option("plane", repr(plane)), " is not two different axes of x, y, z: allowed "
+                          "xz, xy, yz (or zx, yx, zy, mirrored)")
     a, b = "xyz".index(p[0]), "xyz".index(p[1])
     c = 3 - a - b
     sign = 1.0 if (a, b, c) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0

@@ -119,3 +119,17 @@ def test_option_errors_name_keywords_and_translate_to_flags():
         "f.dump:3: no 'ITEM: TIME'; pass --timestep S, or check --first-step and --fmt vtk"
     back = pickle.loads(pickle.dumps(e))
     assert type(back) is OptionError and str(back) == str(e) and back.parts == e.parts
+
+
+def test_units_and_plane_errors_name_the_api_keywords(tmp_path):
+    """From Python the message names the keyword (units, plane); drumflow import names its flags
+    (tests/cli/test_import.py)."""
+    frames, d = make_frames(N, 2), make_diameter(N)
+    src = tmp_path / "run.dump"
+    src.write_text(dump_text(frames, d / 2, IDS))
+    with pytest.raises(DrumflowError, match=r"units 'furlongs' is unknown") as err:
+        import_lammps(src, tmp_path / "a.h5", DRUM, units="furlongs")
+    assert "--units" not in str(err.value)
+    with pytest.raises(DrumflowError, match=r"plane 'xx' is not two different axes") as err:
+        import_lammps(src, tmp_path / "b.h5", DRUM, plane="xx")
+    assert "--plane" not in str(err.value)
