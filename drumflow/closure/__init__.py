@@ -6,8 +6,8 @@ the steps in order, each usable on its own: :func:`eos_step` (EOS), :func:`f_ste
 :func:`g_step` (F and G), :func:`collapse_step`, :func:`forms_1d_step` (the paper's 1D forms)
 and :func:`check_2d_step` (the 2D consistency check, solved by pseudo-transient continuation,
 :func:`solve_psi_ptc`, with the smooth F and G of :mod:`.smooth`).  Also :func:`fit_eos`,
-:class:`PsiSpline`, :class:`LogSpline`, :class:`PhaseForms`, the plain Newton solver
-:func:`solve_psi_newton` of earlier versions, the 1D profiles and :func:`collapse_scatter`.
+:class:`PsiSpline`, :class:`LogSpline`, :class:`PhaseForms`, the 5-point :func:`laplacian_system`,
+the 1D profiles and :func:`collapse_scatter`.
 The methods, and the correction of the paper's eq. (integrgas), are written out in docs/method.md,
 section "Closure and consistency".
 """
@@ -19,7 +19,6 @@ from .core import Cells, ClosureStepError, ClosureWarning, closure, prepare_cell
 from .eos import EOSExclusion, EOSFit, eos_mask, eos_step, fit_eos, wall_distance
 from .fg import f_step, g_step
 from .forms1d import forms_1d_step
-from .newton import NewtonConvergenceError, NewtonSolution, laplacian_system, solve_psi_newton
 from .options import REPRESENTATIONS, ClosureOptions
 from .profiles import (
     flowing_constants,
@@ -30,7 +29,7 @@ from .profiles import (
 )
 from .scatter import collapse_scatter
 from .smooth import Continued, LogSpline, PhaseForms, logistic_phase_fit
-from .solve2d import PTCSolution, harmonic_start, solve_psi_ptc
+from .solve2d import PTCSolution, harmonic_start, laplacian_system, solve_psi_ptc
 from .spread import subset_spread
 from .steady import steady_state
 
@@ -73,10 +72,7 @@ __all__ = [
     "interp_bins",
     "log_edges",
     "weighted_r2",
-    "NewtonConvergenceError",
-    "NewtonSolution",
     "laplacian_system",
-    "solve_psi_newton",
     "flowing_constants",
     "psi_flowing_1d",
     "psi_flowing_1d_as_printed",

@@ -24,9 +24,8 @@ from drumflow.types import Check2DResult, DrumflowError, EOSResult, Solve2DResul
 from .binning import PsiSpline, bin_stats
 from .fg import FBins, fit_weights, g_cells
 from .forms1d import phase_fits
-from .newton import laplacian_system
 from .smooth import Continued, LogSpline, PhaseForms, logistic_phase_fit
-from .solve2d import solve_psi_ptc
+from .solve2d import laplacian_system, solve_psi_ptc
 
 __all__ = ["check_2d_step", "representation_curves", "problem_2d"]
 

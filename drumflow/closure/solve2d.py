@@ -8,13 +8,13 @@ the first steps follow the pseudo-time dynamics (robust far from the answer) and
 are Newton steps (dt -> infinity: quadratic convergence).  A step that makes the residual grow by
 more than a factor ``max_growth`` or gives non-finite values is rejected and dt quartered.
 
-L is the 5-point Laplacian of :func:`drumflow.closure.newton.laplacian_system` (Dirichlet values
-at every non-unknown neighbour).  The start is the harmonic field of the boundary values
+L is the 5-point Laplacian of :func:`laplacian_system` on square cells of side h (second order;
+Dirichlet values at every non-unknown neighbour).  The start is the harmonic field of the boundary values
 (Laplacian psi = 0 with the same Dirichlet values), so nothing of a measured field inside the
 domain enters the solve.
 
 Converged when  RMS(R) <= tol * max(RMS(L psi + b), RMS(S))  (the residual relative to the terms
-it balances, the criterion of :mod:`drumflow.closure.newton`).  Not converged, with the reason:
+it balances).  Not converged, with the reason:
 the step budget ran out; dt fell below dt_min (no admissible step: the pseudo-time dynamics run
 away, as when the problem has no steady solution); or the iterate became non-finite.  On failure
 the smallest eigenvalue of -J at the last iterate is reported when it is not positive (the
@@ -32,9 +32,7 @@ from scipy.sparse.linalg import splu
 
 from drumflow.types import DrumflowError
 
-from .newton import laplacian_system
-
-__all__ = ["PTCSolution", "harmonic_start", "solve_psi_ptc"]
+__all__ = ["PTCSolution", "harmonic_start", "laplacian_system", "solve_psi_ptc"]
 
 
 @dataclass
@@ -55,6 +53,45 @@ class PTCSolution:
     history: list = field(default_factory=list)
     dt: list = field(default_factory=list)
     min_eig: float = float("nan")
+
+
+def laplacian_system(unknown: np.ndarray, values: np.ndarray, h: float):
+    """5-point Laplacian restricted to the unknown cells.
+
+    Returns (L, b, idx): sparse L (n x n) and vector b with
+    Laplacian(psi)[unknown] = L @ psi[unknown] + b, b from the Dirichlet neighbours
+    in ``values``; idx = flat indices of the unknowns.
+    """
+    unknown = np.asarray(unknown, bool)
+    nz, nx = unknown.shape
+    idx = np.flatnonzero(unknown)
+    n = idx.size
+    num = -np.ones(nz * nx, dtype=np.int64)
+    num[idx] = np.arange(n)
+    iz, ix = np.unravel_index(idx, unknown.shape)
+    rows = [np.arange(n)]
+    cols = [np.arange(n)]
+    data = [np.full(n, -4.0 / h**2)]
+    b = np.zeros(n)
+    vflat = np.asarray(values, float).ravel()
+    for dz, dx in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        jz, jx = iz + dz, ix + dx
+        inside = (jz >= 0) & (jz < nz) & (jx >= 0) & (jx < nx)
+        if not inside.all():
+            raise DrumflowError("2D solver: an unknown cell lies on the grid edge; "
+                                "pad the grid with boundary cells")
+        nb = jz * nx + jx
+        m = num[nb]
+        isu = m >= 0
+        rows.append(np.arange(n)[isu])
+        cols.append(m[isu])
+        data.append(np.full(isu.sum(), 1.0 / h**2))
+        bv = vflat[nb[~isu]]
+        if not np.all(np.isfinite(bv)):
+            raise DrumflowError("2D solver: a boundary neighbour of an unknown cell has no finite psi value")
+        np.add.at(b, np.flatnonzero(~isu), bv / h**2)
+    L = sp.csc_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    return L, b, idx
 
 
 def harmonic_start(values: np.ndarray, unknown: np.ndarray, h: float) -> np.ndarray:

@@ -12,17 +12,14 @@ from drumflow.closure import (
     closure,
     eos_step,
     f_step,
-    g_step,
     harmonic_start,
     prepare_cells,
     problem_2d,
     representation_curves,
-    solve_psi_newton,
     solve_psi_ptc,
 )
 
 from .manufactured import exp_layer_fields
-from .test_newton import solve_on_grid
 
 K = 2.0
 
@@ -68,22 +65,13 @@ def reference_solution(f):
 
 
 @pytest.mark.parametrize("seed", [0, 2, 5])
-def test_noisy_F_G_the_old_newton_fails_and_ptc_solves(seed):
-    """With F and G from noisy bins, the 2D check of earlier versions (F' smoother and G spline in
-    psi, Newton's method from the measured psi) stalls; PTC from the harmonic start with the
-    even/odd splines converges, and its psi matches the exact solution of the problem: relative L2
-    < 1 % over the pile, < 0.5 % in the flowing layer, < 2 % in the static phase (measured on
-    seeds 0..5: <= 0.20 %, 0.17 %, 0.62 %; the old solver stalled on 5 of the 6)."""
+def test_noisy_F_G_ptc_solves(seed):
+    """With F and G from noisy bins, PTC from the harmonic start with the even/odd splines converges,
+    and its psi matches the exact solution of the problem: relative L2 < 1 % over the pile, < 0.5 %
+    in the flowing layer, < 2 % in the static phase (measured on seeds 0..5: <= 0.20 %, 0.17 %,
+    0.62 %; the Newton solver of earlier versions, from the measured psi, stalled on 5 of the 6)."""
     f = noisy_fields(seed)
     c, unknown, unk_p, values, truth = reference_solution(f)
-    eos = eos_step(c, f, EOSExclusion())
-    _, fb = f_step(c, n_bins=40, psi_range=None, psi_lo_quantile=0.005, smoothing=None, min_bin_cells=5)
-    _, gb = g_step(c, fb, eos, smoothing=None, min_bin_cells=5)
-    logT = np.pad(np.where(c.pile, np.log(eos.T_ref), 0.0), 1)[unk_p]
-    Fc, Gc = fb.curve, gb.curve  # the old problem: the F' smoother, the G spline
-    old = solve_psi_newton(values, unk_p, 1.0, lambda u: (-eos.K * Fc(u, 1) * logT + Gc(u),
-                                                          -eos.K * Fc(u, 2) * logT + Gc(u, 1)), raise_on_failure=False)
-    assert not old.converged and old.residual_rel > 1e-2
     res = closure(f)
     assert res.steps["consistency_2d"].ok and res.check2d.chosen == "spline"
     sv = res.check2d.solve("spline")
@@ -136,18 +124,6 @@ def test_no_solution_is_reported_as_such():
     assert "not converged" in none.reason or "no admissible step" in none.reason
     assert "not stable" in none.reason and none.min_eig < 0  # the diagnosis of why
     assert "\n" not in none.reason
-
-
-def test_ptc_matches_the_second_order_manufactured_solution():
-    """The manufactured problem of test_newton (exact psi, second-order discretisation): PTC from
-    psi = 0 reaches the same discrete solution as Newton, and the error halves twice per halving of h."""
-    errs = []
-    for h in (1.0, 0.5):
-        sol, err = solve_on_grid(h, solver=solve_psi_ptc)
-        newton, _ = solve_on_grid(h)
-        assert sol.converged and np.allclose(sol.psi, newton.psi, atol=1e-8)
-        errs.append(err)
-    assert 3.4 < errs[0] / errs[1] < 4.9
 
 
 def test_the_start_does_not_use_the_measured_psi_inside():

@@ -1,13 +1,12 @@
-"""The plain Newton solver of earlier versions (kept: solve_psi_newton) and closure()'s 2D step on fields
-that solve the closure: manufactured solutions, second-order convergence, clear failure reports."""
+"""The 2D solver (solve_psi_ptc) on a manufactured problem with a known solution, and closure()'s 2D
+step on fields that solve the closure: second-order convergence, clear failure reports."""
 
 import warnings
 
 import numpy as np
 import pytest
 
-from drumflow.closure import ClosureStepError, ClosureWarning, NewtonConvergenceError, closure, solve_psi_newton
-from drumflow.types import DrumflowError
+from drumflow.closure import ClosureStepError, ClosureWarning, closure, solve_psi_ptc
 
 from .manufactured import exp_layer_fields
 
@@ -41,10 +40,10 @@ def Gp(p):
     return 0.3 + 0.1 * p
 
 
-def solve_on_grid(h, solver=solve_psi_newton):
+def solve_on_grid(h, solver=solve_psi_ptc):
     """Half disk of radius R below z = 0, cells of side h; Dirichlet = exact psi on the top row and
     on every cell outside; source S = -K F'(psi) log T_ref + G(psi) + f with f manufactured.
-    solver(start, unknown, h, source, tol=...) -> solution with .psi (Newton by default)."""
+    solver(values, unknown, h, source, tol=...) -> solution with .psi."""
     x = np.arange(-R - 2 * h + h / 2, R + 2 * h, h)
     z = np.arange(-R - 2 * h + h / 2, 2 * h, h)
     X, Z = np.meshgrid(x, z)
@@ -68,40 +67,21 @@ def test_manufactured_solution_second_order():
     errs = []
     for h in (1.0, 0.5, 0.25):
         sol, e = solve_on_grid(h)
-        assert sol.converged and sol.iterations <= 8
+        assert sol.converged
         errs.append(e)
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((orders > 1.8) & (orders < 2.3)), orders
     assert errs[-1] < 2e-3 * A
 
 
-def test_newton_converges_quadratically():
+def test_last_steps_converge_quadratically():
+    """Pseudo-transient continuation ends in Newton steps (dt -> infinity): once in the basin, each
+    step at least squares the relative residual (up to a constant)."""
     sol, _ = solve_on_grid(0.5)
     hist = np.array(sol.history)
-    # once in the basin, each step at least squares the relative residual (up to a constant)
     late = hist[hist < 1e-2]
     assert late.size >= 2
     assert np.all(late[1:] <= 10 * late[:-1] ** 2 + 1e-12)
-
-
-def bratu(lam, max_iter=30):
-    """Laplacian u = -lam exp(u) on the unit square, u = 0 on the boundary: no solution for lam > 6.81."""
-    n = 20
-    h = 1.0 / n
-    unknown = np.zeros((n + 1, n + 1), bool)
-    unknown[1:-1, 1:-1] = True
-    return solve_psi_newton(np.zeros_like(unknown, float), unknown, h,
-                            lambda u: (-lam * np.exp(u), -lam * np.exp(u)), max_iter=max_iter)
-
-
-def test_bratu_below_critical_converges_and_above_raises():
-    assert bratu(2.0).converged
-    with pytest.raises(NewtonConvergenceError) as ei:
-        bratu(20.0)
-    msg = str(ei.value)
-    assert "not converged" in msg and "\n" not in msg
-    assert isinstance(ei.value, DrumflowError)
-    assert ei.value.solution.converged is False
 
 
 def test_closure_flags_non_convergence_and_can_raise():
@@ -142,8 +122,9 @@ def consistent_fields(R=20.0, rel_noise=0.0, seed=0):
     def dG0(p):
         return (G0_default(p + e) - G0_default(p - e)) / (2 * e)
 
-    sol = solve_psi_newton(start, unk, 1.0, lambda u: (-K * dF0_default(u) * logT + G0_default(u),
-                                                       -K * dF0p(u) * logT + dG0(u)))
+    sol = solve_psi_ptc(start, unk, 1.0, lambda u: (-K * dF0_default(u) * logT + G0_default(u),
+                                                    -K * dF0p(u) * logT + dG0(u)), tol=1e-11)
+    assert sol.converged
     psi = np.where(pile, sol.psi[1:-1, 1:-1], np.nan)
     P = np.pad(np.where(pile, psi, 0.0), 1)
     lap = P[2:, 1:-1] + P[:-2, 1:-1] + P[1:-1, 2:] + P[1:-1, :-2] - 4 * P[1:-1, 1:-1]
@@ -157,7 +138,7 @@ def consistent_fields(R=20.0, rel_noise=0.0, seed=0):
 
 
 def test_closure_2d_reproduces_a_field_that_solves_the_closure():
-    """closure() must recover F, G from the cells of a field that solves the closure, and its Newton
+    """closure() must recover F, G from the cells of a field that solves the closure, and its 2D
     solve must give psi back: relative L2 error < 1%, set by the smoothed F' and G (each ~1-2%)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ClosureWarning)
@@ -171,7 +152,7 @@ def test_closure_2d_reproduces_a_field_that_solves_the_closure():
 @pytest.mark.parametrize("R,seed", [(20.0, 1), (40.0, 2), (40.0, 3)])
 def test_closure_2d_converges_on_noisy_fields(R, seed):
     """5% relative noise on every cell's T and q (about 400 samples per cell): ~30 cells per bin leave
-    ~1% noise on the bin means, so the smooth fits stay smooth, Newton converges and psi comes back
+    ~1% noise on the bin means, so the smooth fits stay smooth, the 2D solve converges and psi comes back
     within 1% (relative L2)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ClosureWarning)
