@@ -1,26 +1,25 @@
 """drumflow.types: the unit helpers, the containers passed between the stages and their validation,
-and ClosureResult's core numbers, step outcomes and flat (fields-file) views.
+and ClosureResult's core numbers, step outcomes, step table and file names.
 
-The fields file itself (these views written and read back) is tested in tests/io/test_fields.py."""
+The flat (fields-file) views of a ClosureResult and their inverse are tested in
+tests/io/test_closure_flat.py, the fields file itself in tests/io/test_fields.py."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 
 import numpy as np
 import pytest
 
+from drumflow.closure_results import CLOSURE_STEPS, PARTS as RESULT_PARTS
 from drumflow.types import (
     STEP_NAMES,
-    Check2DResult,
     ClosureResult,
-    CollapseResult,
     Drum,
     DrumflowError,
     EOSResult,
-    FlowResult,
-    Forms1DResult,
     Frame,
     FResult,
     GResult,
@@ -31,8 +30,6 @@ from drumflow.types import (
     rpm_to_rad_s,
     speed_tag,
 )
-
-PARTS = (EOSResult, FResult, GResult, CollapseResult, Forms1DResult, Check2DResult, FlowResult, Solve2DResult)
 
 # --------------------------------------------------------------------------- units and names
 
@@ -147,83 +144,31 @@ def test_failed_steps_in_pipeline_order_and_problems_grouped():
     assert failed_2d.problems() == "consistency_2d failed (Newton diverged)"
 
 
-def _full_result() -> ClosureResult:
-    edges = np.geomspace(1e-2, 10.0, 5)
-    solves = (Solve2DResult(representation="spline", converged=1.0, reason="converged", iterations=12.0,
-                            psi=np.ones((2, 3))),
-              Solve2DResult(representation="forms", converged=0.0, reason="stalled", iterations=50.0))
-    return ClosureResult(
-        steps={name: StepStatus("ok") for name in STEP_NAMES} | {"flow": StepStatus("partial", "thin layer")},
-        eos=EOSResult(K=1.1, K_err=0.05, nu_star=0.824, nu_star_err=0.003, cells="flowing", used=np.eye(2, 3)),
-        fpsi=FResult(edges=edges, centre=np.sqrt(edges[1:] * edges[:-1]), mean=np.arange(4.0),
-                     samples=np.array([3.0, 4, 5, 6]), smooth=np.arange(4.0) + 0.5, n_bins=4.0),
-        gpsi=GResult(mean=-np.arange(4.0), cell=np.full((2, 3), 0.25)),
-        check2d=Check2DResult(chosen="spline", representations="spline,forms", solves=solves, converged=1.0),
-        options={"n_bins": 4, "representations": ["spline", "forms"]},
-        extra_scalars={"from_a_newer_version": 3.5}, extra_arrays={"foreign": (("psi_bin",), np.ones(4))},
-    )
-
-
-def test_flatten_uses_the_fields_file_names():
-    scalars, arrays, units = _full_result().flatten()
-    assert scalars["K"] == 1.1 and scalars["eos_cells"] == "flowing" and scalars["n_bins"] == 4.0
-    assert scalars["step_eos"] == "ok" and "step_eos_reason" not in scalars
-    assert scalars["step_flow"] == "partial" and scalars["step_flow_reason"] == "thin layer"
-    assert scalars["check2d_spline_iterations"] == 12.0 and scalars["check2d_forms_reason"] == "stalled"
-    assert scalars["closure_options"] == '{"n_bins": 4, "representations": ["spline", "forms"]}'
-    assert scalars["from_a_newer_version"] == 3.5 and arrays["foreign"][0] == ("psi_bin",)
-    # the core variables are io's to write; the others carry their dims and units
-    assert not {"psi_bin", "psi_edges", "F", "G", "F_count"} & set(arrays)
-    assert arrays["eos_used"][0] == ("z", "x") and arrays["psi_pred_spline"][0] == ("z", "x")
-    assert arrays["F_smooth"][0] == ("psi_bin",) and units["G_cell"] == "sqrt(g/d)"
-    assert "T_ref" not in arrays  # None: not written
-
-
-def test_from_flat_inverts_flatten():
-    want = _full_result()
-    scalars, arrays, _ = want.flatten()
-    got = ClosureResult.from_flat(psi_bin=want.psi_bin, psi_edges=want.psi_edges, F=want.F, G=want.G,
-                                  F_count=want.F_count, scalars=scalars, arrays=arrays)
-    assert got.steps == want.steps and got.options == want.options
-    assert got.eos.K == 1.1 and got.eos.cells == "flowing" and got.fpsi.n_bins == 4.0
-    np.testing.assert_array_equal(got.eos.used, want.eos.used)
-    np.testing.assert_array_equal(got.F, want.F)
-    np.testing.assert_array_equal(got.gpsi.cell, want.gpsi.cell)
-    assert [s.representation for s in got.check2d.solves] == ["spline", "forms"]
-    assert got.check2d.solve("forms").reason == "stalled" and got.check2d.solve("spline").iterations == 12.0
-    assert got.check2d.solve("logspline") is None
-    np.testing.assert_array_equal(got.check2d.solve("spline").psi, np.ones((2, 3)))
-    assert got.extra_scalars == {"from_a_newer_version": 3.5} and set(got.extra_arrays) == {"foreign"}
-    again, arrays2, _ = got.flatten()
-    assert again == scalars and set(arrays2) == set(arrays)
-
-
-def test_from_flat_drops_the_nan_placeholders_of_failed_steps():
-    """A file that records step statuses writes K etc. as NaN when the EOS failed: no EOS part then."""
-    r = ClosureResult.from_flat(K=math.nan, R2_F=0.4, scalars={"step_eos": "failed", "step_eos_reason": "K <= 0"})
-    assert r.eos is None and "K" not in r.extra_scalars and math.isnan(r.K)
-    assert r.steps["eos"] == StepStatus("failed", "K <= 0") and r.R2_F == 0.4
-    # a file of an earlier version, without statuses: its K is the EOS part's
-    old = ClosureResult.from_flat(K=1.3, scalars={})
-    assert old.eos is not None and old.K == 1.3 and old.status("eos").ok
-
-
-@pytest.mark.parametrize("scalars, says", [
-    ({"K_flowing": "abc"}, "closure scalar K_flowing = 'abc' is not a number"),
-    ({"closure_options": "{not json"}, "closure scalar closure_options is not valid JSON"),
-    ({"step_eos": "done"}, "StepStatus.status: 'done' is not one of"),
-])
-def test_from_flat_refuses_bad_values_in_one_line(scalars, says):
-    with pytest.raises(DrumflowError) as info:
-        ClosureResult.from_flat(scalars=scalars)
-    assert str(info.value).startswith(says)
+def test_the_step_table_agrees_with_closure_result():
+    """CLOSURE_STEPS is the one map step name -> ClosureResult attribute -> part class: each attribute
+    exists with that class, STEP_NAMES and the parts follow it, and status() looks where it says."""
+    hints = typing.get_type_hints(ClosureResult)
+    assert STEP_NAMES == tuple(s.name for s in CLOSURE_STEPS)
+    assert STEP_NAMES == ("eos", "F", "G", "collapse", "forms_1d", "consistency_2d", "flow")  # the file's step_*
+    for s in CLOSURE_STEPS:
+        assert hints[s.attr] == s.part | None, (s.name, s.attr)
+    # every part of ClosureResult is listed once, the steps' first (the fields file's order)
+    bookkeeping = {"steps", "options", "extra_scalars", "extra_arrays"}
+    assert [a for a, _ in RESULT_PARTS] == [f.name for f in dataclasses.fields(ClosureResult)
+                                            if f.name not in bookkeeping]
+    assert RESULT_PARTS[:len(CLOSURE_STEPS)] == tuple((s.attr, s.part) for s in CLOSURE_STEPS)
+    assert all(hints[a] == cls | None for a, cls in RESULT_PARTS)
+    r = ClosureResult(**{s.attr: s.part() for s in CLOSURE_STEPS})
+    for s in CLOSURE_STEPS:
+        assert isinstance(getattr(r, s.attr), s.part) and r.status(s.name).ok
+        assert ClosureResult().status(s.name) == StepStatus("skipped", "not recorded")
 
 
 def test_every_part_field_has_a_unique_file_name_and_a_unit():
     """The flat names are the fields file's (docs/formats.md): two fields under one name would
     overwrite each other there."""
     seen = {}
-    for cls in PARTS:
+    for cls in [c for _, c in RESULT_PARTS] + [Solve2DResult]:
         for f in dataclasses.fields(cls):
             if "nested" in f.metadata:
                 continue

@@ -16,7 +16,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from drumflow.types import STEP_NAMES, ClosureResult, DrumflowError, Fields, StepStatus
+from drumflow.closure_results import CLOSURE_STEPS, STEP_NAMES
+from drumflow.types import ClosureResult, DrumflowError, Fields, StepStatus
 
 from .check2d import check_2d_step
 from .collapse import collapse_step
@@ -134,7 +135,7 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
     fields = with_threshold(fields, opts.threshold)
     c = prepare_cells(fields)
     steps: dict[str, StepStatus] = {}
-    parts: dict = {}
+    parts: dict = {}  # step name -> its part (CLOSURE_STEPS says which ClosureResult attribute holds it)
     fatal = _data_problem(c)
 
     def run(name, needs, fn):
@@ -166,7 +167,7 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
     gout = run("G", ("eos", "F"), lambda: g_step(c, fb, eos, smoothing=opts.smoothing,
                                                  min_bin_cells=opts.min_bin_cells))
     gres, gb = gout if gout is not None else (None, None)
-    parts.update(fpsi=fres, gpsi=gres)
+    parts.update(F=fres, G=gres)
 
     def collapse():
         out = collapse_step(c, fb, gb, n_bins=opts.n_bins)
@@ -182,7 +183,7 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
             steps["forms_1d"] = StepStatus("partial", note)
         return out
 
-    parts["forms1d"] = run("forms_1d", ("F",), forms)
+    parts["forms_1d"] = run("forms_1d", ("F",), forms)
 
     if opts.solve_2d:
         def check():
@@ -190,11 +191,12 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
             steps["consistency_2d"] = StepStatus(status, reason)
             return out
 
-        parts["check2d"] = run("consistency_2d", ("eos", "F"), check)
+        parts["consistency_2d"] = run("consistency_2d", ("eos", "F"), check)
     else:
         steps["consistency_2d"] = StepStatus("skipped", "switched off (solve_2d = False)")
     parts["flow"] = run("flow", (), lambda: flow_step(fields))
-    result = ClosureResult(steps={k: steps[k] for k in STEP_NAMES if k in steps}, options=opts.to_dict(), **parts)
+    result = ClosureResult(steps={k: steps[k] for k in STEP_NAMES if k in steps}, options=opts.to_dict(),
+                           **{s.attr: parts.get(s.name) for s in CLOSURE_STEPS})
     line = result.problems()
     if line:
         warnings.warn("closure: " + line, ClosureWarning, stacklevel=2)

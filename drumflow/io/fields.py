@@ -1,5 +1,8 @@
 """Coarse-grained fields as NetCDF-4 files (docs/formats.md, section 4), CF-style attributes.
 
+(Over 500 lines: one layout, its writer and its reader side by side, so that each name is written
+and read in one file; a ClosureResult's flat names are walked in _closure_flat.py.)
+
 Layout written by :func:`write_fields` (paper units: length d, velocity
 sqrt(g d), temperature g d, vorticity sqrt(g/d), stream function d sqrt(g d))::
 
@@ -35,12 +38,14 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..types import FRAME_SERIES, ClosureResult, DrumflowError, Fields, Snapshot
+from ._closure_flat import CORE_SCALARS, closure_from_flat, closure_to_flat
 from ._common import commit, fail, h5file, jsonable as _jsonable, prepare_output, require_hdf5, temp_sibling
 
 __all__ = ["write_fields", "read_fields", "is_fields_file", "GRID_VARIABLES", "UNITS"]
@@ -191,20 +196,12 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
     to a temporary name and moved into place, so a failure leaves no partial file.
     Returns the path written.
     """
-    import xarray as xr
-
     path = prepare_output(path, force, "fields file")
     where = path
-    x = np.asarray(fields.x)
-    z = np.asarray(fields.z)
-    if x.ndim != 1 or z.ndim != 1:
-        raise fail(where, f"x and z must be 1-D, got shapes {x.shape} and {z.shape}")
-    shape = (z.size, x.size)
-    coords: dict[str, Any] = {
-        "x": xr.Variable(("x",), x, {"units": UNITS["x"], "long_name": LONG_NAMES["x"], "axis": "X"}),
-        "z": xr.Variable(("z",), z, {"units": UNITS["z"], "long_name": LONG_NAMES["z"], "axis": "Z", "positive": "up"}),
-    }
-    data: dict[str, Any] = {}
+    coords = _axes(where, fields)
+    shape = (coords["z"].size, coords["x"].size)
+    data = _grid_variables(where, fields, shape)
+    used = set(data) | set(coords)  # variable names taken; _unique adds to it
     layout: dict[str, Any] = {
         "format": FORMAT,
         "version": FORMAT_VERSION,
@@ -217,6 +214,52 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
         "fields_attrs": {},
         "json_attrs": [],
     }
+    layout["variances"] = _variance_variables(where, fields.variances, shape, used, data)
+    layout["series"] = _series_variables(where, fields.series, used, data)
+    if fields.snapshot is not None:
+        snapshot = _snapshot_variables(where, fields.snapshot)
+        data.update(snapshot)
+        used |= set(snapshot)
+    c_scalars: dict[str, Any] = {}
+    if closure is not None:
+        c_scalars, c_arrays, c_units = closure_to_flat(closure)
+        bins = _closure_bins(where, closure, c_arrays)
+        coords.update(bins["coords"])
+        data.update(bins["data"])
+        used |= set(bins["coords"]) | set(bins["data"])
+        sizes = {"z": shape[0], "x": shape[1], "bead": None, **bins["sizes"]}
+        layout["closure_arrays"] = _closure_arrays(where, c_arrays, c_units, sizes, used, data)
+
+    gattrs = _global_attrs(fields, closure)
+    used_attrs = set(_RESERVED_ATTRS)
+    _coded_attrs(gattrs, c_scalars, "closure_", used_attrs, lambda k: f"{where}: closure scalar {k!r}",
+                 layout["closure_scalars"], layout["json_attrs"])
+    _coded_attrs(gattrs, dict(fields.attrs), "attr_", used_attrs, lambda k: f"{where}: Fields.attrs[{k!r}]",
+                 layout["fields_attrs"], layout["json_attrs"])
+    gattrs["drumflow_layout"] = json.dumps(layout)
+    _save(where, path, data, coords, gattrs)
+    return path
+
+
+def _axes(where, fields: Fields) -> dict[str, Any]:
+    """The coordinates x and z (cell centres, d)."""
+    import xarray as xr
+
+    x = np.asarray(fields.x)
+    z = np.asarray(fields.z)
+    if x.ndim != 1 or z.ndim != 1:
+        raise fail(where, f"x and z must be 1-D, got shapes {x.shape} and {z.shape}")
+    return {
+        "x": xr.Variable(("x",), x, {"units": UNITS["x"], "long_name": LONG_NAMES["x"], "axis": "X"}),
+        "z": xr.Variable(("z",), z, {"units": UNITS["z"], "long_name": LONG_NAMES["z"], "axis": "Z", "positive": "up"}),
+    }
+
+
+def _grid_variables(where, fields: Fields, shape) -> dict[str, Any]:
+    """The (z, x) fields of GRID_VARIABLES, with their units and long names."""
+    import xarray as xr
+
+    data = {}
     for name in GRID_VARIABLES:
         a = _grid(where, name, getattr(fields, name), shape)
         attrs = {"units": UNITS[name], "long_name": LONG_NAMES[name]}
@@ -224,95 +267,128 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
             attrs["flag_values"] = np.array([0.0, 1.0])
             attrs["flag_meanings"] = "static flowing"
         data[name] = xr.Variable(("z", "x"), a, attrs)
-    used_vars = set(data) | set(coords)
-    for key, a in dict(fields.variances).items():
+    return data
+
+
+def _variance_variables(where, variances, shape, used: set[str], data: dict) -> dict[str, str]:
+    """Add Fields.variances to ``data`` as <name>_var on (z, x), in squared units; returns stored -> name."""
+    import xarray as xr
+
+    names = {}
+    for key, a in dict(variances).items():
         a = _grid(where, f"variances[{key!r}]", a, shape)
-        stored = _unique(f"{key}_var", "variance_", used_vars)
+        stored = _unique(f"{key}_var", "variance_", used)
         attrs = {"long_name": f"per-cell variance of {key}"}
         u = _squared(UNITS.get(key))
         if u:
             attrs["units"] = u
         data[stored] = xr.Variable(("z", "x"), a, attrs)
-        layout["variances"][stored] = key
-    series = {k: np.asarray(v, float) for k, v in dict(fields.series).items()}
+        names[stored] = key
+    return names
+
+
+def _series_variables(where, series, used: set[str], data: dict) -> dict[str, str]:
+    """Add Fields.series to ``data`` as frame_<name> on dim frame (units of FRAME_SERIES); returns
+    stored -> name."""
+    import xarray as xr
+
+    series = {k: np.asarray(v, float) for k, v in dict(series).items()}
     lengths = {a.shape for a in series.values()}
     if series and (len(lengths) != 1 or len(next(iter(lengths))) != 1):
         raise fail(where, f"series must be 1-D arrays of one length (one value per frame), got shapes "
                           f"{ {k: a.shape for k, a in series.items()} }")
+    names = {}
     for key, a in series.items():
-        stored = _unique(f"frame_{key}", "series_", used_vars)
+        stored = _unique(f"frame_{key}", "series_", used)
         unit, meaning = FRAME_SERIES.get(key, (None, key))
         attrs = {"long_name": f"per-frame {meaning}"}
         if unit:
             attrs["units"] = unit
         data[stored] = xr.Variable(("frame",), a, attrs)
-        used_vars.add(stored)
-        layout["series"][stored] = key
-    if fields.snapshot is not None:
-        s = fields.snapshot
-        arrs = {k: np.asarray(getattr(s, k)) for k in SNAPSHOT_VARIABLES}
-        nb = arrs["x"].shape
-        for k, a in arrs.items():
-            if a.ndim != 1 or a.shape != nb:
-                raise fail(where, f"snapshot.{k} has shape {a.shape}, expected {nb} like snapshot.x")
-            data[f"snapshot_{k}"] = xr.Variable(
-                ("bead",), a, {"units": UNITS[k], "long_name": f"per-bead {LONG_NAMES[k]} (one frame)"}
-            )
-            used_vars.add(f"snapshot_{k}")
+        names[stored] = key
+    return names
 
-    if closure is not None:
-        c_scalars, c_arrays, c_units = closure.flatten()
-        sizes: dict[str, int | None] = {"z": shape[0], "x": shape[1], "bead": None}
-        core = []
-        if closure.fpsi is not None:
-            core = ["F", "F_count"] + (["G"] if closure.gpsi is not None else [])
-        elif "psi_bin" in c_arrays:  # a foreign result that has bins but no F part
+
+def _snapshot_variables(where, s: Snapshot) -> dict[str, Any]:
+    """The per-bead values of one frame as snapshot_<name> on dim bead."""
+    import xarray as xr
+
+    arrs = {k: np.asarray(getattr(s, k)) for k in SNAPSHOT_VARIABLES}
+    nb = arrs["x"].shape
+    data = {}
+    for k, a in arrs.items():
+        if a.ndim != 1 or a.shape != nb:
+            raise fail(where, f"snapshot.{k} has shape {a.shape}, expected {nb} like snapshot.x")
+        data[f"snapshot_{k}"] = xr.Variable(
+            ("bead",), a, {"units": UNITS[k], "long_name": f"per-bead {LONG_NAMES[k]} (one frame)"}
+        )
+    return data
+
+
+def _closure_bins(where, closure: ClosureResult, arrays: dict) -> dict[str, dict]:
+    """The core closure variables: coordinate psi_bin, psi_edges (dim psi_edge), F, F_count and G
+    (if the G step was done) on psi_bin; none without an F part. Returns {"coords", "data",
+    "sizes" (dim -> length)}."""
+    import xarray as xr
+
+    out: dict[str, dict] = {"coords": {}, "data": {}, "sizes": {}}
+    if closure.fpsi is None:
+        if "psi_bin" in arrays:  # a foreign result that has bins but no F part
             raise fail(where, "closure psi_bin is given without F")
-        if core:
-            pb = np.asarray(closure.psi_bin)
-            if pb.ndim != 1:
-                raise fail(where, f"closure psi_bin must be 1-D, got shape {pb.shape}")
-            coords["psi_bin"] = xr.Variable(("psi_bin",), pb, {"units": UNITS["psi_bin"],
-                                                               "long_name": LONG_NAMES["psi_bin"]})
-            pe = np.asarray(closure.psi_edges)
-            if pe.shape != (pb.size + 1,):
-                raise fail(where, f"closure psi_edges has shape {pe.shape}, expected ({pb.size + 1},)")
-            data["psi_edges"] = xr.Variable(("psi_edge",), pe, {"units": UNITS["psi_edges"],
-                                                                "long_name": LONG_NAMES["psi_edges"]})
-            for name in core:
-                a = np.asarray(getattr(closure, name))
-                if a.shape != pb.shape:
-                    raise fail(where, f"closure {name} has shape {a.shape}, expected {pb.shape} like psi_bin")
-                data[name] = xr.Variable(("psi_bin",), a, {"units": UNITS[name], "long_name": LONG_NAMES[name]})
-            used_vars |= {"psi_bin", "psi_edges", *core}
-            sizes.update(psi_bin=pb.size, psi_edge=pb.size + 1)
-        for name, item in c_arrays.items():
-            try:
-                dims, values = item
-            except (TypeError, ValueError):
-                raise fail(where, f"closure array {name!r} must be (dims, values)") from None
-            dims = tuple(str(dd) for dd in dims)
-            values = np.asarray(values)
-            if values.ndim != len(dims):
-                raise fail(where, f"closure array {name!r} has {values.ndim} dimensions but dims {dims}")
-            for dd, n in zip(dims, values.shape):
-                if sizes.get(dd) is None:
-                    sizes[dd] = n
-                elif sizes[dd] != n:
-                    raise fail(where, f"closure array {name!r}: dimension {dd!r} has length {n}, elsewhere {sizes[dd]}")
-            stored = _unique(name, "closure_", used_vars)
-            attrs = {"long_name": f"closure result {name}"}
-            u = c_units.get(str(name), UNITS.get(str(name)))
-            if u:
-                attrs["units"] = u
-            data[stored] = xr.Variable(dims, values, attrs)
-            layout["closure_arrays"][stored] = str(name)
+        return out
+    pb = np.asarray(closure.psi_bin)
+    if pb.ndim != 1:
+        raise fail(where, f"closure psi_bin must be 1-D, got shape {pb.shape}")
+    out["coords"]["psi_bin"] = xr.Variable(("psi_bin",), pb, {"units": UNITS["psi_bin"],
+                                                              "long_name": LONG_NAMES["psi_bin"]})
+    pe = np.asarray(closure.psi_edges)
+    if pe.shape != (pb.size + 1,):
+        raise fail(where, f"closure psi_edges has shape {pe.shape}, expected ({pb.size + 1},)")
+    out["data"]["psi_edges"] = xr.Variable(("psi_edge",), pe, {"units": UNITS["psi_edges"],
+                                                               "long_name": LONG_NAMES["psi_edges"]})
+    for name in ["F", "F_count"] + (["G"] if closure.gpsi is not None else []):
+        a = np.asarray(getattr(closure, name))
+        if a.shape != pb.shape:
+            raise fail(where, f"closure {name} has shape {a.shape}, expected {pb.shape} like psi_bin")
+        out["data"][name] = xr.Variable(("psi_bin",), a, {"units": UNITS[name], "long_name": LONG_NAMES[name]})
+    out["sizes"] = {"psi_bin": pb.size, "psi_edge": pb.size + 1}
+    return out
 
-    # global attributes
-    d = float(fields.d_mean_m)
-    g = float(fields.g)
+
+def _closure_arrays(where, arrays: dict, units: dict, sizes: dict, used: set[str], data: dict) -> dict[str, str]:
+    """Add the closure's other arrays to ``data`` on their own dims, each dim one length throughout
+    (``sizes``: dim -> length, None until an array fixes it); returns stored -> array name."""
+    import xarray as xr
+
+    names = {}
+    for name, item in arrays.items():
+        try:
+            dims, values = item
+        except (TypeError, ValueError):
+            raise fail(where, f"closure array {name!r} must be (dims, values)") from None
+        dims = tuple(str(dd) for dd in dims)
+        values = np.asarray(values)
+        if values.ndim != len(dims):
+            raise fail(where, f"closure array {name!r} has {values.ndim} dimensions but dims {dims}")
+        for dd, n in zip(dims, values.shape):
+            if sizes.get(dd) is None:
+                sizes[dd] = n
+            elif sizes[dd] != n:
+                raise fail(where, f"closure array {name!r}: dimension {dd!r} has length {n}, elsewhere {sizes[dd]}")
+        stored = _unique(name, "closure_", used)
+        attrs = {"long_name": f"closure result {name}"}
+        u = units.get(str(name), UNITS.get(str(name)))
+        if u:
+            attrs["units"] = u
+        data[stored] = xr.Variable(dims, values, attrs)
+        names[stored] = str(name)
+    return names
+
+
+def _scales(d: float, g: float) -> dict[str, float]:
+    """The paper's units in SI, from the bead diameter d (m) and gravity g (m/s^2); NaN where undefined."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        scales = {
+        return {
             "length_scale_m": d,
             "time_scale_s": math.sqrt(d / g) if d >= 0 and g > 0 else float("nan"),
             "velocity_scale_m_s": math.sqrt(g * d) if g * d >= 0 else float("nan"),
@@ -320,8 +396,15 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
             "vorticity_scale_1_s": math.sqrt(g / d) if d > 0 and g >= 0 else float("nan"),
             "stream_function_scale_m2_s": d * math.sqrt(g * d) if g * d >= 0 else float("nan"),
         }
+
+
+def _global_attrs(fields: Fields, closure: ClosureResult | None) -> dict[str, Any]:
+    """The attributes write_fields owns (_RESERVED_ATTRS but drumflow_layout): CF header, the
+    scalars of Fields, the unit scales and the core closure numbers."""
     from .. import __version__
 
+    d = float(fields.d_mean_m)
+    g = float(fields.g)
     gattrs: dict[str, Any] = {
         "Conventions": "CF-1.8",
         "title": "drumflow coarse-grained fields" + (" and closure analysis" if closure is not None else ""),
@@ -341,26 +424,29 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
         "origin_m": np.asarray(fields.origin_m, dtype=np.float64).reshape(2),
         "drum_radius_d": np.float64(fields.drum_radius_d),
         "center_d": np.asarray(fields.center_d, dtype=np.float64).reshape(2),
-        **{k: np.float64(v) for k, v in scales.items()},
+        **{k: np.float64(v) for k, v in _scales(d, g).items()},
     }
     if closure is not None:
-        for k in ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G"):
+        for k in CORE_SCALARS:
             gattrs[k] = np.float64(getattr(closure, k))
-    used = set(_RESERVED_ATTRS)
-    if closure is not None:
-        for key, value in c_scalars.items():
-            stored = _unique(str(key), "closure_", used)
-            gattrs[stored], is_json = _encode(value, f"{where}: closure scalar {key!r}")
-            layout["closure_scalars"][stored] = str(key)
-            if is_json:
-                layout["json_attrs"].append(stored)
-    for key, value in dict(fields.attrs).items():
-        stored = _unique(str(key), "attr_", used)
-        gattrs[stored], is_json = _encode(value, f"{where}: Fields.attrs[{key!r}]")
-        layout["fields_attrs"][stored] = str(key)
+    return gattrs
+
+
+def _coded_attrs(gattrs: dict, values: dict, prefix: str, used: set[str], what: Callable[[Any], str],
+                 names: dict, json_attrs: list) -> None:
+    """Add ``values`` to ``gattrs`` under unique names (``prefix`` on a clash), recording stored ->
+    name in ``names`` and the JSON-encoded ones in ``json_attrs``; ``what(key)``: the error's subject."""
+    for key, value in values.items():
+        stored = _unique(str(key), prefix, used)
+        gattrs[stored], is_json = _encode(value, what(key))
+        names[stored] = str(key)
         if is_json:
-            layout["json_attrs"].append(stored)
-    gattrs["drumflow_layout"] = json.dumps(layout)
+            json_attrs.append(stored)
+
+
+def _save(where, path: Path, data: dict, coords: dict, gattrs: dict) -> None:
+    """Write the dataset to a temporary sibling, then move it onto ``path``."""
+    import xarray as xr
 
     try:
         ds = xr.Dataset(data_vars=data, coords=coords, attrs=gattrs)
@@ -381,7 +467,6 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
     finally:
         if tmp.exists():
             tmp.unlink()
-    return path
 
 
 # --------------------------------------------------------------------------- reading
@@ -454,89 +539,97 @@ def _from_dataset(ds, path: Path) -> tuple[Fields, ClosureResult | None]:
             raise ValueError("not an object")
     except ValueError as exc:
         raise fail(path, f"attribute drumflow_layout is not valid JSON ({exc})") from None
-    json_attrs = set(layout.get("json_attrs", []))
+    fields = _fields_from(ds, attrs, layout, path)
+    if not layout.get("has_closure", "F" in ds.variables):
+        return fields, None
+    return fields, _closure_from(ds, attrs, layout, path)
 
-    def num(key, default=None, kind=float):
-        if key not in attrs:
-            return default
-        v = np.asarray(attrs[key])
-        if v.size != 1:
-            raise fail(path, f"attribute {key} must be a scalar, got {v.shape}")
-        try:
-            return kind(v.reshape(()).item())
-        except (TypeError, ValueError):
-            raise fail(path, f"attribute {key} = {attrs[key]!r} is not a number") from None
 
-    def pair(key):
-        if key not in attrs:
-            return (0.0, 0.0)
-        v = np.asarray(attrs[key], dtype=np.float64).reshape(-1)
-        if v.size != 2:
-            raise fail(path, f"attribute {key} must hold 2 values, got {v.size}")
-        return (float(v[0]), float(v[1]))
+def _num(path, attrs: dict, key: str, default=None, kind=float):
+    """Global attribute ``key`` as one number of ``kind``; ``default`` when absent."""
+    if key not in attrs:
+        return default
+    v = np.asarray(attrs[key])
+    if v.size != 1:
+        raise fail(path, f"attribute {key} must be a scalar, got {v.shape}")
+    try:
+        return kind(v.reshape(()).item())
+    except (TypeError, ValueError):
+        raise fail(path, f"attribute {key} = {attrs[key]!r} is not a number") from None
 
-    def arr(name):
-        return np.asarray(ds[name].values)
 
-    variances = {}
+def _pair(path, attrs: dict, key: str) -> tuple[float, float]:
+    """Global attribute ``key`` as two floats; (0, 0) when absent."""
+    if key not in attrs:
+        return (0.0, 0.0)
+    v = np.asarray(attrs[key], dtype=np.float64).reshape(-1)
+    if v.size != 2:
+        raise fail(path, f"attribute {key} must hold 2 values, got {v.size}")
+    return (float(v[0]), float(v[1]))
+
+
+def _values(ds, name: str) -> np.ndarray:
+    return np.asarray(ds[name].values)
+
+
+def _stored_variables(ds, names: dict, what: str, path) -> dict[str, np.ndarray]:
+    """name -> values of the variables a layout lists (stored name -> name); ``what``: their kind,
+    for the error."""
+    out = {}
+    for stored, key in names.items():
+        if stored not in ds.variables:
+            raise fail(path, f"missing variable {stored} ({what} {key})")
+        out[key] = _values(ds, stored)
+    return out
+
+
+def _fields_from(ds, attrs: dict, layout: dict, path) -> Fields:
+    """The Fields of a file: grids, variances, per-frame series, snapshot, attributes."""
     vmap = layout.get("variances")
     if vmap is None:  # foreign file: any <name>_var on (z, x)
         vmap = {n: n[:-4] for n in ds.data_vars if str(n).endswith("_var") and ds[n].dims == ("z", "x")}
-    for stored, key in vmap.items():
-        if stored not in ds.variables:
-            raise fail(path, f"missing variable {stored} (variance of {key})")
-        variances[key] = arr(stored)
-
-    series = {}
-    for stored, key in layout.get("series", {}).items():
-        if stored not in ds.variables:
-            raise fail(path, f"missing variable {stored} (per-frame {key})")
-        series[key] = arr(stored)
-
+    variances = _stored_variables(ds, vmap, "variance of", path)
+    series = _stored_variables(ds, layout.get("series", {}), "per-frame", path)
     snapshot = None
-    has_snap = layout.get("has_snapshot", "snapshot_x" in ds.variables)
-    if has_snap:
+    if layout.get("has_snapshot", "snapshot_x" in ds.variables):
         missing = [f"snapshot_{k}" for k in SNAPSHOT_VARIABLES if f"snapshot_{k}" not in ds.variables]
         if missing:
             raise fail(path, f"missing variable(s) {', '.join(missing)}")
-        snapshot = Snapshot(**{k: arr(f"snapshot_{k}") for k in SNAPSHOT_VARIABLES})
-
-    fattrs: dict[str, Any] = {}
+        snapshot = Snapshot(**{k: _values(ds, f"snapshot_{k}") for k in SNAPSHOT_VARIABLES})
     fmap = layout.get("fields_attrs")
-    if fmap is None:
+    if fmap is None:  # foreign file: every attribute write_fields does not own
         skip = _RESERVED_ATTRS | set(_CLOSURE_REQUIRED_ATTRS)
         fmap = {k: k for k in attrs if k not in skip}
-    for stored, key in fmap.items():
-        if stored in attrs:
-            fattrs[key] = _decode_attr(path, stored, attrs[stored], stored in json_attrs)
-
-    fields = Fields(
-        x=arr("x"),
-        z=arr("z"),
-        **{name: arr(name) for name in GRID_VARIABLES},
-        theta_deg=num("theta_deg"),
-        omega_rpm=num("omega_rpm"),
-        d_mean_m=num("d_mean_m"),
-        g=num("g"),
-        n_frames=num("n_frames", kind=int),
-        n_runs=num("n_runs", kind=int),
-        threshold=num("threshold", 0.2),
-        origin_m=pair("origin_m"),
-        drum_radius_d=num("drum_radius_d", float("nan")),
-        center_d=pair("center_d"),
+    json_attrs = set(layout.get("json_attrs", []))
+    fattrs = {key: _decode_attr(path, stored, attrs[stored], stored in json_attrs)
+              for stored, key in fmap.items() if stored in attrs}
+    return Fields(
+        x=_values(ds, "x"),
+        z=_values(ds, "z"),
+        **{name: _values(ds, name) for name in GRID_VARIABLES},
+        theta_deg=_num(path, attrs, "theta_deg"),
+        omega_rpm=_num(path, attrs, "omega_rpm"),
+        d_mean_m=_num(path, attrs, "d_mean_m"),
+        g=_num(path, attrs, "g"),
+        n_frames=_num(path, attrs, "n_frames", kind=int),
+        n_runs=_num(path, attrs, "n_runs", kind=int),
+        threshold=_num(path, attrs, "threshold", 0.2),
+        origin_m=_pair(path, attrs, "origin_m"),
+        drum_radius_d=_num(path, attrs, "drum_radius_d", float("nan")),
+        center_d=_pair(path, attrs, "center_d"),
         snapshot=snapshot,
         variances=variances,
         series=series,
         attrs=fattrs,
     )
 
-    has_closure = layout.get("has_closure", "F" in ds.variables)
-    if not has_closure:
-        return fields, None
-    scalars = {}
-    for stored, key in layout.get("closure_scalars", {}).items():
-        if stored in attrs:
-            scalars[key] = _decode_attr(path, stored, attrs[stored], stored in json_attrs)
+
+def _closure_from(ds, attrs: dict, layout: dict, path) -> ClosureResult:
+    """The ClosureResult of a file: its core attributes and variables, then every name the layout
+    lists as the closure's (closure_from_flat sorts them into the parts)."""
+    json_attrs = set(layout.get("json_attrs", []))
+    scalars = {key: _decode_attr(path, stored, attrs[stored], stored in json_attrs)
+               for stored, key in layout.get("closure_scalars", {}).items() if stored in attrs}
     # a file that records the closure steps lacks the core variables of the steps that failed
     steps = {name: str(scalars.get(f"step_{name}", "ok")) for name in ("F", "G")}
     need = [n for n, step in (("psi_bin", "F"), ("F", "F"), ("F_count", "F"), ("G", "G"))
@@ -549,21 +642,20 @@ def _from_dataset(ds, path: Path) -> tuple[Fields, ClosureResult | None]:
         raise fail(path, f"missing closure attribute(s) {', '.join(missing)}")
     core = {}
     if "psi_bin" in ds.variables:
-        psi_bin = arr("psi_bin")
-        core = dict(psi_bin=psi_bin, F=arr("F") if "F" in ds.variables else None,
-                    F_count=arr("F_count") if "F_count" in ds.variables else None,
-                    G=arr("G") if "G" in ds.variables else None,
-                    psi_edges=arr("psi_edges") if "psi_edges" in ds.variables else _edges_from_bins(psi_bin))
+        psi_bin = _values(ds, "psi_bin")
+        core = {name: _values(ds, name) if name in ds.variables else None for name in BIN_VARIABLES}
+        core.update(psi_bin=psi_bin, psi_edges=_values(ds, "psi_edges") if "psi_edges" in ds.variables
+                    else _edges_from_bins(psi_bin))
     arrays = {}
     for stored, key in layout.get("closure_arrays", {}).items():
         if stored not in ds.variables:
             raise fail(path, f"missing variable {stored} (closure array {key})")
-        arrays[key] = (tuple(str(dd) for dd in ds[stored].dims), arr(stored))
+        arrays[key] = (tuple(str(dd) for dd in ds[stored].dims), _values(ds, stored))
     try:
-        closure = ClosureResult.from_flat(
-            K=num("K"), K_err=num("K_err", float("nan")), nu_star=num("nu_star"),
-            nu_star_err=num("nu_star_err", float("nan")), R2_F=num("R2_F"), R2_G=num("R2_G"),
+        return closure_from_flat(
+            K=_num(path, attrs, "K"), K_err=_num(path, attrs, "K_err", float("nan")),
+            nu_star=_num(path, attrs, "nu_star"), nu_star_err=_num(path, attrs, "nu_star_err", float("nan")),
+            R2_F=_num(path, attrs, "R2_F"), R2_G=_num(path, attrs, "R2_G"),
             scalars=scalars, arrays=arrays, **core)
     except DrumflowError as exc:
         raise fail(path, str(exc)) from None
-    return fields, closure

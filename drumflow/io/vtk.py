@@ -36,6 +36,7 @@ import numpy as np
 
 from .._atomic import atomic_output
 from ..types import DrumflowError
+from ._closure_flat import closure_to_flat
 from ._common import fail, h5file, hdf5_error, require_hdf5, write_text_atomic
 from .fields import GRID_VARIABLES, read_fields
 from .h5md import read_trajectory
@@ -274,14 +275,15 @@ def _export_fields(src: Path, out: Path, force: bool) -> list[Path]:
         # the closure's scalars include the core numbers just written (K, ..., R2_G): each name once,
         # as VTK's readers warn about a second array of one name and ignore it
         written = {name for name, _ in field}
-        for key, v in closure.scalars.items():
+        scalars, arrays, _ = closure_to_flat(closure)
+        for key, v in scalars.items():
             if str(key) in written:
                 continue
             if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
                 field.append((str(key), np.array([v])))
         for key in ("psi_bin", "F", "G", "F_count"):
             field.append((key, np.asarray(getattr(closure, key))))
-        for key, (dims, a) in closure.arrays.items():
+        for key, (dims, a) in arrays.items():
             a = np.asarray(a)
             if tuple(dims) == ("z", "x") and a.shape == (nz, nx):
                 cells.append((str(key), flat(a), 1))

@@ -99,7 +99,7 @@ def test_noisy_F_G_the_old_newton_fails_and_ptc_solves(seed):
     # the per-phase forms converge too but cannot follow this F: 20 % and more
     forms = res.check2d.solve("forms")
     assert forms.converged == 1 and err(forms.psi, unknown) > 10 * err(sv.psi, unknown)
-    # the legacy names carry the reported solve
+    # the single-solve names (newton_*, psi2d_*) carry the reported solve
     assert res.scalars["newton_converged"] == 1
     assert res.scalars["psi2d_rel_L2_error"] == pytest.approx(sv.psi_rel_L2, rel=1e-12)
 

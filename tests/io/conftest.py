@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drumflow.types import ClosureResult, Drum, Fields, Frame, Snapshot
+from drumflow.io._closure_flat import closure_from_flat
+from drumflow.types import Drum, Fields, Frame, Snapshot
 
 DRUM = Drum(radius=0.05, center=(0.01, -0.02), omega=0.6283185307179586, gravity=(0.0, -9.81))
 
@@ -65,7 +66,7 @@ def make_fields(nz=4, nx=5, seed=0, snapshot=True, variances=True, attrs=None):
 def make_closure(nb=6, nz=4, nx=5, seed=3):
     rng = np.random.default_rng(seed)
     edges = np.geomspace(1e-3, 10.0, nb + 1)
-    return ClosureResult.from_flat(
+    return closure_from_flat(
         K=1.1,
         K_err=0.05,
         nu_star=0.824,

@@ -297,7 +297,8 @@ def test_error_wrong_dimensions(tmp_path):
 
 # --------------------------------------------------------------------------- typed closure results
 
-LEGACY_SCALARS = (
+# The closure names of files written before the step statuses and the several 2D representations
+EARLIER_FILE_SCALARS = (
     "K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G", "R2_F_flowing", "R2_F_static", "R2_F_null_depth",
     "R2_F_null_depth_flowing", "R2_F_null_depth_static", "R2_G_flowing", "R2_G_static", "R2_G_null_depth",
     "R2_G_null_depth_flowing", "R2_G_null_depth_static", "a0_flow", "a_flow", "a_flow_err", "b_flow", "b_flow_err",
@@ -310,7 +311,7 @@ LEGACY_SCALARS = (
     "rms_F", "rms_F_flowing", "rms_F_static", "rms_G", "rms_G_flowing", "rms_G_static", "vx2d_L2_error",
     "vx2d_rel_L2_error", "vx_interface_x0", "vx_interface_x0_bvp", "x0_column_x", "z_interface_x0",
 )
-LEGACY_ARRAYS = (
+EARLIER_FILE_ARRAYS = (
     "F_at_cell", "F_ncells", "F_smooth", "F_std", "G_cell", "G_count", "G_smooth", "G_std", "T_null_depth", "T_ref",
     "dF", "depth_bin_mean", "eos_used", "null_depth_edges", "psi_1d_flow", "psi_1d_flow_printed", "psi_1d_static",
     "psi_1d_static_bvp", "psi_bin_mean", "psi_pred", "psi_x0_measured", "vx_pred", "vx_x0_measured",
@@ -345,8 +346,8 @@ def test_a_computed_closure_keeps_every_name_of_earlier_files(tmp_path, computed
             assert name in h, name
         for name in ("K", "K_err", "nu_star", "nu_star_err", "R2_F", "R2_G"):
             assert name in h.attrs, name
-    assert not set(LEGACY_SCALARS) - scalars
-    assert not set(LEGACY_ARRAYS) - arrays
+    assert not set(EARLIER_FILE_SCALARS) - scalars
+    assert not set(EARLIER_FILE_ARRAYS) - arrays
     assert {"step_eos", "step_consistency_2d", "check2d_chosen", "check2d_spline_converged"} <= scalars
     assert {"psi_pred_spline", "T_pred_forms", "F_smooth_forms", "G_smooth_spline"} <= arrays
     ds = xr.open_dataset(p)
@@ -401,10 +402,10 @@ def test_a_file_of_an_earlier_version_reads_into_typed_parts(tmp_path, computed)
     with h5py.File(p, "r+") as h:
         layout = json.loads(h.attrs["drumflow_layout"])
         for stored, key in list(layout["closure_scalars"].items()):
-            if key not in LEGACY_SCALARS:
+            if key not in EARLIER_FILE_SCALARS:
                 del h.attrs[stored], layout["closure_scalars"][stored]
         for stored, key in list(layout["closure_arrays"].items()):
-            if key not in LEGACY_ARRAYS:
+            if key not in EARLIER_FILE_ARRAYS:
                 del h[stored], layout["closure_arrays"][stored]
         h.attrs["drumflow_layout"] = json.dumps(layout)
     _, got = read_fields(p)

@@ -161,15 +161,15 @@ def test_report_refuses_empty_input(tmp_path):
 def test_figures_survive_a_result_read_from_a_bare_file():
     """A ClosureResult with only the core numbers (as a foreign file gives) still plots, and the
     panels without data say why."""
+    from drumflow.io._closure_flat import closure_from_flat
     from drumflow.plots import figures as F
     from drumflow.plots.style import style
-    from drumflow.types import ClosureResult
 
     f = exp_layer_fields(with_snapshot=False)
     full = closure(f, solve_2d=False)
-    r = ClosureResult.from_flat(K=full.K, K_err=full.K_err, nu_star=full.nu_star, nu_star_err=full.nu_star_err,
-                                psi_bin=full.psi_bin, psi_edges=full.psi_edges, F=full.F, G=full.G,
-                                F_count=full.F_count, R2_F=full.R2_F, R2_G=full.R2_G)
+    r = closure_from_flat(K=full.K, K_err=full.K_err, nu_star=full.nu_star, nu_star_err=full.nu_star_err,
+                          psi_bin=full.psi_bin, psi_edges=full.psi_edges, F=full.F, G=full.G,
+                          F_count=full.F_count, R2_F=full.R2_F, R2_G=full.R2_G)
     with style():
         for fn in (F.fig_vx_map, F.fig_fields, F.fig_psi_map, F.fig_eos, F.fig_T_vs_psi, F.fig_G_vs_psi,
                    F.fig_psi_compare):
