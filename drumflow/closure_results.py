@@ -1,14 +1,18 @@
 """The results of the closure steps (drumflow.closure), one frozen container per step, and the
 ClosureResult that composes them; paper units, stated per field.
 
+(Over 500 lines: the declaration of every closure field's file name and unit, one class per step,
+with no logic beyond ClosureResult's views; the walk over them is io's.)
+
 Every field's metadata carry its unit and the flat name under which drumflow.io writes it to the
 fields file (``nc``; ``dims`` for arrays): the names of docs/formats.md, extended, never renamed.
 This declaration is the file contract; the walk that turns a ClosureResult into those flat names
 and back is drumflow.io's (``drumflow/io/_closure_flat.py``).  :data:`CLOSURE_STEPS` is the one
 table of step name -> ClosureResult attribute -> part class.
 
-Importing it from drumflow.types names every container in one place; this module imports nothing of
-drumflow at load time (drumflow.types imports it), hence the two imports inside functions.
+drumflow.types imports this module and re-exports its results (one place names every container),
+so it imports nothing of drumflow when loaded: DrumflowError, STUDY_QUANTITIES and the io walk are
+imported where they are used.
 """
 
 from __future__ import annotations

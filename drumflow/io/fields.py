@@ -223,11 +223,11 @@ def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, 
     c_scalars: dict[str, Any] = {}
     if closure is not None:
         c_scalars, c_arrays, c_units = closure_to_flat(closure)
-        bins = _closure_bins(where, closure, c_arrays)
-        coords.update(bins["coords"])
-        data.update(bins["data"])
-        used |= set(bins["coords"]) | set(bins["data"])
-        sizes = {"z": shape[0], "x": shape[1], "bead": None, **bins["sizes"]}
+        bin_coords, bin_data, bin_sizes = _closure_bins(where, closure, c_arrays)
+        coords.update(bin_coords)
+        data.update(bin_data)
+        used |= set(bin_coords) | set(bin_data)
+        sizes = {"z": shape[0], "x": shape[1], "bead": None, **bin_sizes}
         layout["closure_arrays"] = _closure_arrays(where, c_arrays, c_units, sizes, used, data)
 
     gattrs = _global_attrs(fields, closure)
@@ -325,34 +325,33 @@ def _snapshot_variables(where, s: Snapshot) -> dict[str, Any]:
     return data
 
 
-def _closure_bins(where, closure: ClosureResult, arrays: dict) -> dict[str, dict]:
+def _closure_bins(where, closure: ClosureResult, arrays: dict) -> tuple[dict, dict, dict]:
     """The core closure variables: coordinate psi_bin, psi_edges (dim psi_edge), F, F_count and G
-    (if the G step was done) on psi_bin; none without an F part. Returns {"coords", "data",
-    "sizes" (dim -> length)}."""
+    (if the G step was done) on psi_bin; none without an F part. Returns (coords, variables,
+    dim -> length)."""
     import xarray as xr
 
-    out: dict[str, dict] = {"coords": {}, "data": {}, "sizes": {}}
+    coords: dict[str, Any] = {}
+    data: dict[str, Any] = {}
     if closure.fpsi is None:
         if "psi_bin" in arrays:  # a foreign result that has bins but no F part
             raise fail(where, "closure psi_bin is given without F")
-        return out
+        return coords, data, {}
     pb = np.asarray(closure.psi_bin)
     if pb.ndim != 1:
         raise fail(where, f"closure psi_bin must be 1-D, got shape {pb.shape}")
-    out["coords"]["psi_bin"] = xr.Variable(("psi_bin",), pb, {"units": UNITS["psi_bin"],
-                                                              "long_name": LONG_NAMES["psi_bin"]})
+    coords["psi_bin"] = xr.Variable(("psi_bin",), pb, {"units": UNITS["psi_bin"], "long_name": LONG_NAMES["psi_bin"]})
     pe = np.asarray(closure.psi_edges)
     if pe.shape != (pb.size + 1,):
         raise fail(where, f"closure psi_edges has shape {pe.shape}, expected ({pb.size + 1},)")
-    out["data"]["psi_edges"] = xr.Variable(("psi_edge",), pe, {"units": UNITS["psi_edges"],
-                                                               "long_name": LONG_NAMES["psi_edges"]})
+    data["psi_edges"] = xr.Variable(("psi_edge",), pe, {"units": UNITS["psi_edges"],
+                                                        "long_name": LONG_NAMES["psi_edges"]})
     for name in ["F", "F_count"] + (["G"] if closure.gpsi is not None else []):
         a = np.asarray(getattr(closure, name))
         if a.shape != pb.shape:
             raise fail(where, f"closure {name} has shape {a.shape}, expected {pb.shape} like psi_bin")
-        out["data"][name] = xr.Variable(("psi_bin",), a, {"units": UNITS[name], "long_name": LONG_NAMES[name]})
-    out["sizes"] = {"psi_bin": pb.size, "psi_edge": pb.size + 1}
-    return out
+        data[name] = xr.Variable(("psi_bin",), a, {"units": UNITS[name], "long_name": LONG_NAMES[name]})
+    return coords, data, {"psi_bin": pb.size, "psi_edge": pb.size + 1}
 
 
 def _closure_arrays(where, arrays: dict, units: dict, sizes: dict, used: set[str], data: dict) -> dict[str, str]:
