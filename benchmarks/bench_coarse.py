@@ -17,15 +17,12 @@ import argparse
 import json
 import os
 import platform
-import sys
 import time
 
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import numpy as np  # noqa: E402
-
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from drumflow.coarse import coarse_grain  # noqa: E402
 from drumflow.types import Drum, Frame, Run  # noqa: E402

@@ -16,7 +16,8 @@ setting that changes it); later calls start from the cache.  Then it times
     python benchmarks/bench_sim.py --preset paper --scale 2 --spinup-turns 0.1   # 4x the beads
 
 ``--scale s`` multiplies the drum diameter by s and the bead count by s^2 (same
-beads, same fill): the cost-growth study of docs/results.md.  Run it on an
+beads, same fill): the cost-growth study of docs/results.md.  ``--set KEY=VALUE`` changes the
+configuration of the cached state (tests/test_scripts_smoke.py makes a tiny one).  Run it on an
 otherwise idle machine: a timing taken while something else runs is not a result.
 """
 
@@ -131,11 +132,21 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", type=Path, default=CACHE, help="where flowing states are cached")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--profile", action="store_true", help="also time each phase of a step")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a configuration key of the cached state, as for drumflow sweep --set but one value "
+                         "(repeatable), e.g. --set protocol.settle_time=0.2")
     args = ap.parse_args(argv)
 
     from drumflow.sim import Solver, _nlgs, preset, with_overrides
+    from drumflow.sweep import parse_set
 
-    base = preset(args.preset)
+    overrides = {}
+    if args.set:
+        axis = parse_set(args.set)
+        if len(axis.values) != 1:
+            raise SystemExit(f"bench_sim: --set {' '.join(args.set)}: one value per key")
+        overrides = dict(zip(axis.keys, axis.values[0]))
+    base = with_overrides(preset(args.preset), **overrides)
     cfg = with_overrides(base, **{
         "seed": args.seed, "drum.rpm": args.rpm,
         "drum.diameter": base.drum.diameter * args.scale if args.scale != 1.0 else None,
@@ -166,7 +177,7 @@ def main(argv=None) -> int:
     d = 2.0 * float(sim.state.radius.mean())
     s = run_cfg.solver
     out = {
-        "preset": args.preset, "scale": args.scale, "beads": int(sim.state.radius.size),
+        "preset": args.preset, "set": overrides, "scale": args.scale, "beads": int(sim.state.radius.size),
         "drum_diameter_m": run_cfg.drum.diameter, "rpm": run_cfg.drum.rpm, "seed": args.seed,
         "state": f"settled, then {args.spinup_turns:g} turn(s) of rotation and {args.warmup} steps",
         "dt_s": s.dt, "tolerance": s.tolerance, "relaxation": s.relaxation, "order": s.order,

@@ -44,7 +44,7 @@ def main(argv=None) -> int:
 
     import numba
 
-    from criterion_trace import rebuild_step  # this folder's script
+    from drumflow._cached_step import rebuild_step
     from drumflow.sim import _detect, _nlgs
 
     p = rebuild_step(args.state)

@@ -13,7 +13,8 @@ per source tree, alternating, on an otherwise idle machine:
 
 Each JSON line gives the median and best ns per update over --repeat calls, and a checksum of the
 velocities and impulses after the sweeps, so that two trees can be seen to compute the same
-numbers.
+numbers.  Each tree rebuilds the step with its own drumflow._cached_step; for a tree older than
+that module, run that tree's own benchmarks/sweep_kernel.py instead.
 """
 
 from __future__ import annotations
@@ -22,13 +23,10 @@ import argparse
 import hashlib
 import json
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def main(argv=None) -> int:
@@ -43,7 +41,7 @@ def main(argv=None) -> int:
     from numba import njit
 
     import drumflow
-    from criterion_trace import rebuild_step, warm_impulses, with_warm_start  # this folder's script
+    from drumflow._cached_step import rebuild_step, warm_impulses, with_warm_start
     from drumflow.sim import _nlgs
 
     @njit

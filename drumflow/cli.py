@@ -249,6 +249,11 @@ def _parser() -> argparse.ArgumentParser:
                                  "(dask)"),
                        ("reproduce", "sweep + analyze + report: the paper's results")):
         _add_sweep_options(sub.add_parser(verb, help=text))
+    _add_slurm_sweep_options(sub.add_parser(
+        "slurm-sweep", help="sweep or reproduce on a SLURM cluster: SLURM jobs of one dask worker each",
+        description="Run drumflow sweep or reproduce on SLURM jobs that each start one dask worker (dask-jobqueue: "
+                    "pip install 'drumflow[cluster]'), from a process that stays up for the whole sweep; --out on a "
+                    "filesystem every node sees (docs/cluster.md)."))
 
     p = sub.add_parser("import",
                        help="convert LAMMPS/LIGGGHTS dumps, a CSV, VTK particle files or another tool's H5MD into an "
@@ -375,6 +380,59 @@ def _sweep(args) -> int:
     return 0
 
 
+def _add_slurm_sweep_options(p: argparse.ArgumentParser) -> None:
+    """slurm-sweep's options: what to sweep (forwarded to sweep or reproduce) and the jobs (drumflow.sweep.slurm)."""
+    p.add_argument("--verb", dest="sweep_verb", choices=["sweep", "reproduce"], default="reproduce",
+                   help="reproduce = sweep + analyze + report (default)")
+    p.add_argument("--preset", choices=["quick", "paper"], default=None, help="base configuration (default: paper)")
+    p.add_argument("--config", type=Path, help="TOML file on top of the preset (drumflow config --preset paper)")
+    p.add_argument("--rpm", type=float, nargs="+", default=None, help="drum speeds (rpm)")
+    p.add_argument("--runs", type=int, default=None, help="independent packings per speed")
+    p.add_argument("--set", action="append", nargs="+", metavar="KEY=V1,V2", default=None,
+                   help="vary a configuration key, as for drumflow sweep --set (repeatable; docs/formats.md, "
+                        "section 6)")
+    p.add_argument("--out", type=Path, help="sweep directory, on a filesystem every node sees")
+    p.add_argument("--force", action="store_true", help="restart every member")
+    g = p.add_argument_group("SLURM jobs (one dask worker each)")
+    g.add_argument("--jobs", type=int, default=20, help="SLURM jobs (workers) to keep running (default 20)")
+    g.add_argument("--cpus", type=int, default=2, help="CPUs per job: the numba threads of its member (default 2)")
+    g.add_argument("--memory", default="4GB", help="memory per job (default 4GB)")
+    g.add_argument("--walltime", default="24:00:00", help="time limit per job (default 24:00:00)")
+    g.add_argument("--queue", help="SLURM partition (-p)")
+    g.add_argument("--account", help="SLURM account (-A)")
+    g.add_argument("--prologue", action="append", default=[], metavar="LINE",
+                   help="shell line run before the worker starts (repeatable), e.g. module load, venv activate")
+    g.add_argument("--sbatch", action="append", default=[], metavar="OPTION",
+                   help="extra #SBATCH option (repeatable), e.g. --sbatch=--qos=long")
+    g.add_argument("--interface", help="network interface the workers reach the scheduler on (e.g. ib0)")
+    g.add_argument("--host", help="address the scheduler listens on (instead of --interface)")
+    g.add_argument("--logs", type=Path, help="folder for the jobs' stdout/stderr (default OUT/slurm-logs)")
+    p.add_argument("--print-job-script", action="store_true",
+                   help="print the job script that would be submitted, start nothing on SLURM")
+
+
+def _slurm_sweep(args) -> int:
+    """slurm-sweep: the scheduler here, SLURM jobs as its workers, then sweep or reproduce on them."""
+    import shlex
+
+    from .sweep import slurm
+
+    jobs = slurm.SlurmJobs(jobs=args.jobs, cpus=args.cpus, memory=args.memory, walltime=args.walltime,
+                           queue=args.queue, account=args.account, prologue=tuple(args.prologue),
+                           sbatch=tuple(args.sbatch), interface=args.interface, host=args.host, logs=args.logs)
+    if args.print_job_script:
+        print(slurm.job_script(jobs, args.out))
+        return 0
+    if args.out is None:
+        raise DrumflowError("--out DIR is required (a folder every node sees)")
+    argv = slurm.sweep_argv(args.sweep_verb, args.out, preset=args.preset, config=args.config, rpm=args.rpm,
+                            runs=args.runs, sets=args.set or (), force=args.force)
+    with slurm.slurm_scheduler(jobs, args.out) as address:
+        argv += ["--scheduler", address]
+        print("drumflow " + shlex.join(argv), file=sys.stderr)
+        return main(argv)
+
+
 def _import(args) -> int:
     from .io.importers import cli_drum, cli_options, import_trajectory
 
@@ -416,7 +474,8 @@ def _export_vtk(args) -> int:
 
 # verb -> what runs it (each a thin layer over the Python API)
 VERBS = {"simulate": _simulate, "analyze": _analyze, "closure": _analyze, "report": _report, "sweep": _sweep,
-         "reproduce": _sweep, "import": _import, "config": _print_config, "export-vtk": _export_vtk}
+         "reproduce": _sweep, "import": _import, "config": _print_config, "export-vtk": _export_vtk,
+         "slurm-sweep": _slurm_sweep}
 
 
 def _dispatch(args) -> int:

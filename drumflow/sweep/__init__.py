@@ -18,7 +18,8 @@ it).  A fields file is kept when none of its members changed and its
 sweep would write, and recomputed from them otherwise; the report is always
 redrawn from the fields files.  Every file is finished atomically (docs/formats.md).
 The wiring of each member (simulate to a file, coarse-grain, closure) is
-:mod:`drumflow.pipeline`, shared with the CLI.
+:mod:`drumflow.pipeline`, shared with the CLI.  :mod:`drumflow.sweep.slurm` runs a sweep on
+SLURM jobs (``drumflow slurm-sweep``, docs/cluster.md).
 """
 
 from .executor import Executor as _Executor  # noqa: F401  (tests and the cluster recipe use it)

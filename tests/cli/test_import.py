@@ -1,6 +1,6 @@
 """``drumflow import`` then ``drumflow analyze`` on a real LAMMPS dump, a LIGGGHTS-style dump and a CSV.
 
-The data in tests/data/lammps_drum/ were made by scripts/make_lammps_drum_dump.py
+The data in tests/data/lammps_drum/ were made by tools/make_lammps_drum_dump.py
 (LAMMPS's GRANULAR package, a 2D drum of 300 discs); drum.json holds what that
 run had.  LAMMPS is not needed here.
 """

@@ -1,11 +1,11 @@
 """Reference regression: a short quick-drum run reproduced in fresh processes, its trajectory bit for bit.
 
-tests/data/reference/quick_drum.json (written by scripts/update_reference.py) holds, per domain
+tests/data/reference/quick_drum.json (written by tools/update_reference.py) holds, per domain
 count, the SHA-256 of the final positions, velocities and spins and of the whole trajectory, the
 final step and time, and the fields' K, nu* and slope.  Each (domains, threads) run here is a new
 Python process (numba kernels from the cache, nothing shared with this one).  A deliberate change
 of the physics, the solver or the coarse-graining changes them: regenerate the reference with
-``python scripts/update_reference.py`` and commit it with the change.
+``python tools/update_reference.py`` and commit it with the change.
 
 What is exact and what is not: the simulator promises its trajectory bit for bit on any CPU and
 thread count (its kernels fix the order of every floating-point operation), so the hashes, steps
@@ -29,7 +29,7 @@ from drumflow import pipeline
 
 from ._util import REPO
 
-SCRIPT = REPO / "scripts" / "update_reference.py"
+SCRIPT = REPO / "tools" / "update_reference.py"
 REFERENCE = REPO / "tests" / "data" / "reference" / "quick_drum.json"
 # Relative tolerance of K, nu* and the slope against the reference (made on another CPU).
 # Measured: the same trajectory analysed on one AMD EPYC with OpenBLAS's kernels forced to
@@ -44,7 +44,7 @@ REFERENCE = REPO / "tests" / "data" / "reference" / "quick_drum.json"
 # frames moves K by 4 %, scaling one frame's velocities by 1 + 1e-6 moves it by 9e-8 (the 1- and
 # 2-domain runs differ by 9 %); and the trajectory itself is compared exactly.
 FIELDS_RTOL = 1e-9
-HOW = ("if the change is deliberate, regenerate the reference with 'python scripts/update_reference.py' "
+HOW = ("if the change is deliberate, regenerate the reference with 'python tools/update_reference.py' "
        "and commit tests/data/reference/quick_drum.json with it")
 
 

@@ -1,4 +1,4 @@
-"""Soak runs (scripts/soak.py: every frame finite, inside the drum, overlaps and kinetic energy
+"""Soak runs (studies/soak.py: every frame finite, inside the drum, overlaps and kinetic energy
 bounded) and what a run stopped by the solver's divergence guard leaves."""
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from drumflow.types import DrumflowError
 
 from ._util import REPO, TINY, assert_same_run, drumflow as cli, env, temporaries, write
 
-SOAK = REPO / "scripts" / "soak.py"
+SOAK = REPO / "studies" / "soak.py"
 TINY_SOAK = ["--set", "drum.diameter=0.08", "--set", "beads.count=200", "--set", "solver.dt=0.002",
              "--set", "solver.tolerance=0.01", "--set", "protocol.settle_time=0.2", "--threads", "1"]
 
@@ -50,7 +50,7 @@ def test_soak_checks_every_frame_and_fails_on_a_broken_bound(tmp_path):
 @pytest.mark.parametrize("rpm, turns", [(15.0, 2.0), (2.0, 0.5)])
 def test_soak_quick_drum(tmp_path, rpm, turns):
     """The quick drum (1400 beads, the preset's dt and tolerance): a short version of the
-    10-turn soaks at 15 and 2 rpm (python scripts/soak.py --turns 10 --rpm 15)."""
+    10-turn soaks at 15 and 2 rpm (python studies/soak.py --turns 10 --rpm 15)."""
     p, res = soak(tmp_path, "--turns", turns, "--rpm", rpm, "--threads", "1")
     assert p.returncode == 0 and res["ok"], (res["first_bad_frame"], res["worst"], res["guard_stopped"])
     assert res["frames_checked"] == res["frames_expected"] == int(round(20 * turns))

@@ -1,13 +1,13 @@
 """Sweeps on a real dask cluster: a scheduler and two workers started as separate processes.
 
-Also the SLURM job script of scripts/slurm_sweep.py (dask-jobqueue), run here with
-bash instead of sbatch: the worker it starts joins the scheduler with the
-threads and environment asked for.
+Also ``drumflow slurm-sweep`` (drumflow.sweep.slurm, dask-jobqueue) without SLURM: its job
+script, run here with bash instead of sbatch (the worker it starts joins the scheduler with
+the threads and environment asked for), and the sweep it runs, on the cluster above.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import contextlib
 import os
 import signal
 import socket
@@ -22,8 +22,9 @@ import xarray as xr
 
 from drumflow.cli import main
 from drumflow.io import read_trajectory
+from drumflow.sweep.slurm import SlurmJobs, slurm_cluster, sweep_argv
+from drumflow.types import DrumflowError
 
-REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 
 # A drum small and short enough for seconds per member, big enough for the closure to fit.
@@ -135,22 +136,16 @@ def test_sweep_on_a_scheduler_equals_the_serial_sweep(tmp_path, cluster):
 # --------------------------------------------------------------------------- SLURM (dask-jobqueue)
 
 
-def _slurm_script():
-    spec = importlib.util.spec_from_file_location("slurm_sweep", REPO / "scripts" / "slurm_sweep.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 SLURM_ARGS = ["--queue", "compute", "--account", "proj42", "--cpus", "2", "--memory", "4GB",
               "--walltime", "24:00:00", "--prologue", "echo drumflow-job-starts", "--sbatch=--qos=long",
               "--host", "127.0.0.1"]
+JOBS = SlurmJobs(queue="compute", account="proj42", cpus=2, memory="4GB", walltime="24:00:00",
+                 prologue=("echo drumflow-job-starts",), sbatch=("--qos=long",), host="127.0.0.1", jobs=1)
 
 
 def test_slurm_job_script(tmp_path, capsys):
     pytest.importorskip("dask_jobqueue")
-    mod = _slurm_script()
-    assert mod.main(["--print-job-script", *SLURM_ARGS, "--out", str(tmp_path / "paper")]) == 0
+    assert main(["slurm-sweep", "--print-job-script", *SLURM_ARGS, "--out", str(tmp_path / "paper")]) == 0
     script = capsys.readouterr().out
     lines = [ln for ln in script.splitlines() if ln.strip()]
     assert lines[0] == "#!/usr/bin/env bash"
@@ -164,17 +159,48 @@ def test_slurm_job_script(tmp_path, capsys):
     assert worker[3].startswith("tcp://127.0.0.1:")
     assert worker[worker.index("--nthreads") + 1] == "1"
     assert lines.index("export NUMBA_NUM_THREADS=2 OMP_NUM_THREADS=1") < len(lines) - 1
-    argv = mod.sweep_argv(mod.parser().parse_args(["--out", "/scratch/p", "--rpm", "2", "6", "--runs", "20"]),
-                          "tcp://10.0.0.1:8786")
-    assert argv == ["reproduce", "--preset", "paper", "--out", "/scratch/p", "--scheduler", "tcp://10.0.0.1:8786",
-                    "--rpm", "2.0", "6.0", "--runs", "20"]
-    argv = mod.sweep_argv(mod.parser().parse_args(["--out", "/s", "--set", "materials.friction_bead=0.2,0.4",
-                                                   "--set", "beads.d_min=0.003,0.006", "beads.d_max=0.0036,0.0072"]),
-                          "tcp://h:1")
-    assert argv[-5:] == ["--set", "materials.friction_bead=0.2,0.4", "--set", "beads.d_min=0.003,0.006",
-                         "beads.d_max=0.0036,0.0072"]
-    with pytest.raises(SystemExit, match="--cpus 0 is out of range"):
-        mod.main(["--print-job-script", "--cpus", "0"])
+    assert main(["slurm-sweep", "--print-job-script", "--cpus", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["drumflow slurm-sweep: error: --cpus 0 is out of range: allowed [1, inf)"]
+    assert main(["slurm-sweep", "--rpm", "6"]) == 2
+    assert "--out DIR is required" in capsys.readouterr().err
+
+
+def test_slurm_sweep_argv():
+    """The sweep run on the jobs: the options given, and only those (the verb's defaults for the rest)."""
+    assert sweep_argv("reproduce", Path("/scratch/p"), rpm=[2.0, 6.0], runs=20) == [
+        "reproduce", "--out", "/scratch/p", "--rpm", "2.0", "6.0", "--runs", "20"]
+    argv = sweep_argv("sweep", Path("/s"), preset="paper", config=Path("my.toml"), force=True,
+                      sets=[["materials.friction_bead=0.2,0.4"],
+                            ["beads.d_min=0.003,0.006", "beads.d_max=0.0036,0.0072"]])
+    assert argv == ["sweep", "--out", "/s", "--preset", "paper", "--config", "my.toml", "--set",
+                    "materials.friction_bead=0.2,0.4", "--set", "beads.d_min=0.003,0.006", "beads.d_max=0.0036,0.0072",
+                    "--force"]
+    with pytest.raises(DrumflowError, match="--jobs 0 is out of range"):
+        SlurmJobs(jobs=0)
+
+
+def test_slurm_sweep_runs_the_sweep_on_its_scheduler(tmp_path, cluster, monkeypatch, capsys):
+    """drumflow slurm-sweep end to end, the running dask cluster standing in for the SLURM jobs."""
+    from drumflow.sweep import slurm
+
+    asked = []
+
+    @contextlib.contextmanager
+    def scheduler(jobs, out):
+        asked.append((jobs, out))
+        yield cluster
+
+    monkeypatch.setattr(slurm, "slurm_scheduler", scheduler)
+    out = tmp_path / "slurm"
+    assert main(["slurm-sweep", "--verb", "sweep", "--config", str(_tiny(tmp_path)), "--rpm", "30", "--runs", "1",
+                 "--out", str(out), "--jobs", "2", "--cpus", "1"]) == 0
+    assert asked == [(SlurmJobs(jobs=2, cpus=1), out)]
+    ran = capsys.readouterr().err
+    cfg = tmp_path / "tiny.toml"
+    assert f"drumflow sweep --out {out} --config {cfg} --rpm 30.0 --runs 1 --scheduler {cluster}" in ran
+    with xr.open_dataset(out / "fields_rpm30.nc", engine="h5netcdf") as f:
+        assert int(f.attrs["n_runs"]) == 1 and int(f.attrs["n_frames"]) == 15  # one member of the tiny config
 
 
 def test_slurm_job_script_run_by_bash_starts_a_worker_of_the_cluster(tmp_path):
@@ -182,10 +208,7 @@ def test_slurm_job_script_run_by_bash_starts_a_worker_of_the_cluster(tmp_path):
     pytest.importorskip("dask_jobqueue")
     from dask.distributed import Client
 
-    mod = _slurm_script()
-    args = mod.parser().parse_args([*SLURM_ARGS, "--out", str(tmp_path / "paper"), "--jobs", "1"])
-    mod.check(args)
-    cluster = mod.make_cluster(args)
+    cluster = slurm_cluster(JOBS, tmp_path / "paper")
     job = tmp_path / "job.sh"
     job.write_text(cluster.job_script())
     proc = subprocess.Popen(["bash", str(job)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

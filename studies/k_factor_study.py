@@ -11,8 +11,8 @@ weights = samples per cell, at least 10 samples per cell.  Each row changes one 
     X = -T/(z cos theta), and the form of the fit (linear; with a curvature term; the
     high-density law P = K nu*^2 T/(nu* - nu) with P from the measured nu).
 
-    python scripts/k_factor_study.py simulate --out RUNS          # the extra 6 rpm runs (~20 min, 2 cores)
-    python scripts/k_factor_study.py analyze --base SWEEP/rpm6/run00.h5 --runs RUNS \
+    python studies/k_factor_study.py simulate --out RUNS          # the extra 6 rpm runs (~20 min, 2 cores)
+    python studies/k_factor_study.py analyze --base SWEEP/rpm6/run00.h5 --runs RUNS \
         --json docs/data/k_factors.json --figures docs/figures
 
 ``simulate`` makes RUNS/dt0.002_seed0.h5, RUNS/dt0.006_seed0.h5 and RUNS/dt0.001_seed1.h5

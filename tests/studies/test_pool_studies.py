@@ -1,4 +1,4 @@
-"""scripts/pool_studies.py: pooling convergence-study rows by setting, and the seed-by-seed comparison."""
+"""studies/pool_studies.py: pooling convergence-study rows by setting, and the seed-by-seed comparison."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "pool_studies.py"
+SCRIPT = Path(__file__).resolve().parents[2] / "studies" / "pool_studies.py"
 KEYS = ("theta_deg", "flowing_thickness_d", "max_surface_speed", "mean_T_flowing")
 
 

@@ -9,7 +9,7 @@ tests/reliability/test_reference.py runs it again in fresh processes on 1 and 2 
 A deliberate change of the physics, the solver or the coarse-graining changes them: then
 regenerate the reference and commit it with the change::
 
-    python scripts/update_reference.py            # every run in a fresh process; writes the file
+    python tools/update_reference.py            # every run in a fresh process; writes the file
 
 It refuses to write when the 1- and 2-thread runs of a domain count differ (results must not
 depend on the thread count).  ``--one --domains D --threads T --json OUT`` does one run in
@@ -134,7 +134,7 @@ def main(argv=None) -> int:
 
     ref = {
         "about": "quick-drum reference run, reproduced bit for bit by tests/reliability/test_reference.py; "
-                 "regenerate deliberately with: python scripts/update_reference.py",
+                 "regenerate deliberately with: python tools/update_reference.py",
         "drumflow_version": __version__,
         "overrides": OVERRIDES,
         "runs": runs,

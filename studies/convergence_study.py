@@ -12,11 +12,11 @@ results rest on, with the solver's cost:
 Settings are "dt,tolerance,seed"; the rows sharing the first row's (dt,
 tolerance) give the seed-to-seed noise to judge the differences against.
 Results go to OUT/study.json and a table on stdout; trajectories are kept in
-OUT (reruns reuse finished ones).
+OUT (reruns reuse finished ones).  One run's row is drumflow._convergence.run_one.
 
-    python scripts/convergence_study.py --preset quick --out study_quick \
+    python studies/convergence_study.py --preset quick --out study_quick \
         --settings 1e-3,1e-3,0 1e-3,1e-3,1 1e-3,1e-3,2 5e-4,1e-4,0 1e-3,1.666e-4,0 2e-3,1e-3,0
-    python scripts/convergence_study.py --preset paper --out study_paper --settings 1e-3,1e-3,0 2e-3,1e-3,0
+    python studies/convergence_study.py --preset paper --out study_paper --settings 1e-3,1e-3,0 2e-3,1e-3,0
 """
 
 from __future__ import annotations
@@ -24,54 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
-
-
-def observables(fields) -> dict:
-    """Scalars of one coarse-grained run (paper units), from the closure's "flow" step."""
-    from drumflow.closure.flow import flow_step
-
-    flow = flow_step(fields)
-    return {
-        "theta_deg": float(fields.theta_deg),
-        "flowing_thickness_d": flow.flowing_thickness_d,
-        "max_surface_speed": flow.max_surface_speed,
-        "mean_T_flowing": flow.mean_T_flowing,
-        "n_frames": int(fields.n_frames),
-    }
-
-
-def run_one(cfg, path: Path) -> dict:
-    from drumflow import pipeline as tasks
-    from drumflow.coarse import coarse_grain
-    from drumflow.io import read_checkpoint, read_trajectory
-
-    t0 = time.perf_counter()
-    if tasks.run_is_complete(path):
-        ck = read_checkpoint(path)
-        s = ck.attrs.get("summary")
-        summary = json.loads(s) if isinstance(s, str) else dict(s)
-    else:
-        summary = tasks.simulate_to_file(cfg, path, resume=path.exists(), progress=True)
-    wall = time.perf_counter() - t0
-    fields = coarse_grain([read_trajectory(path)])
-    out = observables(fields)
-    sim_time = summary["steps"] * summary["dt"]
-    out.update({
-        "dt": cfg.solver.dt, "seed": cfg.seed, "criterion": cfg.solver.criterion,
-        "tolerance": cfg.solver.velocity_tolerance if cfg.solver.criterion == "velocity" else cfg.solver.tolerance,
-        "domains": cfg.solver.domains, "interleave": cfg.solver.interleave,
-        "mean_sweeps": summary["mean_iterations"], "capped_steps": summary["capped_steps"],
-        "max_overlap_over_d": summary["max_overlap_over_d"],
-        "mean_overlap_over_d": summary.get("mean_overlap_over_d"),
-        "mean_contacts": summary["mean_contacts"],
-        "wall_s_per_simulated_s": summary["wall_time_s"] / sim_time if sim_time else None,
-        "this_call_wall_s": wall,
-    })
-    return out
 
 
 def main(argv=None) -> int:
@@ -91,6 +46,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
 
+    from drumflow._convergence import run_one
     from drumflow.sim import preset, with_overrides
 
     base = with_overrides(preset(args.preset), **{

@@ -6,7 +6,7 @@ steps, clamped to the Coulomb cone) might start closer to the solution.  For alp
 this prints the sweeps to tolerance 1e-3 and the error of the bead velocities against a
 20,000-sweep solve, in sqrt(g d), after 1, 10, 20, 40, 70 and 100 sweeps.
 
-    python benchmarks/warm_start_study.py benchmarks/.cache/flow_7183_*.npz
+    python studies/warm_start_study.py benchmarks/.cache/flow_7183_*.npz
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
 
-    from criterion_trace import rebuild_step, warm_impulses, with_warm_start
+    from drumflow._cached_step import rebuild_step, warm_impulses, with_warm_start
     from drumflow.sim import _nlgs
 
     p = rebuild_step(args.state)

@@ -3,23 +3,20 @@
 A study for docs/results.md section 2c: does the interleaved sweep's lower slope come from the
 settling, where a step takes 1-3 sweeps and the order matters?  Six packings (seeds 0-5), 6 rpm,
 one turn of transient, 100 frames over a quarter turn.  Writes OUT/study.json (OUT: the first
-argument, default study_settle_straight); pool it with scripts/pool_studies.py.  About 2.5 min
+argument, default study_settle_straight); pool it with studies/pool_studies.py.  About 2.5 min
 per packing on 2 threads.
 
-    python scripts/settle_straight_rotate_interleaved.py runs/settle_straight
+    python studies/settle_straight_rotate_interleaved.py runs/settle_straight
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import convergence_study  # noqa: E402  (this folder's script, for run_one)
-from drumflow.sim import Simulation, preset, with_overrides  # noqa: E402
+from drumflow._convergence import run_one  # a row as studies/convergence_study.py writes it
+from drumflow.sim import Simulation, preset, with_overrides
 
 ROTATION_INTERLEAVE = 4
 
@@ -43,7 +40,7 @@ def main(argv=None) -> int:
             "drum.rpm": 6.0, "protocol.transient_turns": 1.0, "protocol.record_turns": 0.25,
             "protocol.frames": 100, "solver.threads": 2, "solver.domains": 2, "solver.interleave": 1,
             "seed": seed})
-        row = convergence_study.run_one(cfg, out / f"seed{seed}.h5")
+        row = run_one(cfg, out / f"seed{seed}.h5")
         row["interleave"] = f"1 settle, {ROTATION_INTERLEAVE} rotation"
         rows.append(row)
         (out / "study.json").write_text(json.dumps({"preset": "paper", "rpm": 6.0, "rows": rows}, indent=1))

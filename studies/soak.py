@@ -1,7 +1,7 @@
 """Soak run: the quick drum for N turns at a given speed, every frame checked against invariants.
 
-    python scripts/soak.py --turns 10 --rpm 15 --json soak_15rpm.json
-    python scripts/soak.py --turns 10 --rpm 2 --json soak_2rpm.json
+    python studies/soak.py --turns 10 --rpm 15 --json soak_15rpm.json
+    python studies/soak.py --turns 10 --rpm 2 --json soak_2rpm.json
 
 The drum settles, then turns ``--turns`` times (no separate transient) while ``--frames-per-turn``
 frames per turn are recorded; each frame is checked, in memory:

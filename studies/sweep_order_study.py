@@ -7,7 +7,7 @@ field differs from that of the straight one-domain sweep (RMS difference and cor
 the orders leave the same error, they are the same numerics, and differences between runs are
 the trajectories' chaos, not a bias.
 
-    python benchmarks/sweep_order_study.py benchmarks/.cache/flow_7183_*.npz
+    python studies/sweep_order_study.py benchmarks/.cache/flow_7183_*.npz
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
 
-    from criterion_trace import one_step_problem
+    from drumflow._cached_step import one_step_problem
     from drumflow.sim import _nlgs
 
     ci, cj, C, V, rb, im, iI, d = one_step_problem(args.state)

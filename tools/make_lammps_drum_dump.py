@@ -5,7 +5,7 @@ This is how ``tests/data/lammps_drum/`` was made; the test suite reads the
 committed files and never needs LAMMPS.  To run it again::
 
     .venv/bin/pip install lammps mpich          # LAMMPS with the GRANULAR package, and its MPI
-    .venv/bin/python scripts/make_lammps_drum_dump.py --out tests/data/lammps_drum
+    .venv/bin/python tools/make_lammps_drum_dump.py --out tests/data/lammps_drum
 
 (the script puts mpich's shared libraries on LD_LIBRARY_PATH itself, then
 restarts).  About 20 s on one core.
@@ -72,7 +72,7 @@ FRICTION = 0.5
 GRAVITY = 9.81
 
 
-def _reexec_with_mpich() -> None:
+def _reexec_with_mpich(argv: list[str]) -> None:
     """The lammps package links mpich's libmpi: put its folder on LD_LIBRARY_PATH and restart."""
     if os.environ.get("_DRUMFLOW_LMP_CHILD") == "1":
         return
@@ -85,7 +85,7 @@ def _reexec_with_mpich() -> None:
         sys.exit("make_lammps_drum_dump: mpich's libmpi.so not found; run: pip install lammps mpich")
     env = dict(os.environ, _DRUMFLOW_LMP_CHILD="1")
     env["LD_LIBRARY_PATH"] = os.pathsep.join(dirs + [p for p in env.get("LD_LIBRARY_PATH", "").split(os.pathsep) if p])
-    os.execve(sys.executable, [sys.executable, os.path.abspath(__file__)] + sys.argv[1:], env)
+    os.execve(sys.executable, [sys.executable, os.path.abspath(__file__)] + argv, env)
 
 
 def contact_constants(mass: float) -> dict:
@@ -147,7 +147,7 @@ def slope_deg(points: np.ndarray) -> float:
     return math.degrees(math.atan(a))
 
 
-def main() -> int:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("tests/data/lammps_drum"))
     ap.add_argument("--beads", type=int, default=300)
@@ -157,9 +157,9 @@ def main() -> int:
     ap.add_argument("--transient-turns", type=float, default=0.5, help="drum turns before recording")
     ap.add_argument("--record-time", type=float, default=1.0, help="time over which frames are recorded (s)")
     ap.add_argument("--frames", type=int, default=20, help="recorded frames (plus one at the start)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
 
-    _reexec_with_mpich()
+    _reexec_with_mpich(sys.argv[1:] if argv is None else list(argv))
     from lammps import lammps
 
     rng = np.random.default_rng(args.seed)
@@ -300,7 +300,7 @@ def main() -> int:
 
     fill_frames = len(range(0, fill_steps + 1, fill_every))
     summary = {
-        "producer": f"LAMMPS {version} (PyPI package lammps), scripts/make_lammps_drum_dump.py",
+        "producer": f"LAMMPS {version} (PyPI package lammps), tools/make_lammps_drum_dump.py",
         "seed": args.seed,
         "beads": int(args.beads),
         "diameter_m": {"min": float(d.min()), "max": float(d.max()), "mean": d_mean},

@@ -1,4 +1,4 @@
-"""Pool the runs of several convergence studies (scripts/convergence_study.py) by setting.
+"""Pool the runs of several convergence studies (studies/convergence_study.py) by setting.
 
 Groups the rows of the given study.json files by (criterion, dt, tolerance, domains, interleave)
 and prints, per group, the mean and standard deviation over packings of the slope, flowing-layer
@@ -8,7 +8,7 @@ pooled into one reference whose per-run standard deviation is the noise; every o
 shown against that reference in units of the noise of one run and of the standard error of its
 mean.
 
-    python scripts/pool_studies.py docs/figures/convergence_tol_paper6.json runs/*/study.json \\
+    python studies/pool_studies.py docs/figures/convergence_tol_paper6.json runs/*/study.json \\
         --same "impulse,0.001,0.001,*,*"
 
 ``--paired A B`` also compares two groups seed by seed (the same packings run both ways).

@@ -1,0 +1,100 @@
+"""One solver step's contact problem, rebuilt from a cached flowing state with the solver's own kernels.
+
+For the NLGS studies and the kernel timings (studies/criterion_trace.py, sweep_order_study.py,
+warm_start_study.py; benchmarks/step_phases.py, sweep_kernel.py), which sweep one step's problem
+outside the solver.  The state is an ``.npz`` cached by benchmarks/bench_sim.py: the arrays and
+attributes of :meth:`drumflow.sim.Simulation.checkpoint`.  It lives here, beside the private
+kernels it calls (tests/test_scripts_smoke.py runs it), so that a change of their signatures
+fails the test suite instead of the scripts.
+"""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+
+__all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "one_step_problem"]
+
+
+def load_state(state_file):
+    """The Simulation of a cached flowing state (.npz written by benchmarks/bench_sim.py)."""
+    from .sim import Simulation
+
+    data = np.load(state_file, allow_pickle=False)
+    arrays = {k: data[k] for k in data.files if k not in ("attrs", "info")}
+    return Simulation.from_checkpoint(arrays, json.loads(str(data["attrs"])))
+
+
+def rebuild_step(state_file, steps_before=50):
+    """One step's contact problem after a cached state, with the solver's own kernels.
+
+    Runs ``steps_before`` solver steps from the state (contacts with impulses), then rebuilds the
+    next step up to the sweeps: prediction, contact search, assembly.  Returns a namespace with
+    the solver, the internal numbering (perm, inv), the kernels' arrays (ci, cj, C without
+    impulses, V after gravity, rb, im, iI), the mean diameter d (m), and the caller-numbered contact
+    lists of the last two steps (last, older) for the warm start; and the step's inputs to the
+    kernels: positions x, intermediate positions x_m, velocities V0 at the start of the step, the
+    alert distance (m), the Verlet candidates (cand_i, cand_j) and the contacts' nx, nz, gap.
+    """
+    from .sim import _detect, _nlgs
+
+    sim = load_state(state_file)
+    s = sim.solver
+    s.omega = sim.config.drum.omega
+    s.advance(steps_before - 1)
+    older = s.contacts()
+    s.advance(1)
+    last = s.contacts()
+    st = s.state
+    n = st.position.shape[0]
+    perm, inv, b = s._packed()
+    V = b.V
+    x_m = np.ascontiguousarray(b.x + s.h * (1.0 - s.theta) * V[:n, :2])
+    V0 = V.copy()
+    V[:n, 0] += s.h * s.gravity[0]
+    V[:n, 1] += s.h * s.gravity[1]
+    alert = s._alert()
+    d_max = 2.0 * float(st.radius.max())
+    ci_, cj_ = _detect.candidate_pairs(x_m, b.rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin)
+    ci, cj, nx, nz, gap = _detect.filter_candidates(x_m, b.rb, 0.0, 0.0, s.R, alert, ci_, cj_)
+    m = sim.config.materials
+    C = np.empty((ci.shape[0], _nlgs.N_COLS))
+    _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, b.rb, b.im, b.iI, 0.0, 0.0, s.omega, s.h, s.theta,
+                   m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
+    C[:, _nlgs.PN] = 0.0
+    C[:, _nlgs.PT] = 0.0
+    return SimpleNamespace(sim=sim, solver=s, n=n, perm=perm, inv=inv, ci=ci, cj=cj, C=C, V=V, rb=b.rb,
+                           im=b.im, iI=b.iI, d=2.0 * float(st.radius.mean()), last=last, older=older,
+                           x=b.x, x_m=x_m, V0=V0, alert=alert, cand_i=ci_, cand_j=cj_, nx=nx, nz=nz, gap=gap)
+
+
+def warm_impulses(p, contacts):
+    """(Pn, Pt, found) of p's contacts from a caller-numbered contact list (0 where absent)."""
+    from .sim import _detect
+
+    nc = p.ci.shape[0]
+    pi, pj, ppn, ppt = p.solver._relabel(*contacts, p.inv, p.n, p.n)
+    pn, pt, found, _ = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
+    _detect.warm_start(p.ci, p.cj, pi, pj, ppn, ppt, pn, pt)
+    _detect.warm_start(p.ci, p.cj, pi, pj, np.ones(pi.size), np.ones(pi.size), found, _)
+    return pn, pt, found > 0
+
+
+def with_warm_start(p, pn, pt):
+    """(C, V) of problem p with the impulses (pn, pt) in the table and applied to the bodies."""
+    from .sim import _nlgs
+
+    C = p.C.copy()
+    V = p.V.copy()
+    _nlgs.apply_warm_start(C, p.ci, p.cj, pn, pt, V, p.rb, p.im, p.iI)
+    return C, V
+
+
+def one_step_problem(state_file):
+    """(ci, cj, C, V, rb, im, iI, d) of the step after the cached state, warm start applied (d in m)."""
+    p = rebuild_step(state_file)
+    pn, pt, _ = warm_impulses(p, p.last)
+    C, V = with_warm_start(p, pn, pt)
+    return p.ci, p.cj, C, V, p.rb, p.im, p.iI, p.d

@@ -1,0 +1,162 @@
+"""Smoke tests of benchmarks/, studies/ and tools/: the scripts that call drumflow's private kernels
+and functions still run against them, so that a changed signature fails here, not in a study.
+
+Every script answers --help and finds the drumflow names it imports (private ones included).
+The scripts that rebuild one solver step from a cached flowing state (drumflow._cached_step)
+run their cheapest path on a tiny cached drum made by benchmarks/bench_sim.py, and the
+convergence studies' shared run (drumflow._convergence) runs on the reference regression's
+tiny drum.  The other scripts have tests of their own (tests/studies, tests/reliability,
+tests/docs).  Scripts are loaded from their files: they import the installed drumflow, never
+each other.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import importlib.util
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from types import ModuleType
+from unittest import mock
+
+import numba
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPTS = sorted(p for d in ("benchmarks", "studies", "tools") for p in (REPO / d).glob("*.py"))
+
+
+def _load(path: Path):
+    """The script at ``path`` as a module (its ``__main__`` block not run), registered in sys.modules
+    under a name of its own (dataclasses and numba's cache look it up there)."""
+    name = f"smoke_{path.parent.name}_{path.stem}"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        with mock.patch.dict(os.environ):  # a script may set thread variables on import: not for this process
+            spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+def _drumflow_names(path: Path) -> set[tuple[str, str]]:
+    """(module, name) of every drumflow name the script uses: ``from drumflow.X import name`` and,
+    for a module imported so (``from drumflow.sim import _nlgs``), each ``_nlgs.NAME`` it reads."""
+    tree = ast.parse(path.read_text())
+    names, modules = set(), {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "drumflow":
+            for alias in node.names:
+                names.add((node.module, alias.name))
+                if isinstance(getattr(importlib.import_module(node.module), alias.name, None), ModuleType):
+                    modules[alias.asname or alias.name] = f"{node.module}.{alias.name}"
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules:
+            names.add((modules[node.value.id], node.attr))
+    return names
+
+
+def _exists(module: str, name: str) -> bool:
+    """``from module import name`` would work (a name of the module, or a submodule)."""
+    if hasattr(importlib.import_module(module), name):
+        return True
+    return importlib.util.find_spec(module).submodule_search_locations is not None and \
+        importlib.util.find_spec(f"{module}.{name}") is not None
+
+
+def test_there_are_scripts_in_each_folder():
+    assert {p.parent.name for p in SCRIPTS} == {"benchmarks", "studies", "tools"}
+    assert not (REPO / "scripts").exists(), "scripts/ was split into benchmarks/, studies/ and tools/"
+
+
+@pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_every_script_answers_help_and_finds_its_drumflow_names(path, capsys):
+    for module, name in sorted(_drumflow_names(path)):
+        assert _exists(module, name), f"{path.name}: {module}.{name} is gone"
+    with pytest.raises(SystemExit) as exc:
+        _load(path).main(["--help"])
+    assert exc.value.code == 0
+    assert "usage:" in capsys.readouterr().out
+
+
+@pytest.fixture
+def numba_threads():
+    """The scripts set numba's thread count: restored for the rest of the suite."""
+    n = numba.get_num_threads()
+    yield
+    numba.set_num_threads(n)
+
+
+def _script(folder: str, name: str):
+    return _load(REPO / folder / f"{name}.py")
+
+
+@pytest.fixture(scope="module")
+def state(tmp_path_factory):
+    """A tiny cached flowing state: the quick drum scaled to 126 beads in a 6 cm drum, dt 2 ms, settled
+    for 0.2 s and turned 0.01 turn (benchmarks/bench_sim.py, which times 3 steps on it with the phase
+    profile)."""
+    d = tmp_path_factory.mktemp("flow")
+    n = numba.get_num_threads()
+    tiny = ["--set", "solver.dt=0.002", "--set", "solver.tolerance=0.01", "--set", "protocol.settle_time=0.2"]
+    try:
+        assert _script("benchmarks", "bench_sim").main(
+            ["--preset", "quick", "--scale", "0.3", *tiny, "--spinup-turns", "0.01", "--warmup", "2", "--steps",
+             "3", "--threads", "1", "--profile", "--cache", str(d / "cache"), "--json", str(d / "bench.json")]) == 0
+    finally:
+        numba.set_num_threads(n)
+    bench = json.loads((d / "bench.json").read_text())
+    assert bench["beads"] == 126 and bench["timed_steps"] == 3 and "nlgs" in bench["profile_ms_per_step"]
+    assert bench["dt_s"] == 0.002 and bench["set"]["protocol.settle_time"] == 0.2
+    (path,) = (d / "cache").glob("flow_126_*.npz")
+    return str(path)
+
+
+def _json_lines(text: str) -> list[dict]:
+    return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+
+
+def test_cached_step_studies(state, tmp_path, capsys):
+    out = tmp_path / "trace.json"
+    assert _script("studies", "criterion_trace").main([state, "--sweeps", "3", "--json", str(out)]) == 0
+    assert [r[0] for r in json.loads(out.read_text())["rows"]] == [1, 2, 3]
+    assert _script("studies", "sweep_order_study").main([state, "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["domains"], r["interleave"]) for r in rows] == [(1, 1), (1, 4), (2, 1), (2, 4), (4, 1), (4, 4)]
+    assert _script("studies", "warm_start_study").main([state, "--json", str(out)]) == 0
+    assert [r["alpha"] for r in json.loads(out.read_text())["rows"]] == [0.0, 0.5, 1.0]
+    capsys.readouterr()
+
+
+def test_cached_step_benchmarks(state, capsys, numba_threads):
+    assert _script("benchmarks", "step_phases").main([state, "--threads", "1", "--repeat", "1"]) == 0
+    (phases,) = _json_lines(capsys.readouterr().out)
+    assert phases["beads"] == 126 and "assemble" in phases["ms_median_best"]
+    assert _script("benchmarks", "sweep_kernel").main([state, "--sweeps", "2", "--repeat", "1"]) == 0
+    kernel = _json_lines(capsys.readouterr().out)
+    assert [k["interleave"] for k in kernel] == [1, 4] and kernel[0]["ns_per_update_median"] > 0
+    assert _script("benchmarks", "time_from_cache").main(
+        [state, "--steps", "3", "--warmup", "1", "--domains", "2", "--interleave", "4", "--profile"]) == 0
+    (timed,) = _json_lines(capsys.readouterr().out)
+    assert timed["interleave"] == 4 and "nlgs" in timed["profile_ms_per_step_last_run"]
+
+
+def test_convergence_run_of_a_tiny_drum(tmp_path):
+    """The row of studies/convergence_study.py and settle_straight_rotate_interleaved.py, simulated,
+    then read back from the finished file: the reference regression's drum (200 beads, 0.3 s of
+    rotation), with 30 frames for cells of 20 samples."""
+    from drumflow._convergence import run_one
+    from drumflow.sim import with_overrides
+
+    cfg = with_overrides(_script("tools", "update_reference").config(domains=1, threads=1), **{"protocol.frames": 30})
+    row = run_one(cfg, tmp_path / "run.h5")
+    assert row["n_frames"] == 30 and row["dt"] == 0.002 and row["mean_sweeps"] > 0
+    assert 0 < row["theta_deg"] < 60 and {"flowing_thickness_d", "max_surface_speed", "mean_T_flowing"} <= set(row)
+    assert math.isfinite(row["wall_s_per_simulated_s"]) and row["interleave"] == 1
+    again = run_one(cfg, tmp_path / "run.h5")
+    same = [k for k in row if k != "this_call_wall_s" and not (row[k] != row[k] and again[k] != again[k])]  # NaN
+    assert {k: again[k] for k in same} == {k: row[k] for k in same}
