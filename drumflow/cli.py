@@ -2,6 +2,10 @@
 
 Errors a user can fix (bad config, missing file, existing output) print one
 line naming the file, key or value at fault and exit with status 2.
+
+Over 500 lines on purpose: it is the whole command-line layer (each verb's parser, the mapping
+of its flags to API arguments, its handler, and the VERBS table), kept together so that every
+flag's name lives in this one file and the API never names one; each verb's part is short.
 """
 
 from __future__ import annotations
@@ -204,13 +208,8 @@ def _resume_config(args):
 _SIM_OPTIONS = ("preset", "config", "rpm", "seed", "dt", "tolerance", "rotations", "record_turns", "frames")
 
 
-def _parser() -> argparse.ArgumentParser:
-    from . import __version__
-
-    ap = _Parser(prog="drumflow", description=__doc__.splitlines()[0])
-    ap.add_argument("--version", action="version", version=f"drumflow {__version__}")
-    sub = ap.add_subparsers(dest="verb", required=True, metavar="VERB")
-
+def _add_simulate(sub) -> None:
+    """drumflow simulate: one run of the drum protocol into an H5MD file."""
     p = sub.add_parser("simulate", help="simulate one run of the drum into an H5MD file")
     _add_sim_options(p)
     p.add_argument("--out", required=True, type=Path)
@@ -218,6 +217,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     p.add_argument("--no-progress", action="store_true")
 
+
+def _add_analyze(sub) -> None:
+    """drumflow analyze: trajectories -> fields and closure (NetCDF)."""
     p = sub.add_parser("analyze", help="coarse-grain trajectories and run the closure into a NetCDF file")
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--out", required=True, type=Path)
@@ -228,6 +230,9 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"exit with status {EXIT_CLOSURE_INCOMPLETE} (the file still written) when a closure step "
                         "is not done")
 
+
+def _add_closure(sub) -> None:
+    """drumflow closure: the closure again on a fields file."""
     p = sub.add_parser("closure", help="run the closure again on a fields file (no trajectories needed)",
                        description="Rerun the closure (EOS, F and G, collapse, 1D forms, 2D check) on the fields "
                                    "of a NetCDF file written by analyze (docs/method.md).")
@@ -238,6 +243,9 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"exit with status {EXIT_CLOSURE_INCOMPLETE} (the file still written) when a step is not done")
     _add_closure_options(p)
 
+
+def _add_report(sub) -> None:
+    """drumflow report: figures, summary.json and report.html."""
     p = sub.add_parser("report", help="figures, summary.json and report.html from fields files")
     p.add_argument("fields", nargs="+", type=Path)
     p.add_argument("--out", required=True, type=Path)
@@ -245,6 +253,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="figure formats (default: png pdf)")
     p.add_argument("--force", action="store_true")
 
+
+def _add_sweeps(sub) -> None:
+    """drumflow sweep, reproduce (one set of options) and slurm-sweep."""
     for verb, text in (("sweep", "speeds x packings (x any configuration keys), simulated and coarse-grained "
                                  "(dask)"),
                        ("reproduce", "sweep + analyze + report: the paper's results")):
@@ -255,6 +266,9 @@ def _parser() -> argparse.ArgumentParser:
                     "pip install 'drumflow[cluster]'), from a process that stays up for the whole sweep; --out on a "
                     "filesystem every node sees (docs/cluster.md)."))
 
+
+def _add_import(sub) -> None:
+    """drumflow import: another code's trajectory into drumflow's H5MD layout."""
     p = sub.add_parser("import",
                        help="convert LAMMPS/LIGGGHTS dumps, a CSV, VTK particle files or another tool's H5MD into an "
                             "H5MD trajectory",
@@ -292,15 +306,35 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--diameter", type=float, metavar="D", help="h5md: bead diameter (m) when the file has none")
     p.add_argument("--force", action="store_true", help="replace an existing output")
 
+
+def _add_config(sub) -> None:
+    """drumflow config: the commented configuration of a preset."""
     p = sub.add_parser("config", help="print the full, commented simulation configuration (TOML) of a preset",
                        description="Print every simulation key with its unit, meaning and allowed range, as TOML: "
                                    "drumflow config --preset paper > my.toml, edit, then --config my.toml.")
     _add_sim_options(p)
 
+
+def _add_export_vtk(sub) -> None:
+    """drumflow export-vtk: ParaView files of a trajectory or fields file."""
     p = sub.add_parser("export-vtk", help="ParaView time series from a trajectory or fields file")
     p.add_argument("source", type=Path)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--force", action="store_true")
+
+
+_VERB_PARSERS = (_add_simulate, _add_analyze, _add_closure, _add_report, _add_sweeps, _add_import, _add_config,
+                 _add_export_vtk)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    ap = _Parser(prog="drumflow", description=__doc__.splitlines()[0])
+    ap.add_argument("--version", action="version", version=f"drumflow {__version__}")
+    sub = ap.add_subparsers(dest="verb", required=True, metavar="VERB")
+    for add in _VERB_PARSERS:
+        add(sub)
     return ap
 
 

@@ -26,10 +26,11 @@ def fields():
 
 def _analyze(monkeypatch, tmp_path, capsys, f, *extra):
     """drumflow analyze with the coarse-graining replaced by ``f`` (the closure handling under test)."""
+    from drumflow.coarse import CoarseGrained
     from drumflow.io import TrajectoryWriter
     from tests.io.conftest import DRUM, make_diameter, make_frames
 
-    monkeypatch.setattr(pipeline, "_coarse_grain", lambda paths, options, **kw: (f, (), ""))
+    monkeypatch.setattr(pipeline, "_coarse_grain", lambda paths, options, **kw: CoarseGrained(f))
     with TrajectoryWriter(tmp_path / "run.h5", DRUM, make_diameter(5), force=True) as w:  # a valid (tiny) input
         for fr in make_frames(5, 2):
             w.write(fr)
