@@ -8,6 +8,10 @@ sweep give the same fields from the same trajectories.
 Each function takes paths and small frozen options and returns a plain result.
 Existing outputs are never overwritten unless ``force``; an interrupted simulation
 resumes from the checkpoint kept in its own trajectory file.
+
+Over 500 lines on purpose: the brief's one place where stages meet files, in four sections
+(simulation, coarse-graining, closure, report) of short functions; the configuration hashes
+are in drumflow._config_hash.
 """
 
 from __future__ import annotations
@@ -22,6 +26,14 @@ from functools import partial
 from pathlib import Path
 
 from . import _faults
+from ._config_hash import (  # noqa: F401  (re-exported: part of the pipeline's API)
+    RESULT_NEUTRAL_KEYS,
+    config_differences,
+    fields_config_hash,
+    flat_config,
+    result_config as _result_config,
+    sim_config_hash,
+)
 from .types import TEMPERATURES, DrumflowError, Provenance
 
 __all__ = ["AnalysisOptions", "simulate_to_file", "run_is_complete", "coarse_grain_files",
@@ -80,66 +92,6 @@ class AnalysisOptions:
         return asdict(self)
 
 
-# -- configuration hashes -------------------------------------------------------------------------
-RESULT_NEUTRAL_KEYS = ("solver.threads",)  # config keys that never change a run's results
-
-
-def flat_config(d: dict, prefix: str = "") -> dict:
-    """A nested configuration dict as flat dotted keys ({"drum": {"rpm": 6}} -> {"drum.rpm": 6})."""
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(flat_config(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-def _float_keys() -> set:
-    """Dotted names of the SimConfig values declared float (an int given for one is the same value)."""
-    from dataclasses import fields, is_dataclass
-
-    from .sim import SimConfig
-
-    keys = set()
-    for f in fields(SimConfig):
-        if f.type in ("float", float):
-            keys.add(f.name)
-        elif is_dataclass(f.default_factory):
-            keys |= {f"{f.name}.{sf.name}" for sf in fields(f.default_factory) if sf.type in ("float", float)}
-    return keys
-
-
-def _result_config(config) -> dict:
-    """The configuration as flat dotted keys, without RESULT_NEUTRAL_KEYS, floats as floats."""
-    if hasattr(config, "to_json"):
-        config = config.to_json()
-    d = flat_config(json.loads(config) if isinstance(config, str) else dict(config))
-    floats = _float_keys()
-    for key in RESULT_NEUTRAL_KEYS:
-        d.pop(key, None)
-    return {k: (float(v) if k in floats and isinstance(v, int) and not isinstance(v, bool) else v)
-            for k, v in d.items()}
-
-
-def sim_config_hash(config) -> str:
-    """The ``config_hash`` of a simulation (docs/formats.md): SHA-256 of its configuration's JSON
-    (flat dotted keys, sorted, compact) without the keys that do not change results (solver.threads)."""
-    from .io._common import config_hash
-
-    return config_hash(_result_config(config))
-
-
-def config_differences(old, new, limit: int = 4) -> str:
-    """'key = OLD there, NEW now; ...' for the result-changing keys that differ ('' when none)."""
-    a, b = _result_config(old), _result_config(new)
-    keys = [k for k in sorted(set(a) | set(b)) if a.get(k, "absent") != b.get(k, "absent")]
-    shown = [f"{k} = {a.get(k, '(absent)')!r} there, {b.get(k, '(absent)')!r} now" for k in keys[:limit]]
-    if len(keys) > limit:
-        shown.append(f"and {len(keys) - limit} more")
-    return "; ".join(shown)
-
-
 def check_run_config(path, config, what: str = "use --force to start it again with this configuration") -> None:
     """Refuse (one line) a trajectory file that was not made with ``config``.
 
@@ -154,13 +106,6 @@ def check_run_config(path, config, what: str = "use --force to start it again wi
     if stored_hash != sim_config_hash(config):
         diff = config_differences(stored_json or "{}", config) or "the stored configuration does not match its hash"
         raise DrumflowError(f"{path}: was made with another configuration ({diff}); {what}")
-
-
-def fields_config_hash(analysis: dict, closure: dict, member_hashes: Sequence) -> str:
-    """The ``config_hash`` of a fields file: its analysis and closure options and its members' hashes."""
-    from .io._common import config_hash
-
-    return config_hash({"analysis": dict(analysis), "closure": dict(closure), "members": list(member_hashes)})
 
 
 def stored_fields_hash(path) -> str | None:

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from .._atomic import atomic_output, commit, fsync_path, temp_sibling, write_text_atomic  # noqa: F401 (re-exported)
+from .._config_hash import config_hash, jsonable  # noqa: F401 (re-exported: io's callers)
 from ..types import DrumflowError
 from ._options import Option, OptionError
 
@@ -77,19 +77,6 @@ def unit_factor(unit, kind: str, where) -> float:
         if num in ("rad", "1") and den in TIME_UNITS:
             return 1.0 / TIME_UNITS[den]
     raise fail(where, f"unsupported {kind} unit {unit!r}")
-
-
-def jsonable(value):
-    """``value`` with numpy arrays, numpy scalars, mappings and tuples made JSON-serialisable."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    return value
 
 
 def require_file(path, what: str) -> Path:
@@ -174,21 +161,6 @@ def prepare_output(path, force: bool, what: str = "file") -> Path:
     if not p.parent.exists():
         raise fail(p, f"directory {p.parent} does not exist")
     return p
-
-
-def config_hash(config) -> str:
-    """SHA-256 (hex) of a JSON-able configuration: keys sorted, compact separators.
-
-    The trajectories' and fields files' ``config_hash`` (docs/formats.md); equal
-    configurations give equal hashes whatever their key order.
-    """
-    import hashlib
-    import json
-
-    if isinstance(config, str):
-        config = json.loads(config)
-    text = json.dumps(jsonable(config), sort_keys=True, separators=(",", ":"), allow_nan=True)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def first_true(mask: np.ndarray) -> int:
