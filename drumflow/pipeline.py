@@ -9,7 +9,7 @@ Each function takes paths and small frozen options and returns a plain result.
 Existing outputs are never overwritten unless ``force``; an interrupted simulation
 resumes from the checkpoint kept in its own trajectory file.
 
-Over 500 lines on purpose: the brief's one place where stages meet files, in four sections
+Over 500 lines on purpose: it is the one place where the stages meet files, in four sections
 (simulation, coarse-graining, closure, report) of short functions; the configuration hashes
 are in drumflow._config_hash.
 """
