@@ -5,6 +5,9 @@ vorticity sqrt(g/d), stream function d sqrt(g d)); colourbars also carry SI.  Th
 the typed parts of the ClosureResult (``res.eos``, ``res.fpsi``, ...); a part whose closure step
 failed or was skipped is drawn as a panel that says so and why (``res.steps``), never as an
 empty panel.
+
+(Over 500 lines: one short function per figure of the paper and of the report, with the panel
+helpers they share; the statistics and study figures are in statistics.py and study.py.)
 """
 
 from __future__ import annotations
