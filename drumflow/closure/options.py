@@ -46,8 +46,9 @@ class ClosureOptions:
     threshold (sqrt(g d))         : phase threshold (flowing where v_x > threshold); None keeps
                                     the fields' own phase
     solve_2d                      : run the 2D consistency check
-    representations               : the smooth F, G the 2D check is solved with, first = reported
-                                    under the legacy names ("spline", "forms", "logspline")
+    representations               : the smooth F, G the 2D check is solved with ("spline", "forms",
+                                    "logspline"); the first is also reported under the file's
+                                    headline names (newton_converged, psi_pred, ...)
     tol (1)                       : 2D convergence: relative residual <= tol
     max_iter (1)                  : 2D solver steps at most
     """
