@@ -108,15 +108,20 @@ def check_run_config(path, config, what: str = "use --force to start it again wi
         raise DrumflowError(f"{path}: was made with another configuration ({diff}); {what}")
 
 
-def stored_fields_hash(path) -> str | None:
-    """The ``config_hash`` of a fields file (None when it has none or cannot be read)."""
+def _stored_provenance(path) -> Provenance:
+    """The Provenance of a fields file (empty when it cannot be read)."""
     from .io import read_fields
 
     try:
         fields, _ = read_fields(path)
     except DrumflowError:
-        return None
-    return Provenance.of(fields).config_hash
+        return Provenance()
+    return Provenance.of(fields)
+
+
+def stored_fields_hash(path) -> str | None:
+    """The ``config_hash`` of a fields file (None when it has none or cannot be read)."""
+    return _stored_provenance(path).config_hash
 
 
 def _member_configs(paths) -> tuple[list, dict]:
@@ -371,13 +376,7 @@ def _with_config_hash(fields, closure_options, member_hashes):
 
 def fields_options(path) -> dict | None:
     """The analysis options stored in a fields file (None when it has none, or cannot be read)."""
-    from .io import read_fields
-
-    try:
-        fields, _ = read_fields(path)
-    except DrumflowError:
-        return None
-    return Provenance.of(fields).analysis_options
+    return _stored_provenance(path).analysis_options
 
 
 def analyze_files(paths: Sequence, out, options: AnalysisOptions = AnalysisOptions(), *,

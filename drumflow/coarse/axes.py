@@ -388,13 +388,8 @@ def analysis_grid(runs, *, theta_deg=None, cell=1.0, progress=False,
                   central_fraction=0.5) -> AnalysisGrid:
     """Measure the free surface over all frames of all runs and build the AnalysisGrid."""
     runs = list(runs)
-    if not runs:
-        raise DrumflowError("no runs given")
+    d = mean_diameter(runs)  # checks the runs and that they share one drum
     labels = [run_label(r, k) for k, r in enumerate(runs)]
-    for r, lab in zip(runs, labels):
-        check_run(r, lab)
-    same_drum(runs, labels)
-    d = mean_diameter(runs)
     dens = None
     for r, lab in zip(runs, labels):
         dk = surface_density(r, d, label=lab, progress=progress)
