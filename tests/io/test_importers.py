@@ -141,16 +141,21 @@ def test_lammps_without_spin_columns(tmp_path):
 # --------------------------------------------------------------------------- LAMMPS errors
 
 
-def lammps_error(tmp_path, text, name="dump.txt", **kw) -> str:
+def import_error(importer, tmp_path, text, name, **kw) -> str:
+    """The one-line error of ``importer`` on a source holding ``text``; no output is left behind."""
     src = tmp_path / name
     src.write_text(text)
     out = tmp_path / (name + ".h5")
     with pytest.raises(DrumflowError) as e:
-        import_lammps(src, out, DRUM, **kw)
+        importer(src, out, DRUM, **kw)
     msg = str(e.value)
     assert str(src) in msg and "\n" not in msg
     assert not out.exists()
     return msg
+
+
+def lammps_error(tmp_path, text, name="dump.txt", **kw) -> str:
+    return import_error(import_lammps, tmp_path, text, name, **kw)
 
 
 def test_lammps_error_bad_number_names_line_and_column(tmp_path):
@@ -268,15 +273,7 @@ def test_csv_without_omega_in_mm(tmp_path):
 
 
 def csv_error(tmp_path, text, name="t.csv", **kw) -> str:
-    src = tmp_path / name
-    src.write_text(text)
-    out = tmp_path / (name + ".h5")
-    with pytest.raises(DrumflowError) as e:
-        import_csv(src, out, DRUM, **kw)
-    msg = str(e.value)
-    assert str(src) in msg and "\n" not in msg
-    assert not out.exists()
-    return msg
+    return import_error(import_csv, tmp_path, text, name, **kw)
 
 
 def test_csv_errors_name_line_and_column(tmp_path):

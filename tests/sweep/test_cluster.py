@@ -24,25 +24,11 @@ from drumflow.cli import main
 from drumflow.io import read_trajectory
 from drumflow.sweep.slurm import SlurmJobs, slurm_cluster, sweep_argv
 from drumflow.types import DrumflowError
+from tests.reliability._util import TINY_SWEEP
 
 BIN = Path(sys.executable).parent
 
-# A drum small and short enough for seconds per member, big enough for the closure to fit.
-TINY = """preset = "quick"
-[drum]
-diameter = 0.08
-rpm = 30.0
-[beads]
-count = 200
-[solver]
-dt = 0.002
-tolerance = 0.01
-[protocol]
-settle_time = 0.2
-transient_turns = 0.15
-record_turns = 0.15
-frames = 15
-"""
+TINY = TINY_SWEEP  # seconds per member, big enough for the closure to fit
 
 
 def _free_port() -> int:
