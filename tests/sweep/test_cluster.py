@@ -100,7 +100,7 @@ def test_sweep_on_a_scheduler_equals_the_serial_sweep(tmp_path, cluster):
 
     with Client(cluster, timeout=30) as client:  # the members ran on the two workers
         prefixes = client.run_on_scheduler(lambda dask_scheduler: sorted(dask_scheduler.task_prefixes))
-    assert "run_member" in prefixes and "member_accumulate" in prefixes
+    assert {"run_member", "surface_pass", "field_pass"} <= set(prefixes)  # simulation and both coarse passes
 
     for k in range(2):
         a = read_trajectory(tmp_path / "serial" / "rpm30" / f"run{k:02d}.h5")
