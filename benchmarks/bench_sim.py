@@ -23,6 +23,7 @@ otherwise idle machine: a timing taken while something else runs is not a result
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import os
@@ -154,7 +155,7 @@ def main(argv=None) -> int:
           solver.stats.overlap_sum, solver.stats.overlap_count)
     solver.stats.max_overlap = 0.0
     solver.profile = args.profile
-    solver.timers[:] = 0.0
+    solver.timers = _nlgs.PhaseTimes()
     t0 = time.perf_counter()
     solver.advance(args.steps)
     wall = time.perf_counter() - t0
@@ -186,10 +187,10 @@ def main(argv=None) -> int:
         "machine": machine(),
     }
     if args.profile:
-        prof = {name: 1e3 * t / steps for name, t in zip(_nlgs.PHASE_NAMES, solver.timers)}
+        prof = {name: 1e3 * t / steps for name, t in dataclasses.asdict(solver.timers).items()}
         prof["python_and_chunk_setup"] = 1e3 * wall / steps - sum(prof.values())
         out["profile_ms_per_step"] = prof
-        out["ns_per_contact_update_nlgs_only"] = 1e9 * solver.timers[_nlgs.T_NLGS] / (steps * sweeps * contacts)
+        out["ns_per_contact_update_nlgs_only"] = 1e9 * solver.timers.nlgs / (steps * sweeps * contacts)
     for k, v in out.items():
         print(f"{k:>34}: {v:.4g}" if isinstance(v, float) else f"{k:>34}: {v}")
     if args.json:

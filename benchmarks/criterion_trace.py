@@ -89,10 +89,8 @@ def rebuild_step(state_file, steps_before=50):
     d_max = 2.0 * float(st.radius.max())
     ci_, cj_ = _detect.candidate_pairs(x_m, b.rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin)
     ci, cj, nx, nz, gap = _detect.filter_candidates(x_m, b.rb, 0.0, 0.0, s.R, alert, ci_, cj_)
-    m = sim.config.materials
     C = np.empty((ci.shape[0], _nlgs.N_COLS))
-    _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, b.rb, b.im, b.iI, 0.0, 0.0, s.omega, s.h, s.theta,
-                   m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
+    _nlgs.assemble(_nlgs.Contacts(i=ci, j=cj, nx=nx, nz=nz, gap=gap), x_m, V0, b, s._step_params(alert), C)
     C[:, _nlgs.PN] = 0.0
     C[:, _nlgs.PT] = 0.0
     return SimpleNamespace(sim=sim, solver=s, n=n, perm=perm, inv=inv, ci=ci, cj=cj, C=C, V=V, rb=b.rb,
@@ -118,7 +116,7 @@ def with_warm_start(p, pn, pt):
 
     C = p.C.copy()
     V = p.V.copy()
-    _nlgs.apply_warm_start(C, p.ci, p.cj, pn, pt, V, p.rb, p.im, p.iI)
+    _nlgs.apply_warm_start(C, _nlgs.ContactList(p.ci, p.cj, pn, pt), _nlgs.Bodies(p.x, V, p.rb, p.im, p.iI))
     return C, V
 
 

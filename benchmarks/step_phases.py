@@ -51,8 +51,6 @@ def main(argv=None) -> int:
     s = p.solver
     n = p.n
     x, x_m, V0, V, rb = p.x, p.x_m, p.V0, p.V, p.rb
-    h, theta = s.h, s.theta
-    gx, gz = s.gravity
     alert = p.alert
     d_max = 2.0 * float(s.state.radius.max())
     cand_i, cand_j = p.cand_i, p.cand_j
@@ -62,15 +60,16 @@ def main(argv=None) -> int:
     prev = s._relabel(*p.last, inv, n, n)
     pn = np.empty(nc)
     pt = np.empty(nc)
-    m = s.config.materials
     C = np.empty((nc, _nlgs.N_COLS))
+    prm = s._step_params(alert)
+    bodies = _nlgs.Bodies(x=x, V=V, rb=rb, im=p.im, iI=p.iI)
+    found = _nlgs.Contacts(i=ci, j=cj, nx=nx, nz=nz, gap=gap)
     s_dom = args.domains
     q = np.arange(1, s_dom) / s_dom
     splits = np.ascontiguousarray(np.quantile(x[:, 0], q)) if s_dom > 1 else np.empty(0)
 
     def assemble():
-        _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, rb, p.im, p.iI, 0.0, 0.0, s.omega, h, theta,
-                       m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
+        _nlgs.assemble(found, x_m, V0, bodies, prm, C)
 
     _detect.warm_start(ci, cj, *prev, pn, pt)
     assemble()
@@ -79,21 +78,23 @@ def main(argv=None) -> int:
     Cp, cip, cjp = np.empty_like(C), np.empty_like(ci), np.empty_like(cj)
     _nlgs.gather(perm, C, ci, cj, Cp, cip, cjp)
     overlap = np.empty(nc)
+    table = _nlgs.SweepTable(perm=perm, C=Cp, i=cip, j=cjp)
     x_out = x.copy()
     kernels = {
-        "predict": lambda: _nlgs.predict(x.copy(), V.copy(), x_m.copy(), V0, h, theta, gx, gz),
+        "predict": lambda: _nlgs.predict(bodies._replace(x=x.copy(), V=V.copy()), x_m.copy(), V0, prm),
         "max_displacement": lambda: _detect.max_displacement(x_m, x),
         "candidate_pairs (one rebuild)": lambda: _detect.candidate_pairs(
             x_m, rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin),
         "filter_candidates": lambda: _detect.filter_candidates(x_m, rb, 0.0, 0.0, s.R, alert, cand_i, cand_j),
         "warm_start (match)": lambda: _detect.warm_start(ci, cj, *prev, pn, pt),
         "assemble": assemble,
-        "apply_warm_start": lambda: _nlgs.apply_warm_start(C, ci, cj, pn, pt, V.copy(), rb, p.im, p.iI),
+        "apply_warm_start": lambda: _nlgs.apply_warm_start(C, _nlgs.ContactList(ci, cj, pn, pt),
+                                                           bodies._replace(V=V.copy())),
         "domain_order": lambda: _nlgs.domain_order(ci, cj, x_m, splits, n, _nlgs.ORDER_LIST, 0.0, 1.0,
                                                    args.interleave, s.MIN_STRETCH),
         "gather": lambda: _nlgs.gather(perm, C, ci, cj, Cp, cip, cjp),
-        "finish": lambda: _nlgs.finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn.copy(), pt.copy(),
-                                       x_out, x_m, overlap),
+        "finish": lambda: _nlgs.finish(table, bodies._replace(x=x_out), x_m, gap, prm, pn.copy(), pt.copy(),
+                                       overlap),
     }
 
     def python_layer():  # what Solver._advance does per chunk around the numba call

@@ -31,9 +31,15 @@ def main(argv=None) -> int:
     ci, cj, C, V, rb, im, iI, d = one_step_problem(args.state)
     n = V.shape[0] - 1
     v_ref = np.sqrt(9.81 * d)
-    imp = _nlgs.CRIT_IMPULSE
+    def rule(tol):
+        return _nlgs.SweepRule(tol=tol, max_it=20000, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=1.0,
+                               symmetric=0)
+
+    def bodies(V):
+        return _nlgs.Bodies(x=None, V=V, rb=rb, im=im, iI=iI)
+
     Vb = V.copy()
-    _nlgs.nlgs_serial(ci, cj, C.copy(), Vb, rb, im, iI, 1e-9, 20000, 1.0, 0, imp, 1.0)
+    _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(ci.shape[0]), C.copy(), ci, cj), bodies(Vb), rule(1e-9))
     # the internal numbering runs along x (serpentine strips), so domains by bead index are x-slabs
     x_index = np.zeros((n, 2))
     x_index[:, 0] = np.arange(n)
@@ -47,11 +53,11 @@ def main(argv=None) -> int:
             Cq = C[perm].copy()
             Vq = V.copy()
             cip, cjp = ci[perm].copy(), cj[perm].copy()
+            table = _nlgs.SweepTable(perm, Cq, cip, cjp)
             if domains == 1:
-                it, _ = _nlgs.nlgs_serial(cip, cjp, Cq, Vq, rb, im, iI, args.tolerance, 20000, 1.0, 0, imp, 1.0)
+                it, _ = _nlgs.nlgs_serial(table, bodies(Vq), rule(args.tolerance))
             else:
-                it, _ = _nlgs.nlgs_domains(starts, cip, cjp, Cq, Vq, rb, im, iI, args.tolerance, 20000, 1.0, 0,
-                                           imp, 1.0)
+                it, _ = _nlgs.nlgs_domains(starts, table, bodies(Vq), rule(args.tolerance))
             err = Vq[:n, :2] - Vb[:n, :2]
             errors[domains, interleave] = err
             base = errors[1, 1]

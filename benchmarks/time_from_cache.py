@@ -71,8 +71,7 @@ def main(argv=None) -> int:
         if args.skin is not None:
             solver.skin = args.skin * d
         solver.advance(args.warmup)
-        solver.profile = args.profile
-        solver.timers[:] = 0.0
+        solver.profile = args.profile  # the timers are still zero: the warm-up was not profiled
         rebuilds0 = getattr(solver, "list_rebuilds", -1)
         s0 = (solver.stats.steps, solver.stats.iterations, solver.stats.contacts)
         t0 = time.perf_counter()
@@ -86,7 +85,9 @@ def main(argv=None) -> int:
     if args.profile:
         from drumflow.sim import _nlgs
 
-        prof = {k: 1e3 * float(v) / n for k, v in zip(_nlgs.PHASE_NAMES, solver.timers)}
+        t = solver.timers  # a PhaseTimes; in older trees an array in PHASE_NAMES order
+        seconds = dataclasses.asdict(t) if dataclasses.is_dataclass(t) else dict(zip(_nlgs.PHASE_NAMES, t))
+        prof = {k: 1e3 * float(v) / n for k, v in seconds.items()}
         # "other": the Python layer between the numba calls (the last run's wall time minus the phases)
         prof["other"] = 1e3 * walls[-1] / n - sum(prof.values())
         phases = {"profile_ms_per_step_last_run": {k: round(v, 4) for k, v in prof.items()}}

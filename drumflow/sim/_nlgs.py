@@ -1,5 +1,8 @@
 """Numba kernels: Moreau-Jean steps with a nonlinear Gauss-Seidel contact solve.
 
+(One module of about 700 lines: the kernels of a step share the contact table's layout and the
+records below, and run_steps calls them all.)
+
 Conventions (docs/method.md, "Simulation").  For a contact between bead i and body j (a
 bead, or the wall, body N), n points from j to i, t is n turned by +90
 degrees, and the impulse P = Pn n + Pt t acts on i (and -P on j).  The local
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import time
 from collections import namedtuple
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numba import njit, objmode, prange
@@ -39,15 +43,39 @@ N_STATS = 8
 STAT_NAMES = ("sweeps", "residual", "contacts", "closed", "persisted", "max_overlap_m",
               "sum_overlap_m", "n_overlap")
 
-# phases of a step timed by run_steps when StepParams.profile is set (seconds accumulated)
-(T_PREDICT, T_VERLET, T_FILTER, T_WARM, T_ASSEMBLE, T_APPLY, T_ORDER, T_GATHER, T_NLGS,
- T_FINISH) = range(10)
-N_PHASES = 10
-PHASE_NAMES = ("predict", "verlet_rebuild", "contact_filter", "warm_start_match", "assembly",
-               "warm_start_apply", "domain_order", "reorder", "nlgs", "overlap_and_update")
 
-# stopping rules (StepParams.criterion): the relative impulse change of a sweep, or the RMS change
-# of the contacts' relative velocities over StepParams.v_ref (LMGC90 offers both kinds)
+@dataclass
+class PhaseTimes:
+    """Wall time (s) of each phase of a step, summed over the steps run with StepParams.profile set.
+
+    The kernels add into an array of N_PHASES slots, T_PREDICT... in this field order; the driver
+    adds that array here (:meth:`add`)."""
+
+    predict: float = 0.0             # start of the step: intermediate positions, free velocities
+    verlet_rebuild: float = 0.0      # the displacement check, and the cell-list search when due
+    contact_filter: float = 0.0      # the contacts among the Verlet candidates
+    warm_start_match: float = 0.0    # the previous step's impulses of persisting contacts
+    assembly: float = 0.0            # the contact table C
+    warm_start_apply: float = 0.0    # the warm-start impulses into the velocities
+    domain_order: float = 0.0        # the sweep order (domains, interface, stretches)
+    reorder: float = 0.0             # the table copied into sweep order
+    nlgs: float = 0.0                # the sweeps
+    overlap_and_update: float = 0.0  # impulses back in list order, new positions, overlaps
+
+    def add(self, seconds) -> None:
+        """Add the kernels' timer array (N_PHASES,) of seconds, in field order."""
+        for name, t in zip(PHASE_NAMES, seconds, strict=True):
+            setattr(self, name, getattr(self, name) + float(t))
+
+
+# phases of a step timed by run_steps when StepParams.profile is set: slots of its timer array
+PHASE_NAMES = tuple(f.name for f in fields(PhaseTimes))
+N_PHASES = len(PHASE_NAMES)
+(T_PREDICT, T_VERLET, T_FILTER, T_WARM, T_ASSEMBLE, T_APPLY, T_ORDER, T_GATHER, T_NLGS,
+ T_FINISH) = range(N_PHASES)
+
+# stopping rules (SweepRule.criterion): the relative impulse change of a sweep, or the RMS change
+# of the contacts' relative velocities over SweepRule.v_ref (LMGC90 offers both kinds)
 CRIT_IMPULSE = 0
 CRIT_VELOCITY = 1
 
@@ -64,16 +92,20 @@ StepParams = namedtuple("StepParams", [
     "e_bead", "e_wall",    # Newton restitution coefficients
     "mu_bead", "mu_wall",  # Coulomb friction coefficients
     "alert", "cell",       # alert distance (m), cell-list spacing (m)
-    "tol", "max_it",       # NLGS tolerance and iteration cap
-    "criterion", "v_ref",  # CRIT_IMPULSE or CRIT_VELOCITY; the velocity scale (m/s) of the latter
-    "relax",               # over-relaxation of the local solve (1 = plain Gauss-Seidel)
+    "nlgs",                # a SweepRule: how the NLGS sweeps and when it stops
     "restore", "restore_free",  # settling only: overlap fraction removed per step, overlap left (m)
     "skin",                # Verlet skin (m)
     "order",               # ORDER_LIST or ORDER_GRAVITY
-    "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
     "interleave",          # K: each domain's sweep takes its contacts from K stretches in turn
     "min_stretch",         # ... but from no more stretches than leave each this many contacts
-    "profile",             # 1: accumulate the wall time of each phase in the timers array
+    "profile",             # 1: accumulate the wall time of each phase in the timers array (T_*)
+])
+#: How the NLGS sweeps and when it stops (StepParams.nlgs).
+SweepRule = namedtuple("SweepRule", [
+    "tol", "max_it",       # tolerance of the stopping measure, sweep cap per step
+    "criterion", "v_ref",  # CRIT_IMPULSE or CRIT_VELOCITY; the velocity scale (m/s) of the latter
+    "relax",               # over-relaxation of the local solve (1 = plain Gauss-Seidel)
+    "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
 ])
 #: The beads as the kernels see them: x (N, 2) m; V (N + 1, 3) = (v_x, v_z, w), row N the wall;
 #: rb, im, iI (N + 1,) radius (m), 1/m, 1/I, zero for the wall.
@@ -82,6 +114,17 @@ Bodies = namedtuple("Bodies", ["x", "V", "rb", "im", "iI"])
 ContactList = namedtuple("ContactList", ["i", "j", "pn", "pt"])
 #: Verlet list of candidate pairs built at positions x_build; state = [rebuild now, rebuilds so far].
 Verlet = namedtuple("Verlet", ["cand_i", "cand_j", "x_build", "state"])
+#: The contacts of a step as the filter finds them, in list order (sorted by (i, j), the wall as
+#: j = N): unit normal (nx, nz) from j to i, gap (m) at the intermediate positions.
+Contacts = namedtuple("Contacts", ["i", "j", "nx", "nz", "gap"])
+#: The contact table in sweep order: row a of C, i, j is contact perm[a] of the list.
+SweepTable = namedtuple("SweepTable", ["perm", "C", "i", "j"])
+#: Work arrays of the contact filter for up to cap candidate pairs: its scratch (gap_all, nx_all,
+#: nz_all) and its output beside the pairs (nx, nz, gap).
+FilterScratch = namedtuple("FilterScratch", ["gap_all", "nx_all", "nz_all", "nx", "nz", "gap"])
+#: Work arrays of a step for up to cap contacts: the table C, its sweep-ordered copy (C_sweep,
+#: i_sweep, j_sweep) and permutation, each contact's group, the overlaps at the end of the step.
+StepScratch = namedtuple("StepScratch", ["C", "C_sweep", "i_sweep", "j_sweep", "perm", "group", "overlap"])
 
 
 @njit(cache=True, fastmath=True)
@@ -111,9 +154,12 @@ def _apply(C, c, i, j, dpn, dpt, V, rb, im, iI):
 
 
 @njit(cache=True, parallel=True)
-def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, theta,
-             e_bead, e_wall, mu_bead, mu_wall, restore, restore_free, C):
+def assemble(found, x_m, V0, bodies, p, C):
     """Fill the contact table C for one step; returns the number predicted closed.
+
+    found: the step's :data:`Contacts`; x_m (N, 2) the intermediate positions (m); V0 the
+    velocities at the start of the step, bodies.V the free ones (:func:`predict`); p: the
+    :data:`StepParams` (drum, omega, h, theta, materials, restore).
 
     A contact predicted to close within the step (gap at the intermediate
     configuration + h theta u_n,free <= 0) gets Newton's law
@@ -124,6 +170,11 @@ def assemble(ci, cj, nx, nz, gap, x_m, V0, Vfree, rb, im, iI, cx, cz, omega, h, 
     more than restore_free (m) to separate at u_n+ >= -restore excess/(h theta),
     removing that fraction of the excess overlap per step.
     """
+    ci, cj, nx, nz, gap = found.i, found.j, found.nx, found.nz, found.gap
+    Vfree, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
+    cx, cz, omega, h, theta = p.cx, p.cz, p.omega, p.h, p.theta
+    e_bead, e_wall, mu_bead, mu_wall = p.e_bead, p.e_wall, p.mu_bead, p.mu_wall
+    restore, restore_free = p.restore, p.restore_free
     nc = ci.shape[0]
     wall = V0.shape[0] - 1
     n_closed = 0
@@ -243,10 +294,15 @@ def _criterion(num, den, dv, nc, criterion, v_ref):
 
 
 @njit(cache=True)
-def nlgs_serial(ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric, criterion, v_ref):
-    """NLGS over all contacts in the order given, on one thread (one domain): the same
-    sweeps as :func:`nlgs_domains` with a single domain and an empty interface, without
-    a parallel region per sweep.  Returns (sweeps, final norm)."""
+def nlgs_serial(table, bodies, rule):
+    """NLGS over all contacts of the :data:`SweepTable` in its order, on one thread (one domain):
+    the same sweeps as :func:`nlgs_domains` with a single domain and an empty interface, without
+    a parallel region per sweep.  bodies: :data:`Bodies`; rule: :data:`SweepRule`.
+    Returns (sweeps, final norm)."""
+    ci, cj, C = table.i, table.j, table.C
+    V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
+    tol, max_it, relax = rule.tol, rule.max_it, rule.relax
+    symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
     nc = ci.shape[0]
     velocity = criterion == CRIT_VELOCITY
     err = 0.0
@@ -261,18 +317,22 @@ def nlgs_serial(ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric, criteri
 
 
 @njit(cache=True, parallel=True)
-def nlgs_domains(starts, ci, cj, C, V, rb, im, iI, tol, max_it, relax, symmetric, criterion, v_ref):
-    """NLGS with the contacts grouped by domain: contacts starts[k]..starts[k+1]-1
-    of domain k (k < D) share no bead with another domain and are swept in
-    parallel; the interface group (k = D, last) is swept after them.
+def nlgs_domains(starts, table, bodies, rule):
+    """NLGS with the contacts of the :data:`SweepTable` grouped by domain: contacts
+    starts[k]..starts[k+1]-1 of domain k (k < D) share no bead with another domain and are
+    swept in parallel; the interface group (k = D, last) is swept after them.
 
     A sweep is therefore the Gauss-Seidel sweep of the ordering (domain 0, ...,
     domain D-1, interface), whatever the number of threads: results do not
     depend on it.  With ``symmetric`` every second sweep runs that ordering
     backwards (interface first).  The impulses already in C (warm start) must
     already be in V.  Convergence: :func:`_criterion` < tol over a sweep.
-    Returns (sweeps, final norm).
+    bodies: :data:`Bodies`; rule: :data:`SweepRule`.  Returns (sweeps, final norm).
     """
+    ci, cj, C = table.i, table.j, table.C
+    V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
+    tol, max_it, relax = rule.tol, rule.max_it, rule.relax
+    symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
     n_dom = starts.shape[0] - 2
     nc = starts[n_dom + 1]
     velocity = criterion == CRIT_VELOCITY
@@ -417,9 +477,12 @@ def _interleave(seg, k):
 
 
 @njit(cache=True, parallel=True)
-def predict(x, V, x_m, V0, h, theta, gx, gz):
+def predict(bodies, x_m, V0, p):
     """Start of a Moreau-Jean step: V0 = V, the intermediate positions
-    x_m = x + h (1 - theta) V, and V += h g (the free velocity of the beads)."""
+    x_m = x + h (1 - theta) V, and V += h g (the free velocity of the beads).
+    bodies: :data:`Bodies` (V is updated); p: :data:`StepParams` (h, theta, gravity)."""
+    x, V = bodies.x, bodies.V
+    h, theta, gx, gz = p.h, p.theta, p.gx, p.gz
     V0[:, :] = V
     for i in prange(x.shape[0]):
         x_m[i, 0] = x[i, 0] + h * (1.0 - theta) * V[i, 0]
@@ -429,9 +492,12 @@ def predict(x, V, x_m, V0, h, theta, gx, gz):
 
 
 @njit(cache=True)
-def apply_warm_start(C, ci, cj, pn, pt, V, rb, im, iI):
-    """Put the warm-start impulses (pn, pt) in the table C and into the velocities V, in
-    list order (so that the sums do not depend on the thread count)."""
+def apply_warm_start(C, warm, bodies):
+    """Put the warm-start impulses of the :data:`ContactList` warm (its pn, pt) in the table C
+    and into the velocities of the :data:`Bodies`, in list order (so that the sums do not
+    depend on the thread count)."""
+    ci, cj, pn, pt = warm.i, warm.j, warm.pn, warm.pt
+    V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
     for a in range(ci.shape[0]):
         c = _U(a)
         C[c, PN] = pn[c]
@@ -451,11 +517,14 @@ def gather(perm, C, ci, cj, Cp, cip, cjp):
 
 
 @njit(cache=True, parallel=True)
-def finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn, pt, x, x_m, overlap):
-    """End of a step: the impulses back in list order (pn, pt; Cp row a is contact perm[a]),
-    the new positions x = x_m + h theta V, and the overlaps left at the end of the step
-    (into the scratch array overlap).  Returns (max overlap, sum of overlaps, number
-    overlapping), summed in list order."""
+def finish(table, bodies, x_m, gap, p, pn, pt, overlap):
+    """End of a step: the impulses of the swept :data:`SweepTable` back in list order (into pn, pt),
+    the new positions x = x_m + h theta V (into bodies.x), and the overlaps (m) left at the end of
+    the step of the contacts of gap (list order; into the scratch array overlap).  p: :data:`StepParams`.
+    Returns (max overlap, sum of overlaps, number overlapping), summed in list order."""
+    perm, Cp, cip, cjp = table.perm, table.C, table.i, table.j
+    x, V, rb = bodies.x, bodies.V, bodies.rb
+    h, theta = p.h, p.theta
     nc = perm.shape[0]
     for a in prange(nc):
         c = _U(perm[a])
@@ -480,22 +549,25 @@ def finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn, pt, x, x_m, overlap):
 
 
 @njit(cache=True)
-def _candidate_scratch(cap):
-    """Scratch of :func:`run_steps` for up to cap candidate pairs: the filter's work arrays and its
-    output (g_all, nx_all, nz_all, nx, nz, gap, ci, cj), and a second (ci, cj)."""
-    f = [np.empty(cap) for _ in range(6)]
-    g = [np.empty(cap, np.int64) for _ in range(4)]
-    return f[0], f[1], f[2], f[3], f[4], f[5], g[0], g[1], g[2], g[3]
+def _filter_scratch(cap):
+    """:data:`FilterScratch` for up to cap candidate pairs."""
+    return FilterScratch(gap_all=np.empty(cap), nx_all=np.empty(cap), nz_all=np.empty(cap), nx=np.empty(cap),
+                         nz=np.empty(cap), gap=np.empty(cap))
 
 
 @njit(cache=True)
-def _contact_scratch(cap):
-    """Scratch of :func:`run_steps` for up to cap contacts: (C, Cp, cip, cjp, perm, group,
-    overlap, pn, pt) and a second (pn, pt)."""
-    g = [np.empty(cap, np.int64) for _ in range(4)]
-    f = [np.empty(cap) for _ in range(5)]
-    return (np.empty((cap, N_COLS)), np.empty((cap, N_COLS)), g[0], g[1], g[2], g[3], f[0], f[1], f[2], f[3],
-            f[4])
+def _contact_buffer(cap):
+    """Room for a :data:`ContactList` of up to cap contacts (the filter writes the pairs, the step
+    the impulses)."""
+    return ContactList(i=np.empty(cap, np.int64), j=np.empty(cap, np.int64), pn=np.empty(cap), pt=np.empty(cap))
+
+
+@njit(cache=True)
+def _step_scratch(cap):
+    """:data:`StepScratch` for up to cap contacts."""
+    return StepScratch(C=np.empty((cap, N_COLS)), C_sweep=np.empty((cap, N_COLS)), i_sweep=np.empty(cap, np.int64),
+                       j_sweep=np.empty(cap, np.int64), perm=np.empty(cap, np.int64),
+                       group=np.empty(cap, np.int64), overlap=np.empty(cap))
 
 
 @njit(cache=True, parallel=True)
@@ -514,6 +586,15 @@ def _clock(profile):
     return t
 
 
+@njit(cache=True)
+def _lap(timers, phase, since, profile):
+    """Add the wall time (s) since ``since`` to timers[phase] (slot T_*); returns the clock now
+    (0 when not profiling: no clock is read)."""
+    now = _clock(profile)
+    timers[phase] += now - since
+    return now
+
+
 @njit(cache=True, parallel=True)
 def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
     """Advance positions and velocities (``bodies``, a :data:`Bodies`) in place by n_steps steps.
@@ -525,15 +606,10 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
     positions x_build, rebuilt (cell list) when state[0] != 0 or a bead has moved by more
     than skin / 2 since; state[1] counts the rebuilds.  Row k of stats (n_steps, N_STATS)
     receives the columns S_* of step k.  With p.profile, timers (N_PHASES,) accumulates the
-    wall time (s) of each phase T_*.  Returns (the last step's ContactList, the Verlet list).
+    wall time (s) of each phase T_* (:class:`PhaseTimes`).  Returns (the last step's
+    ContactList, the Verlet list).
     """
-    x = bodies.x
-    V = bodies.V
-    rb = bodies.rb
-    im = bodies.im
-    iI = bodies.iI
-    h = p.h
-    theta = p.theta
+    x, V, rb = bodies.x, bodies.V, bodies.rb
     n = x.shape[0]
     g_norm = np.sqrt(p.gx * p.gx + p.gz * p.gz)
     upx = -p.gx / g_norm if g_norm > 0.0 else 0.0
@@ -542,27 +618,21 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
     V0 = np.empty_like(V)
     dom = np.empty(n, np.int64)
     part = np.empty((n, _PER_BEAD + 1), np.int64)  # scratch of the candidate search
-    cand_i = verlet.cand_i
-    cand_j = verlet.cand_j
-    x_build = verlet.x_build
-    cand_state = verlet.state
-    prev_i = prev.i
-    prev_j = prev.j
-    prev_pn = prev.pn
-    prev_pt = prev.pt
+    cand_i, cand_j, x_build, cand_state = verlet.cand_i, verlet.cand_j, verlet.x_build, verlet.state
     prof = p.profile != 0
     # the per-contact arrays of a step live in scratch arrays reused from step to step (fresh
     # ones cost a page fault per 4 kB, about 0.6 ms per step on the paper drum); the contact
-    # list and impulses alternate between two sets, one of them the previous step's
+    # list and impulses alternate between two buffers, one of them the previous step's
     cand_cap = 0
-    g_all, nx_all, nz_all, nx_, nz_, gap_, ci_, cj_, ci_2, cj_2 = _candidate_scratch(0)
+    filt = _filter_scratch(0)
+    fill = _contact_buffer(0)
+    spare = _contact_buffer(0)
     contact_cap = 0
-    C_, Cp_, cip_, cjp_, perm_, group_, overlap_, pn_, pt_, pn_2, pt_2 = _contact_scratch(0)
+    work = _step_scratch(0)
     for k in range(n_steps):
-        t0 = _clock(prof)
-        predict(x, V, x_m, V0, h, theta, p.gx, p.gz)
-        t1 = _clock(prof)
-        timers[T_PREDICT] += t1 - t0
+        t = _clock(prof)
+        predict(bodies, x_m, V0, p)
+        t = _lap(timers, T_PREDICT, t, prof)
         # Verlet list: candidates within alert + skin of each other at x_build stay valid
         # while every bead has moved less than skin / 2 from x_build
         if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * p.skin:
@@ -571,66 +641,50 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
             x_build[:, :] = x_m
             cand_state[0] = 0
             cand_state[1] += 1
-        t2 = _clock(prof)
-        timers[T_VERLET] += t2 - t1
+        t = _lap(timers, T_VERLET, t, prof)
         if cand_i.shape[0] > cand_cap:  # grown with room to spare (the previous step's list is kept)
             cand_cap = cand_i.shape[0] + cand_i.shape[0] // 4 + 1024
-            g_all, nx_all, nz_all, nx_, nz_, gap_, ci_, cj_, ci_2, cj_2 = _candidate_scratch(cand_cap)
-        nc = filter_into(x_m, rb, p.cx, p.cz, p.R, p.alert, cand_i, cand_j, g_all, nx_all, nz_all, ci_, cj_,
-                         nx_, nz_, gap_)
-        ci = ci_[:nc]
-        cj = cj_[:nc]
-        gap = gap_[:nc]
-        t3 = _clock(prof)
-        timers[T_FILTER] += t3 - t2
+            filt = _filter_scratch(cand_cap)
+            fill = _contact_buffer(cand_cap)
+            spare = _contact_buffer(cand_cap)
+        nc = filter_into(x_m, rb, p.cx, p.cz, p.R, p.alert, cand_i, cand_j, filt.gap_all, filt.nx_all,
+                         filt.nz_all, fill.i, fill.j, filt.nx, filt.nz, filt.gap)
+        found = Contacts(i=fill.i[:nc], j=fill.j[:nc], nx=filt.nx[:nc], nz=filt.nz[:nc], gap=filt.gap[:nc])
+        now = ContactList(i=found.i, j=found.j, pn=fill.pn[:nc], pt=fill.pt[:nc])
+        t = _lap(timers, T_FILTER, t, prof)
         if nc > contact_cap:
             contact_cap = nc + nc // 4 + 1024
-            C_, Cp_, cip_, cjp_, perm_, group_, overlap_, pn_, pt_, pn_2, pt_2 = _contact_scratch(contact_cap)
-        C = C_[:nc]
-        pn = pn_[:nc]
-        pt = pt_[:nc]
-        hits = warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt)
-        t31 = _clock(prof)
-        timers[T_WARM] += t31 - t3
-        n_closed = assemble(ci, cj, nx_[:nc], nz_[:nc], gap, x_m, V0, V, rb, im, iI, p.cx, p.cz, p.omega, h,
-                            theta, p.e_bead, p.e_wall, p.mu_bead, p.mu_wall, p.restore, p.restore_free, C)
-        t32 = _clock(prof)
-        timers[T_ASSEMBLE] += t32 - t31
-        apply_warm_start(C, ci, cj, pn, pt, V, rb, im, iI)
-        t4 = _clock(prof)
-        timers[T_APPLY] += t4 - t32
-        perm = perm_[:nc]
+            work = _step_scratch(contact_cap)
+        C = work.C[:nc]
+        hits = warm_start(now.i, now.j, prev.i, prev.j, prev.pn, prev.pt, now.pn, now.pt)
+        t = _lap(timers, T_WARM, t, prof)
+        n_closed = assemble(found, x_m, V0, bodies, p, C)
+        t = _lap(timers, T_ASSEMBLE, t, prof)
+        apply_warm_start(C, now, bodies)
+        t = _lap(timers, T_APPLY, t, prof)
+        perm = work.perm[:nc]
         straight = _stretches(nc, p.interleave, p.min_stretch) == 1
         if splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
             # one domain in list order: the identity permutation, swept in place
             _identity(perm)
-            Cp, cip, cjp = C, ci, cj
-            t5 = _clock(prof)
-            timers[T_ORDER] += t5 - t4
-            it, err = nlgs_serial(ci, cj, C, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric,
-                                  p.criterion, p.v_ref)
+            table = SweepTable(perm=perm, C=C, i=now.i, j=now.j)
+            t = _lap(timers, T_ORDER, t, prof)
+            it, err = nlgs_serial(table, bodies, p.nlgs)
         else:
-            starts = domain_order_into(ci, cj, x_m, splits, n, p.order, upx, upz, p.interleave, p.min_stretch,
-                                       dom, group_[:nc], perm)
-            t41 = _clock(prof)
-            timers[T_ORDER] += t41 - t4
-            Cp = Cp_[:nc]
-            cip = cip_[:nc]
-            cjp = cjp_[:nc]
-            gather(perm, C, ci, cj, Cp, cip, cjp)
-            t5 = _clock(prof)
-            timers[T_GATHER] += t5 - t41
+            starts = domain_order_into(now.i, now.j, x_m, splits, n, p.order, upx, upz, p.interleave,
+                                       p.min_stretch, dom, work.group[:nc], perm)
+            t = _lap(timers, T_ORDER, t, prof)
+            table = SweepTable(perm=perm, C=work.C_sweep[:nc], i=work.i_sweep[:nc], j=work.j_sweep[:nc])
+            gather(perm, C, now.i, now.j, table.C, table.i, table.j)
+            t = _lap(timers, T_GATHER, t, prof)
             if splits.shape[0] == 0:  # one domain: the same sweeps without a parallel region each
-                it, err = nlgs_serial(cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax, p.symmetric,
-                                      p.criterion, p.v_ref)
+                it, err = nlgs_serial(table, bodies, p.nlgs)
             else:
-                it, err = nlgs_domains(starts, cip, cjp, Cp, V, rb, im, iI, p.tol, p.max_it, p.relax,
-                                       p.symmetric, p.criterion, p.v_ref)
-        t6 = _clock(prof)
-        timers[T_NLGS] += t6 - t5
-        max_overlap, sum_overlap, n_overlap = finish(perm, Cp, cip, cjp, V, rb, gap, h, theta, pn, pt, x, x_m,
-                                                     overlap_[:nc])
-        timers[T_FINISH] += _clock(prof) - t6
+                it, err = nlgs_domains(starts, table, bodies, p.nlgs)
+        t = _lap(timers, T_NLGS, t, prof)
+        max_overlap, sum_overlap, n_overlap = finish(table, bodies, x_m, found.gap, p, now.pn, now.pt,
+                                                     work.overlap[:nc])
+        _lap(timers, T_FINISH, t, prof)
         stats[k, S_SWEEPS] = it
         stats[k, S_RESIDUAL] = err
         stats[k, S_CONTACTS] = nc
@@ -639,12 +693,6 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers):
         stats[k, S_MAX_OVERLAP] = max_overlap
         stats[k, S_SUM_OVERLAP] = sum_overlap
         stats[k, S_N_OVERLAP] = n_overlap
-        prev_i = ci
-        prev_j = cj
-        prev_pn = pn
-        prev_pt = pt
-        ci_, ci_2 = ci_2, ci_  # the next step writes the other set
-        cj_, cj_2 = cj_2, cj_
-        pn_, pn_2 = pn_2, pn_
-        pt_, pt_2 = pt_2, pt_
-    return ContactList(prev_i, prev_j, prev_pn, prev_pt), Verlet(cand_i, cand_j, x_build, cand_state)
+        prev = now
+        fill, spare = spare, fill  # the next step writes the other buffer
+    return prev, Verlet(cand_i, cand_j, x_build, cand_state)

@@ -121,9 +121,9 @@ class Solver:
         self.symmetric = int(s.symmetric)
         self.interleave = int(s.interleave)
         # profile = True: self.timers accumulates the wall time (s) of each phase of a step
-        # (names in _nlgs.PHASE_NAMES); off by default (no clock is read)
+        # (a _nlgs.PhaseTimes); off by default (no clock is read)
         self.profile = False
-        self.timers = np.zeros(_nlgs.N_PHASES)
+        self.timers = _nlgs.PhaseTimes()
         self.R = config.drum.radius
         self.center = (0.0, 0.0)
         self.gravity = (0.0, -config.gravity) if gravity is None else (float(gravity[0]), float(gravity[1]))
@@ -236,11 +236,25 @@ class Solver:
                               iI=np.append(self.inv_I[perm], 0.0))
         return perm, inv, bodies
 
+    def _step_params(self, alert: float):
+        """The scalars of a step (a :data:`_nlgs.StepParams`) for the alert distance (m) given."""
+        m = self.config.materials
+        d_max = 2.0 * float(self.state.radius.max())
+        f = float
+        rule = _nlgs.SweepRule(tol=f(self.tol), max_it=int(self.max_it), criterion=int(self.criterion),
+                               v_ref=f(self.v_ref), relax=f(self.relax), symmetric=int(self.symmetric))
+        return _nlgs.StepParams(
+            gx=f(self.gravity[0]), gz=f(self.gravity[1]), cx=f(self.center[0]), cz=f(self.center[1]),
+            R=f(self.R), omega=f(self.omega), h=f(self.h), theta=f(self.theta),
+            e_bead=f(m.restitution_bead), e_wall=f(m.restitution_wall),
+            mu_bead=f(m.friction_bead), mu_wall=f(m.friction_wall),
+            alert=f(alert), cell=f(d_max + alert), nlgs=rule, restore=f(self.restore),
+            restore_free=f(self.restore_free), skin=f(self.skin), order=int(self.order),
+            interleave=int(self.interleave), min_stretch=int(self.MIN_STRETCH), profile=int(self.profile))
+
     def _advance(self, n_steps: int) -> None:
         st = self.state
-        m = self.config.materials
         n = st.position.shape[0]
-        d_max = 2.0 * float(st.radius.max())
         left = int(n_steps)
         while left > 0:
             k = min(left, self.CHUNK)
@@ -254,22 +268,13 @@ class Solver:
                 self._cand_alert = alert
                 self._cand_perm = perm
             rows = np.zeros((k, _nlgs.N_STATS))
-            f = float
-            params = _nlgs.StepParams(
-                gx=f(self.gravity[0]), gz=f(self.gravity[1]), cx=f(self.center[0]), cz=f(self.center[1]),
-                R=f(self.R), omega=f(self.omega), h=f(self.h), theta=f(self.theta),
-                e_bead=f(m.restitution_bead), e_wall=f(m.restitution_wall),
-                mu_bead=f(m.friction_bead), mu_wall=f(m.friction_wall),
-                alert=f(alert), cell=f(d_max + alert), tol=f(self.tol), max_it=int(self.max_it),
-                criterion=int(self.criterion), v_ref=f(self.v_ref),
-                relax=f(self.relax), restore=f(self.restore), restore_free=f(self.restore_free),
-                skin=f(self.skin), order=int(self.order), symmetric=int(self.symmetric),
-                interleave=int(self.interleave), min_stretch=int(self.MIN_STRETCH),
-                profile=int(self.profile))
+            seconds = np.zeros(_nlgs.N_PHASES)  # the phases' wall time in this call (with profile)
             verlet = _nlgs.Verlet(cand_i=self._cand_i, cand_j=self._cand_j, x_build=self._x_build,
                                   state=self._cand_state)
-            last, verlet = _nlgs.run_steps(k, bodies, params, splits, _nlgs.ContactList(pi, pj, ppn, ppt),
-                                           rows, verlet, self.timers)
+            last, verlet = _nlgs.run_steps(k, bodies, self._step_params(alert), splits,
+                                           _nlgs.ContactList(pi, pj, ppn, ppt), rows, verlet, seconds)
+            if self.profile:
+                self.timers.add(seconds)
             self._cand_i, self._cand_j = verlet.cand_i, verlet.cand_j
             self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = self._relabel(*last, perm, n, n)
             st.position[perm] = x
