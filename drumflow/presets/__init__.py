@@ -2,9 +2,10 @@
 
 ``paper.toml`` and ``quick.toml`` in this folder are :func:`render` of the
 presets of :mod:`drumflow.sim.config` (every key, its unit, meaning and
-allowed range); ``tests/cli/test_config.py`` checks that they are current and
-load back to exactly the preset.  After changing a preset or a key, rewrite
-them with ``python -m drumflow.presets``.
+allowed range, from the table of the keys in :mod:`drumflow.sim._config_table`);
+``tests/cli/test_config.py`` checks that they are current and load back to
+exactly the preset.  After changing a preset or a key, rewrite them with
+``python -m drumflow.presets``.
 """
 
 from __future__ import annotations
@@ -13,62 +14,13 @@ import sys
 from dataclasses import fields
 from importlib import resources
 
+from ..sim._config_table import CONFIG_KEYS, SECTIONS
+
 __all__ = ["KEYS", "SECTIONS", "render", "shipped", "names"]
 
-# What each section and key means, with the allowed range that drumflow.sim.config enforces.
-SECTIONS = {
-    "drum": "The drum: a circle turning about its centre, counter-clockwise for rpm > 0.",
-    "beads": "The disks: diameters uniform in [d_min, d_max].",
-    "materials": "Contact laws: Newton restitution and Coulomb friction, bead-bead and bead-wall.",
-    "solver": "Moreau-Jean time stepping and the nonlinear Gauss-Seidel (NLGS) contact solver.",
-    "protocol": "Fill, settle at rest, turn through the transient, then record frames evenly.",
-}
-KEYS = {
-    "gravity": "gravity (m/s^2), along -z; allowed (0, inf)",
-    "seed": "random seed of the packing; allowed [0, 9223372036854775807]",
-    "drum.diameter": "inner diameter (m); allowed (0, inf)",
-    "drum.rpm": "rotation speed (rpm, + counter-clockwise); allowed [-120, 120]",
-    "beads.count": "number of disks; allowed [1, 10000000], and they must fit in the drum at packing 0.8",
-    "beads.d_min": "smallest diameter (m); allowed (0, inf)",
-    "beads.d_max": "largest diameter (m); allowed [d_min, drum radius)",
-    "beads.density": "density (kg/m^3); allowed (0, inf)",
-    "beads.fill": "solid area fraction of the drum (disk area / drum area), derived from count; give fill "
-                  "instead of count to keep the drum equally full when the diameters change "
-                  "(count = round(fill x drum area / mean disk area)); allowed (0, 0.76]",
-    "materials.restitution_bead": "normal restitution between beads; allowed [0, 1]",
-    "materials.restitution_wall": "normal restitution bead-wall; allowed [0, 1]",
-    "materials.friction_bead": "Coulomb friction coefficient between beads; allowed [0, 10]",
-    "materials.friction_wall": "Coulomb friction coefficient bead-wall; allowed [0, 10]",
-    "solver.dt": "time step (s); allowed (0, 0.1]",
-    "solver.theta": "theta of the theta-method; allowed (0, 1]",
-    "solver.tolerance": "NLGS stops when the RMS impulse change between sweeps over the RMS impulse is below it; "
-                        "allowed (0, 1]",
-    "solver.criterion": "NLGS stopping rule: \"impulse\" (tolerance) or \"velocity\" (velocity_tolerance); "
-                        "allowed impulse, velocity",
-    "solver.velocity_tolerance": "velocity rule: stop when the RMS change of the contacts' relative velocities "
-                                 "over a sweep is below this, in sqrt(g d_mean); allowed (0, 1]",
-    "solver.max_iterations": "NLGS sweep cap per step (steps that hit it are counted); allowed [1, 10000000]",
-    "solver.alert": "contact detection distance, as a fraction of d_min; allowed (0, 1]",
-    "solver.relaxation": "over-relaxation of the local update; allowed (0, 2)",
-    "solver.domains": "groups of equal bead count along x swept in parallel (results depend on it, not on "
-                      "threads); allowed [1, 256]",
-    "solver.threads": "numba threads (0 = numba's default); allowed [0, 1024]",
-    "solver.order": "sweep order inside each domain: \"list\" (bead index) or \"gravity\" (from the top of the "
-                    "pile down); allowed list, gravity",
-    "solver.symmetric": "every second NLGS sweep runs backwards (symmetric Gauss-Seidel); allowed true, false",
-    "solver.interleave": "each domain's sweep takes its contacts from this many stretches of the order in turn "
-                         "(1 = straight through; 4 is about 26 % faster per sweep, see docs/results.md 2c); "
-                         "allowed [1, 64]",
-    "solver.guard_overlap": "the run stops when an overlap or a bead's exit through the wall exceeds this fraction "
-                            "of d_min; allowed (0, 1]",
-    "solver.guard_capped_share": "the run stops when more than this share of the steps hit max_iterations; "
-                                 "allowed [0, 1]",
-    "protocol.settle_time": "longest settling at rest (s); allowed [0, 10000]",
-    "protocol.settle_speed": "settling ends when every bead is slower than this (m/s); allowed (0, inf)",
-    "protocol.transient_turns": "drum turns before recording starts; allowed [0, 10000]",
-    "protocol.record_turns": "drum turns over which frames are recorded; allowed (0, 10000]",
-    "protocol.frames": "frames recorded, evenly spaced; allowed [1, 10000000]",
-}
+# What each section and key means, with the allowed range that drumflow.sim.config enforces: both
+# written from the one table of the keys (drumflow.sim._config_table)
+KEYS = {name: key.comment() for name, key in CONFIG_KEYS.items()}
 
 
 def names() -> list[str]:

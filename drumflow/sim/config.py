@@ -2,7 +2,8 @@
 
 Two presets: ``paper`` (the drum of Bonamy et al.; every value in drumflow/presets/paper.toml) and
 ``quick`` (same beads and materials in a smaller drum, for demos and tests).
-All values are SI.  Every value is checked on construction and a bad one is
+All values are SI.  Every value is checked on construction against the table of the keys
+(:mod:`drumflow.sim._config_table`: type, range, unit, meaning of each) and a bad one is
 refused with a :class:`~drumflow.types.DrumflowError` that names the key, the
 value and the allowed range.
 """
@@ -15,9 +16,9 @@ import math
 import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
 
 from ..types import DrumflowError, rpm_to_rad_s
+from ._config_table import FILL_MAX, check
 
 __all__ = [
     "DrumConfig",
@@ -33,44 +34,17 @@ __all__ = [
     "with_overrides",
     "count_for_fill",
     "read_toml",
+    "FILL_MAX",
 ]
 
 
-def _check(key: str, value: Any, *, lo=None, hi=None, lo_open=False, hi_open=False, kind=float):
-    """Refuse a value of the wrong type or outside [lo, hi] with a one-line message."""
-    if kind is int:
-        ok_type = isinstance(value, int) and not isinstance(value, bool)
-    elif kind is float:
-        ok_type = isinstance(value, (int, float)) and not isinstance(value, bool)
-    elif kind is bool:
-        ok_type = isinstance(value, bool)
-    else:
-        ok_type = isinstance(value, kind)
-    if not ok_type:
-        raise DrumflowError(
-            f"config: {key} = {value!r} has the wrong type: expected {kind.__name__}"
-        )
-    if kind in (int, float):
-        if not math.isfinite(value):
-            raise DrumflowError(f"config: {key} = {value!r} must be a finite number")
-        lo_bad = lo is not None and (value <= lo if lo_open else value < lo)
-        hi_bad = hi is not None and (value >= hi if hi_open else value > hi)
-        if lo_bad or hi_bad:
-            left = "(" if (lo_open or lo is None) else "["
-            right = ")" if (hi_open or hi is None) else "]"
-            lo_s = "-inf" if lo is None else f"{lo:g}"
-            hi_s = "inf" if hi is None else f"{hi:g}"
-            raise DrumflowError(
-                f"config: {key} = {value!r} is out of range: allowed {left}{lo_s}, {hi_s}{right}"
-            )
-
-
-def _check_choice(key: str, value: Any, choices: tuple[str, ...]) -> None:
-    """Refuse a value that is not a string or not one of ``choices`` with a one-line message."""
-    _check(key, value, kind=str)
-    if value not in choices:
-        allowed = ", ".join(repr(c) for c in choices)
-        raise DrumflowError(f"config: {key} = {value!r} is not one of {allowed}")
+def _check_fields(part, section: str | None = None) -> None:
+    """Check every plain field of the dataclass ``part`` against the table (``section.name`` keys);
+    the sections of a :class:`SimConfig` are checked on their own construction."""
+    for f in fields(part):
+        value = getattr(part, f.name)
+        if not dataclasses.is_dataclass(value):
+            check(f"{section}.{f.name}" if section else f.name, value)
 
 
 @dataclass(frozen=True)
@@ -81,8 +55,7 @@ class DrumConfig:
     rpm: float = 6.0
 
     def __post_init__(self):
-        _check("drum.diameter", self.diameter, lo=0.0, lo_open=True)
-        _check("drum.rpm", self.rpm, lo=-120.0, hi=120.0)
+        _check_fields(self, "drum")
 
     @property
     def radius(self) -> float:
@@ -104,14 +77,11 @@ class BeadConfig:
     density: float = 2700.0
 
     def __post_init__(self):
-        _check("beads.count", self.count, lo=1, hi=10_000_000, kind=int)
-        _check("beads.d_min", self.d_min, lo=0.0, lo_open=True)
-        _check("beads.d_max", self.d_max, lo=0.0, lo_open=True)
+        _check_fields(self, "beads")
         if self.d_max < self.d_min:
             raise DrumflowError(
                 f"config: beads.d_max = {self.d_max!r} is out of range: allowed [beads.d_min = {self.d_min!r}, inf)"
             )
-        _check("beads.density", self.density, lo=0.0, lo_open=True)
 
     @property
     def d_mean(self) -> float:
@@ -123,9 +93,6 @@ class BeadConfig:
         return math.pi / 12.0 * (self.d_min**2 + self.d_min * self.d_max + self.d_max**2)
 
 
-FILL_MAX = 0.76  # a fill above it cannot fit: packing 0.80 in 95 % of the drum (SimConfig's check)
-
-
 def count_for_fill(fill: float, drum_diameter: float, beads: BeadConfig) -> int:
     """Bead count whose disks cover ``fill`` of the drum's area (``beads.fill``, docs/formats.md).
 
@@ -133,7 +100,7 @@ def count_for_fill(fill: float, drum_diameter: float, beads: BeadConfig) -> int:
     7183 disks of 3.0-3.6 mm in 45 cm, has 0.3873.  Keeping it while the diameters change
     keeps the drum equally full.
     """
-    _check("beads.fill", fill, lo=0.0, hi=FILL_MAX, lo_open=True)
+    check("beads.fill", fill)
     drum_area = math.pi * (0.5 * drum_diameter) ** 2
     return max(1, round(fill * drum_area / beads.mean_area))
 
@@ -148,57 +115,34 @@ class MaterialConfig:
     friction_wall: float = 0.95
 
     def __post_init__(self):
-        _check("materials.restitution_bead", self.restitution_bead, lo=0.0, hi=1.0)
-        _check("materials.restitution_wall", self.restitution_wall, lo=0.0, hi=1.0)
-        _check("materials.friction_bead", self.friction_bead, lo=0.0, hi=10.0)
-        _check("materials.friction_wall", self.friction_wall, lo=0.0, hi=10.0)
+        _check_fields(self, "materials")
 
 
 @dataclass(frozen=True)
 class SolverConfig:
     """Moreau-Jean time stepping and the nonlinear Gauss-Seidel contact solver.
 
-    dt          : time step (s); 1e-3 s from the convergence study (docs/results.md):
-                  2e-3 s lowers the surface speed beyond the seed-to-seed noise
-    theta       : theta-method parameter, in (0, 1]
-    tolerance   : NLGS stops when the quadratic mean of the impulse change between sweeps,
-                  relative to the quadratic mean of the impulses, falls below it; 1e-3 from
-                  the convergence study (LMGC90's 1.666e-4 costs 7x the sweeps and changes
-                  slope, surface speed and T by less than their noise)
-    criterion   : the stopping rule: "impulse" (``tolerance`` above) or "velocity": stop when
-                  the RMS change of the contacts' relative velocities over a sweep, in
-                  sqrt(g d_mean), falls below ``velocity_tolerance``.  For a given impulse
-                  tolerance the velocity measure is 2.4x it on a 1.4k-bead drum, 6x on the
-                  paper drum and 8x on a 28k-bead one (docs/results.md, section 2c): the
-                  velocity rule asks deeper piles for more sweeps
-    velocity_tolerance : the velocity rule's tolerance (6e-3 is the paper drum's impulse 1e-3)
-    max_iterations : iteration cap per step (steps that hit it are counted)
-    alert       : alert distance for contact detection, as a fraction of d_min
-    relaxation  : over-relaxation factor of the local update, in (0, 2)
-    domains     : the beads are cut along x into this many groups of equal count; the
-                  contacts inside each group are swept in parallel, the contacts between
-                  groups after them (1 = one serial sweep).  Results depend on this number,
-                  never on the number of threads.
-    threads     : numba threads (0 = numba's default)
-    order       : sweep order inside each domain: "list" (bead index) or "gravity" (contacts
-                  from the top of the pile down, the way the weight is passed on)
-    symmetric   : every second sweep runs backwards (symmetric Gauss-Seidel)
-    interleave  : each domain's sweep takes its contacts from this many equal stretches of
-                  the order in turn (1 = straight through, the default).  Consecutive updates
-                  then touch distant beads, so the CPU overlaps them instead of waiting for the
-                  previous update of the same bead: 4 makes a sweep about 35 % cheaper for the
-                  same sweep count and the same solution per step; but over 30 packings of the
-                  paper drum on 2 domains it gave a slope 0.13 +- 0.06 deg lower than the
-                  straight sweep (p = 0.047; within the seed noise of a tolerance-5e-4
-                  reference, where the straight sweep is closer: docs/results.md, section 2c),
-                  so it is not the default.  Stretches keep
-                  at least 1024 contacts: drums of fewer than about 700 beads per domain are
-                  swept straight through whatever the setting
-    guard_overlap : the run stops (frames so far kept) when a contact overlaps by more than
-                  this fraction of d_min at the end of a step, or a bead leaves the drum by
-                  more; NaN velocities or positions always stop it
-    guard_capped_share : the run stops when more than this share of the steps (counted
-                  after the first 200 of a phase) hit the iteration cap
+    What each key does, its unit and range: :data:`~drumflow.sim._config_table.CONFIG_KEYS`
+    (``drumflow config`` prints them).  Why the defaults are what they are; the measurements are in
+    docs/results.md:
+
+    dt, tolerance : from the convergence studies (sections 2a, 2b): a larger step moves the
+                  measured flow beyond its seed-to-seed noise, a smaller tolerance costs more
+                  sweeps without moving it
+    criterion   : "impulse"; for a given impulse tolerance the velocity measure grows with the
+                  depth of the pile, so the velocity rule asks deeper piles for more sweeps
+                  (section 2c); velocity_tolerance 6e-3 matches the impulse 1e-3 on the paper drum
+    domains     : results depend on this number, never on the number of threads
+    interleave  : consecutive updates of an interleaved sweep touch distant beads, so the CPU
+                  overlaps them instead of waiting for the previous update of the same bead: the
+                  same sweep count and solution per step for less wall time per step (section 3a),
+                  but a slightly lower slope over many packings of the paper drum (section 2c), so
+                  the default is 1 (straight through).  Stretches keep at least Solver.MIN_STRETCH
+                  contacts: small drums are swept straight through whatever the setting
+    guard_overlap : the run stops (frames so far kept) when a contact overlaps by more than this
+                  fraction of d_min at the end of a step, or a bead leaves the drum by more; NaN
+                  velocities or positions always stop it
+    guard_capped_share : counted after the first 200 steps of a phase
     """
 
     dt: float = 1.0e-3
@@ -218,33 +162,13 @@ class SolverConfig:
     guard_capped_share: float = 0.9
 
     def __post_init__(self):
-        _check("solver.dt", self.dt, lo=0.0, hi=0.1, lo_open=True)
-        _check("solver.theta", self.theta, lo=0.0, hi=1.0, lo_open=True)
-        _check("solver.tolerance", self.tolerance, lo=0.0, hi=1.0, lo_open=True)
-        _check_choice("solver.criterion", self.criterion, ("impulse", "velocity"))
-        _check("solver.velocity_tolerance", self.velocity_tolerance, lo=0.0, hi=1.0, lo_open=True)
-        _check("solver.max_iterations", self.max_iterations, lo=1, hi=10_000_000, kind=int)
-        _check("solver.alert", self.alert, lo=0.0, hi=1.0, lo_open=True)
-        _check("solver.relaxation", self.relaxation, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
-        _check("solver.domains", self.domains, lo=1, hi=256, kind=int)
-        _check("solver.threads", self.threads, lo=0, hi=1024, kind=int)
-        _check_choice("solver.order", self.order, ("list", "gravity"))
-        _check("solver.symmetric", self.symmetric, kind=bool)
-        _check("solver.interleave", self.interleave, lo=1, hi=64, kind=int)
-        _check("solver.guard_overlap", self.guard_overlap, lo=0.0, hi=1.0, lo_open=True)
-        _check("solver.guard_capped_share", self.guard_capped_share, lo=0.0, hi=1.0)
+        _check_fields(self, "solver")
 
 
 @dataclass(frozen=True)
 class ProtocolConfig:
-    """Fill, settle at rest, rotate the transient, then record frames evenly.
-
-    settle_time     : maximum settling time at rest (s)
-    settle_speed    : settling ends when every bead is slower than this (m/s)
-    transient_turns : drum turns before recording starts
-    record_turns    : drum turns over which frames are recorded
-    frames          : number of frames recorded, evenly spaced over the recording
-    """
+    """Fill, settle at rest, rotate the transient, then record frames evenly (each key:
+    :data:`~drumflow.sim._config_table.CONFIG_KEYS`)."""
 
     settle_time: float = 3.0
     settle_speed: float = 2.0e-3
@@ -253,11 +177,7 @@ class ProtocolConfig:
     frames: int = 400
 
     def __post_init__(self):
-        _check("protocol.settle_time", self.settle_time, lo=0.0, hi=1e4)
-        _check("protocol.settle_speed", self.settle_speed, lo=0.0, lo_open=True)
-        _check("protocol.transient_turns", self.transient_turns, lo=0.0, hi=1e4)
-        _check("protocol.record_turns", self.record_turns, lo=0.0, hi=1e4, lo_open=True)
-        _check("protocol.frames", self.frames, lo=1, hi=10_000_000, kind=int)
+        _check_fields(self, "protocol")
 
 
 @dataclass(frozen=True)
@@ -273,8 +193,7 @@ class SimConfig:
     seed: int = 0
 
     def __post_init__(self):
-        _check("gravity", self.gravity, lo=0.0, lo_open=True)
-        _check("seed", self.seed, lo=0, hi=2**63 - 1, kind=int)
+        _check_fields(self)  # gravity, seed
         if self.beads.d_max >= self.drum.radius:
             raise DrumflowError(
                 f"config: beads.d_max = {self.beads.d_max!r} is out of range: "
