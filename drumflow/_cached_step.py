@@ -15,7 +15,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "one_step_problem"]
+__all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "one_step_problem", "serial_sweeps"]
 
 
 def load_state(state_file):
@@ -59,10 +59,8 @@ def rebuild_step(state_file, steps_before=50):
     d_max = 2.0 * float(st.radius.max())
     ci_, cj_ = _detect.candidate_pairs(x_m, b.rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin)
     ci, cj, nx, nz, gap = _detect.filter_candidates(x_m, b.rb, 0.0, 0.0, s.R, alert, ci_, cj_)
-    m = sim.config.materials
     C = np.empty((ci.shape[0], _nlgs.N_COLS))
-    _nlgs.assemble(ci, cj, nx, nz, gap, x_m, V0, V, b.rb, b.im, b.iI, 0.0, 0.0, s.omega, s.h, s.theta,
-                   m.restitution_bead, m.restitution_wall, m.friction_bead, m.friction_wall, 0.0, 0.0, C)
+    _nlgs.assemble(_nlgs.Contacts(i=ci, j=cj, nx=nx, nz=nz, gap=gap), x_m, V0, b, s._step_params(alert), C)
     C[:, _nlgs.PN] = 0.0
     C[:, _nlgs.PT] = 0.0
     return SimpleNamespace(sim=sim, solver=s, n=n, perm=perm, inv=inv, ci=ci, cj=cj, C=C, V=V, rb=b.rb,
@@ -88,7 +86,7 @@ def with_warm_start(p, pn, pt):
 
     C = p.C.copy()
     V = p.V.copy()
-    _nlgs.apply_warm_start(C, p.ci, p.cj, pn, pt, V, p.rb, p.im, p.iI)
+    _nlgs.apply_warm_start(C, _nlgs.ContactList(p.ci, p.cj, pn, pt), _nlgs.Bodies(p.x, V, p.rb, p.im, p.iI))
     return C, V
 
 
@@ -98,3 +96,13 @@ def one_step_problem(state_file):
     pn, pt, _ = warm_impulses(p, p.last)
     C, V = with_warm_start(p, pn, pt)
     return p.ci, p.cj, C, V, p.rb, p.im, p.iI, p.d
+
+
+def serial_sweeps(ci, cj, C, V, rb, im, iI, tol, max_it):
+    """(sweeps, final norm) of the solver's one-thread NLGS in list order on (C, V), updated in place:
+    plain Gauss-Seidel, the impulse stopping rule."""
+    from .sim import _nlgs
+
+    rule = _nlgs.SweepRule(tol=tol, max_it=max_it, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=1.0, symmetric=0)
+    return _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(ci.shape[0]), C, ci, cj),
+                             _nlgs.Bodies(x=None, V=V, rb=rb, im=im, iI=iI), rule)

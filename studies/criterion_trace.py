@@ -21,7 +21,7 @@ import sys
 import numpy as np
 from numba import njit
 
-from drumflow._cached_step import one_step_problem
+from drumflow._cached_step import one_step_problem, serial_sweeps
 from drumflow.sim._nlgs import MU, PN, PT, TARGET, WNN_INV, WTT_INV, _apply, _relative_velocity
 
 
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     ci, cj, C, V, rb, im, iI, d = one_step_problem(args.state)
     # the replica must be the solver's sweep
     C1, V1, C2, V2 = C.copy(), V.copy(), C.copy(), V.copy()
-    _nlgs.nlgs_serial(ci, cj, C1, V1, rb, im, iI, 0.0, 5, 1.0, 0, _nlgs.CRIT_IMPULSE, 1.0)
+    serial_sweeps(ci, cj, C1, V1, rb, im, iI, 0.0, 5)
     for _ in range(5):
         _traced_sweep(ci, cj, C2, V2, rb, im, iI)
     scale = np.abs(C1[:, _nlgs.PN]).max()

@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
 
-    from drumflow._cached_step import rebuild_step, warm_impulses, with_warm_start
+    from drumflow._cached_step import rebuild_step, serial_sweeps, warm_impulses, with_warm_start
     from drumflow.sim import _nlgs
 
     p = rebuild_step(args.state)
@@ -34,8 +34,7 @@ def main(argv=None) -> int:
 
     def solve(pn, pt, tol, sweeps):
         Cq, Vq = with_warm_start(p, pn, pt)
-        it, _ = _nlgs.nlgs_serial(p.ci, p.cj, Cq, Vq, p.rb, p.im, p.iI, tol, sweeps, 1.0, 0, _nlgs.CRIT_IMPULSE,
-                                  1.0)
+        it, _ = serial_sweeps(p.ci, p.cj, Cq, Vq, p.rb, p.im, p.iI, tol, sweeps)
         return it, Vq
 
     _, v_best = solve(pn1, pt1, 1e-9, 20000)
