@@ -13,7 +13,7 @@ from drumflow.closure import ClosureWarning, closure
 from drumflow.plots import figures as F
 from drumflow.plots.report import _ALL_SPEEDS, _PER_SPEED
 from drumflow.plots.style import style
-from tests.closure.test_newton import consistent_fields
+from tests.closure.test_consistency_2d import consistent_fields
 
 NOTE_COLOR = "#b00000"
 
