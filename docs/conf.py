@@ -11,7 +11,7 @@ import os
 import sys
 from importlib.metadata import version as _version
 
-sys.path.insert(0, os.path.abspath(".."))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 project = "drumflow"
 author = "the drumflow developers"
@@ -23,6 +23,7 @@ extensions = [
     "myst_nb",  # Markdown pages (MyST) and executed notebooks
     "sphinx.ext.autodoc",
     "sphinx.ext.mathjax",
+    "sphinx.ext.napoleon",  # the docstrings are numpydoc
     "sphinx.ext.viewcode",
 ]
 source_suffix = {".md": "myst-nb"}
@@ -37,6 +38,15 @@ nb_execution_timeout = 600
 nb_execution_raise_on_error = True
 nb_merge_streams = True
 
+# numpydoc docstrings (numpy style only): parameters and attributes as field lists, the types they
+# state shown with them (the signatures' annotations only where a docstring gives none)
+napoleon_google_docstring = False
+napoleon_numpy_docstring = True
+napoleon_use_param = True
+napoleon_use_rtype = False
+napoleon_use_ivar = True
+napoleon_include_init_with_doc = False
+
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
@@ -48,12 +58,24 @@ html_theme_options = {"description": "Euler-like closure of a rotating-drum gran
                       "fixed_sidebar": True}
 
 
+# a numpydoc section: its name on one line, underlined by dashes on the next
+_NUMPYDOC_SECTIONS = ("parameters", "other parameters", "returns", "yields", "receives", "raises", "warns",
+                      "warnings", "attributes", "methods", "see also", "notes", "references", "examples")
+
+
+def is_numpydoc(lines):
+    """Whether a docstring (its lines, dedented) has a numpydoc section, i.e. napoleon renders it."""
+    return any(a.strip().lower() in _NUMPYDOC_SECTIONS and len(b.strip()) >= 3 and set(b.strip()) == {"-"}
+               for a, b in zip(lines, lines[1:]))
+
+
 def _docstring_verbatim(app, what, name, obj, options, lines):
-    """drumflow's docstrings are plain text (one ``name : meaning (unit)`` per line, as the source
-    reads), not reStructuredText: the API pages show them as written, in a literal block."""
-    if lines:
+    """A docstring that is not numpydoc is plain text (one ``name : meaning (unit)`` per line, as the
+    source reads), not reStructuredText: the API pages show it as written, in a literal block.
+    Runs before napoleon (priority 400 < 500), which then leaves the block alone."""
+    if lines and not is_numpydoc(lines):
         lines[:] = ["::", ""] + ["    " + line for line in lines] + [""]
 
 
 def setup(app):
-    app.connect("autodoc-process-docstring", _docstring_verbatim)
+    app.connect("autodoc-process-docstring", _docstring_verbatim, priority=400)
