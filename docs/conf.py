@@ -38,18 +38,24 @@ nb_execution_timeout = 600
 nb_execution_raise_on_error = True
 nb_merge_streams = True
 
-# numpydoc docstrings (numpy style only): parameters and attributes as field lists, the types they
-# state shown with them (the signatures' annotations only where a docstring gives none)
+# numpydoc docstrings (numpy style only): Parameters and a dataclass's Attributes as compact field
+# lists, with the types the docstring states
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True
 napoleon_use_param = True
-napoleon_use_rtype = False
+napoleon_use_rtype = True
 napoleon_use_ivar = True
 napoleon_include_init_with_doc = False
 
 autodoc_member_order = "bysource"
+# the types in the description: the docstring's; the annotations only for the return type and
+# where a docstring names no type (not a second list of parameters, types only, under each dataclass)
 autodoc_typehints = "description"
-autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
+autodoc_typehints_description_target = "documented_params"
+# no flags here: a flag given any value, even False, is switched on ("undoc-members": False listed
+# every undocumented dataclass field again after its Attributes section; "show-inheritance": False
+# wrote "Bases: object" under each class)
+autodoc_default_options = {"members": True}
 
 html_theme = "alabaster"
 html_static_path: list[str] = []

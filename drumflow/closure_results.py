@@ -88,19 +88,59 @@ class FlowResult:
 class EOSResult:
     """Equation of state nu = nu* + K nu* T/(z cos theta) (closure step "eos").
 
-    K, K_err (1)              : K and its standard error
-    nu_star, nu_star_err (1)  : nu* and its standard error
-    slope, slope_err (1)      : S = K nu* and its standard error
-    cov_nu_slope (1)          : covariance of (nu*, S)
-    n_cells (1)               : cells in the fit
-    chi2_red (1)              : weighted residual variance per degree of freedom
-    surface_exclusion_d (d), wall_exclusion_d (d), min_count (samples) : the cell selection
-    cells                     : "pile" (every cell past the bands) or "flowing" (flowing phase
-                                only): which selection K and nu* above come from
-    K_pile, K_pile_err, nu_star_pile, nu_star_pile_err, n_cells_pile (1) : the fit over the pile
-    K_flowing, ..., n_cells_flowing (1) : the fit over the flowing cells alone (NaN if impossible)
-    used (z, x) (1)           : 1 where the cell entered the fit
-    T_ref (z, x) (g d)        : T_ref = -z cos(theta)/K, NaN above the free surface
+    Attributes
+    ----------
+    K : float
+        K of the fit ``cells`` names (1).
+    K_err : float
+        Standard error of K (1).
+    nu_star : float
+        nu* of that fit (1).
+    nu_star_err : float
+        Standard error of nu* (1).
+    slope : float
+        S = K nu* (1).
+    slope_err : float
+        Standard error of S (1).
+    cov_nu_slope : float
+        Covariance of (nu*, S) (1).
+    n_cells : float
+        Cells in the fit (1).
+    chi2_red : float
+        Weighted residual variance per degree of freedom (1).
+    surface_exclusion_d : float
+        The cell selection: cells at least this far below the free surface (d).
+    wall_exclusion_d : float
+        The cell selection: cells at least this far from the wall (d).
+    min_count : float
+        The cell selection: cells with at least this many samples (samples).
+    cells : {"pile", "flowing"}
+        "pile" (every cell past the bands) or "flowing" (flowing phase only): which selection K
+        and nu* above come from.
+    K_pile : float
+        K of the fit over the pile (1).
+    K_pile_err : float
+        Its standard error (1).
+    nu_star_pile : float
+        nu* of the fit over the pile (1).
+    nu_star_pile_err : float
+        Its standard error (1).
+    n_cells_pile : float
+        Cells in the fit over the pile (1).
+    K_flowing : float
+        K of the fit over the flowing cells alone (1; NaN if impossible).
+    K_flowing_err : float
+        Its standard error (1; NaN if impossible).
+    nu_star_flowing : float
+        nu* of the fit over the flowing cells alone (1; NaN if impossible).
+    nu_star_flowing_err : float
+        Its standard error (1; NaN if impossible).
+    n_cells_flowing : float
+        Cells in the fit over the flowing cells alone (1; NaN if impossible).
+    used : ndarray, shape (z, x), or None
+        1 where the cell entered the fit (1).
+    T_ref : ndarray, shape (z, x), or None
+        T_ref = -z cos(theta)/K, NaN above the free surface (g d).
     """
 
     K: float = _scalar("K", "1")
@@ -361,19 +401,51 @@ class Check2DResult:
 
 @dataclass(frozen=True, eq=False)
 class SpreadResult:
-    """The per-speed quantities (STUDY_QUANTITIES) of the data with one subset left out at a time,
-    to give each its error from the data themselves (docs/method.md, "Error bars").
+    """The per-speed quantities of the data with one subset left out at a time.
 
-    kind      : "time blocks" (consecutive blocks of frames of one run) or "packings" (the runs
-                merged into the file); every leave-one-out set is analysed on the axes of the whole
-    n_subsets, frames_per_subset (mean) : how many subsets, of how many frames
-    <quantity> : (subset,) the quantity with subset k left out, in its STUDY_QUANTITIES unit (NaN
-                where that closure step failed)
+    They give each quantity (STUDY_QUANTITIES) its error from the data themselves (docs/method.md,
+    "Error bars"). :meth:`error` is the delete-one jackknife standard error,
+    sqrt((n-1)/n sum (v_k - mean v)^2): the error of the whole when the subsets are independent
+    (frames decorrelate within about one frame, docs/results.md, "Statistics"), valid for the
+    nonlinear numbers too (fits, R2, a maximum), which a subset alone would bias.
 
-    :meth:`error` is the delete-one jackknife standard error, sqrt((n-1)/n sum (v_k - mean v)^2):
-    the error of the whole when the subsets are independent (frames decorrelate within about
-    one frame, docs/results.md, "Statistics"), valid for the nonlinear numbers too (fits, R2,
-    a maximum), which a subset alone would bias.
+    Each quantity's attribute (``K_pile`` ... ``R2_G``) holds, on the dimension ``subset``, the
+    quantity with subset k left out, in its STUDY_QUANTITIES unit (NaN where that closure step
+    failed); None when not recorded.
+
+    Attributes
+    ----------
+    kind : {"time blocks", "packings"}
+        "time blocks" (consecutive blocks of frames of one run) or "packings" (the runs merged
+        into the file); every leave-one-out set is analysed on the axes of the whole.
+    n_subsets : float
+        How many subsets.
+    frames_per_subset : float
+        Of how many frames (mean).
+    K_pile : ndarray, shape (subset,), or None
+        K (pile cells) (1).
+    K_flowing : ndarray, shape (subset,), or None
+        K (flowing cells) (1).
+    nu_star : ndarray, shape (subset,), or None
+        nu* (1).
+    slope_deg : ndarray, shape (subset,), or None
+        Free-surface slope (deg).
+    layer_d : ndarray, shape (subset,), or None
+        Flowing layer at x = 0 (d).
+    surface_speed : ndarray, shape (subset,), or None
+        Max surface speed (sqrt(g d)).
+    a_flow : ndarray, shape (subset,), or None
+        a of F = a psi, flowing (g d / (d sqrt(g d))).
+    b_flow : ndarray, shape (subset,), or None
+        b of G = b, flowing (sqrt(g/d)).
+    c_static : ndarray, shape (subset,), or None
+        c of F = c psi^2, static (g d / (d sqrt(g d))^2).
+    d_static : ndarray, shape (subset,), or None
+        d of G = d psi, static (1 / d^2).
+    R2_F : ndarray, shape (subset,), or None
+        R2 of F (1).
+    R2_G : ndarray, shape (subset,), or None
+        R2 of G (1).
     """
 
     kind: str = _scalar("spread_kind", "", "")
@@ -393,7 +465,23 @@ class SpreadResult:
     R2_G: np.ndarray | None = _array("spread_R2_G", "1", ("subset",))
 
     def values(self, name: str) -> np.ndarray:
-        """The finite leave-one-out values of quantity ``name``."""
+        """The finite leave-one-out values of quantity ``name``.
+
+        Parameters
+        ----------
+        name : str
+            A quantity of STUDY_QUANTITIES.
+
+        Returns
+        -------
+        ndarray
+            Its finite values, one per subset (empty when not recorded).
+
+        Raises
+        ------
+        DrumflowError
+            When ``name`` is not a quantity of STUDY_QUANTITIES.
+        """
         from drumflow.types import STUDY_QUANTITIES, DrumflowError
 
         if name not in STUDY_QUANTITIES:
@@ -403,7 +491,23 @@ class SpreadResult:
         return v[np.isfinite(v)]
 
     def error(self, name: str) -> float:
-        """Jackknife standard error of ``name`` (NaN with fewer than 2 finite values)."""
+        """Jackknife standard error of ``name`` (NaN with fewer than 2 finite values).
+
+        Parameters
+        ----------
+        name : str
+            A quantity of STUDY_QUANTITIES.
+
+        Returns
+        -------
+        float
+            sqrt((n-1)/n sum (v_k - mean v)^2) over its n finite values, in its STUDY_QUANTITIES unit.
+
+        Raises
+        ------
+        DrumflowError
+            When ``name`` is not a quantity of STUDY_QUANTITIES.
+        """
         v = self.values(name)
         if v.size < 2:
             return _NAN
@@ -414,13 +518,29 @@ class SpreadResult:
 class SteadyResult:
     """The stationarity test of the recorded frames, per run (docs/method.md, "Steady state").
 
-    test    : the rule, in words
-    frames  : (series_run,) frames of each run
-    steady  : (series_run,) 1 when the run's recorded frames pass, 0 when they start in a transient
-    mser_<observable>     : (series_run,) MSER-5 truncation of that observable (frames)
-    head_z_<observable>   : (series_run,) the truncated head's mean against the rest's, over their
-                            combined error
-    (observables: kinetic_energy, slope_deg, layer_d)
+    Each array has one value per run, on the dimension ``series_run``; the observables are
+    kinetic_energy, slope_deg and layer_d.
+
+    Attributes
+    ----------
+    test : str
+        The rule, in words.
+    frames : ndarray, shape (series_run,), or None
+        Frames of each run.
+    steady : ndarray, shape (series_run,), or None
+        1 when the run's recorded frames pass, 0 when they start in a transient.
+    mser_kinetic_energy : ndarray, shape (series_run,), or None
+        MSER-5 truncation of the kinetic energy (frames).
+    mser_slope_deg : ndarray, shape (series_run,), or None
+        MSER-5 truncation of the slope (frames).
+    mser_layer_d : ndarray, shape (series_run,), or None
+        MSER-5 truncation of the layer thickness (frames).
+    head_z_kinetic_energy : ndarray, shape (series_run,), or None
+        The kinetic energy's truncated head's mean against the rest's, over their combined error.
+    head_z_slope_deg : ndarray, shape (series_run,), or None
+        The same for the slope.
+    head_z_layer_d : ndarray, shape (series_run,), or None
+        The same for the layer thickness.
     """
 
     test: str = _scalar("steady_test", "", "")
@@ -434,11 +554,28 @@ class SteadyResult:
     head_z_layer_d: np.ndarray | None = _array("steady_head_z_layer_d", "1", ("series_run",))
 
     def unsteady_runs(self) -> list[int]:
-        """Indices of the runs whose recorded frames start in a transient."""
+        """Indices of the runs whose recorded frames start in a transient.
+
+        Returns
+        -------
+        list of int
+            The runs (indices along ``series_run``) with ``steady`` 0; empty when not recorded.
+        """
         return [int(i) for i in np.flatnonzero(np.asarray(self.steady, float) < 0.5)] if self.steady is not None else []
 
     def why(self, run: int) -> str:
-        """One line: which observables drift in run ``run`` and where MSER ends their transient."""
+        """One line: which observables drift in run ``run`` and where MSER ends their transient.
+
+        Parameters
+        ----------
+        run : int
+            Index of the run (along ``series_run``).
+
+        Returns
+        -------
+        str
+            The run's frames, then per observable its transient (frames) and head z.
+        """
         parts = []
         for name in ("kinetic_energy", "slope_deg", "layer_d"):
             t = float(np.asarray(getattr(self, f"mser_{name}"))[run])
@@ -481,25 +618,41 @@ _STEP_ATTR = {s.name: s.attr for s in CLOSURE_STEPS}
 class ClosureResult:
     """Outcome of the closure analysis (docs/method.md, "Closure and consistency"), paper units.
 
-    steps    : step name (STEP_NAMES) -> StepStatus; a step that failed or was skipped has its
-               part None (the 2D check keeps its part when it did not converge: the last iterates)
-    eos      : EOSResult (K, nu*, T_ref)
-    fpsi     : FResult (F bins and its smoothing spline)
-    gpsi     : GResult (G bins)
-    collapse : CollapseResult (R2, RMS, null model)
-    forms1d  : Forms1DResult (the paper's 1D forms, profiles at x = 0)
-    check2d  : Check2DResult (the 2D problem for psi)
-    flow     : FlowResult (flowing-layer thickness, surface speed, mean flowing T)
-    spread   : SpreadResult (the per-speed quantities of time blocks or packings; None when the
-               fields were not analysed in subsets)
-    steady   : SteadyResult (stationarity of the recorded frames per run; None without Fields.series)
-    options  : the closure options used (name -> value), for the record
-    extra_scalars, extra_arrays : entries of a file that no part claims (foreign or older
-               files), kept so that a file round-trips
-
     The step of each part is in CLOSURE_STEPS. The properties K, K_err, nu_star, nu_star_err,
     psi_bin, psi_edges, F, G, F_count, R2_F, R2_G give the core numbers (NaN or empty when their
     step failed); ``scalars`` and ``arrays`` are the flat views under the fields file's names.
+
+    Attributes
+    ----------
+    steps : mapping of str to StepStatus
+        Step name (STEP_NAMES) -> StepStatus; a step that failed or was skipped has its part None
+        (the 2D check keeps its part when it did not converge: the last iterates).
+    eos : EOSResult or None
+        K, nu*, T_ref.
+    fpsi : FResult or None
+        F bins and its smoothing spline.
+    gpsi : GResult or None
+        G bins.
+    collapse : CollapseResult or None
+        R2, RMS, null model.
+    forms1d : Forms1DResult or None
+        The paper's 1D forms, profiles at x = 0.
+    check2d : Check2DResult or None
+        The 2D problem for psi.
+    flow : FlowResult or None
+        Flowing-layer thickness, surface speed, mean flowing T.
+    spread : SpreadResult or None
+        The per-speed quantities of time blocks or packings; None when the fields were not
+        analysed in subsets.
+    steady : SteadyResult or None
+        Stationarity of the recorded frames per run; None without Fields.series.
+    options : mapping of str to object
+        The closure options used (name -> value), for the record.
+    extra_scalars : mapping of str to object
+        Scalar entries of a file that no part claims (foreign or older files), kept so that a
+        file round-trips.
+    extra_arrays : mapping of str to (dims, ndarray)
+        Array entries of a file that no part claims, kept likewise.
     """
 
     steps: Mapping[str, StepStatus] = field(default_factory=dict)
@@ -547,7 +700,19 @@ class ClosureResult:
         return np.full(self.psi_bin.shape, np.nan)
 
     def status(self, step: str) -> StepStatus:
-        """The StepStatus of ``step``; "ok" for a part read from a file that records no status."""
+        """The StepStatus of ``step``; "ok" for a part read from a file that records no status.
+
+        Parameters
+        ----------
+        step : str
+            A step name (STEP_NAMES).
+
+        Returns
+        -------
+        StepStatus
+            The recorded status; else "ok" when the step's part is there, "skipped" ("not recorded")
+            when it is not.
+        """
         if step in self.steps:
             return self.steps[step]
         part = getattr(self, _STEP_ATTR[step])
@@ -559,8 +724,16 @@ class ClosureResult:
         return {k: self.steps[k] for k in STEP_NAMES if k in self.steps and not self.steps[k].ok}
 
     def problems(self) -> str:
-        """One line naming the steps that are not ok and why (steps with the same outcome grouped);
-        '' when every step is ok. A 2D check switched off by the user is not a problem."""
+        """One line naming the steps that are not ok and why ('' when every step is ok).
+
+        Steps with the same outcome are grouped. A 2D check switched off by the user is not a problem.
+
+        Returns
+        -------
+        str
+            ``<steps> <status> (<reason>)`` per group (no parentheses without a reason), joined by "; ";
+            '' when every step is ok.
+        """
         groups: dict[tuple[str, str], list[str]] = {}
         for k, st in self.failed_steps.items():
             if k == "consistency_2d" and st.status == "skipped" and st.reason.startswith("switched off"):
@@ -571,9 +744,20 @@ class ClosureResult:
 
     # -- flat views (the fields file's names), computed by drumflow.io
     def flatten(self) -> tuple[dict, dict, dict]:
-        """(scalars, arrays, units): every part under its file name; arrays as (dims, values);
-        units of the arrays. The core variables psi_bin, psi_edges, F, G, F_count are not in
-        ``arrays`` (write_fields writes them itself, as the properties give them)."""
+        """Every part under its file name: ``(scalars, arrays, units)``.
+
+        The core variables psi_bin, psi_edges, F, G, F_count are not in ``arrays`` (write_fields
+        writes them itself, as the properties give them).
+
+        Returns
+        -------
+        scalars : dict
+            Name -> value, under the fields file's attribute names.
+        arrays : dict
+            Name -> (dims, values).
+        units : dict
+            Units of the arrays.
+        """
         from drumflow.io._closure_flat import closure_to_flat
 
         return closure_to_flat(self)

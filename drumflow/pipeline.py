@@ -51,17 +51,23 @@ MAX_TIME_BLOCKS = 100
 class AnalysisOptions:
     """How trajectories are coarse-grained (every option of ``drumflow analyze``).
 
-    theta_deg   : free-surface slope (deg) to use; None measures it from the data
-    threshold   : flowing phase where vx > threshold (sqrt(g d))
-    cell        : cell side (units of d)
-    temperature : "paper" (cell mean velocity subtracted) or "local" (mean velocity
-                  interpolated at the bead)
-    velocity    : bead velocity of a frame: "end" (end of the time step) or "step_mean"
-                  (displacement over the step / dt, as the paper recorded; needs a
-                  trajectory written by drumflow's simulator)
-    time_blocks : one trajectory: the closure is also run on this many consecutive blocks of
-                  its frames, whose spread gives every per-speed number its error (0: not);
-                  several trajectories: each is a subset (docs/method.md, "Error bars")
+    Attributes
+    ----------
+    theta_deg : float or None
+        Free-surface slope (deg) to use; None measures it from the data.
+    threshold : float
+        Flowing phase where vx > threshold (sqrt(g d)).
+    cell : float
+        Cell side (units of d).
+    temperature : {"paper", "local"}
+        "paper" (cell mean velocity subtracted) or "local" (mean velocity interpolated at the bead).
+    velocity : {"end", "step_mean"}
+        Bead velocity of a frame: "end" (end of the time step) or "step_mean" (displacement over
+        the step / dt, as the paper recorded; needs a trajectory written by drumflow's simulator).
+    time_blocks : int
+        One trajectory: the closure is also run on this many consecutive blocks of its frames,
+        whose spread gives every per-speed number its error (0: not); several trajectories: each
+        is a subset (docs/method.md, "Error bars").
     """
 
     theta_deg: float | None = None
@@ -568,8 +574,33 @@ def report_files(paths: Sequence, out_dir, *, force: bool = False, progress: boo
 
 
 def report(items: Sequence, out_dir, **options) -> dict:
-    """The report of (Fields, ClosureResult) pairs (drumflow.plots.report), with the study they make
-    and every quantity's error bar (drumflow.closure.trends, docs/method.md "Parameter studies")."""
+    """The report of (Fields, ClosureResult) pairs, the study they make and every quantity's error bar.
+
+    The figures, tables, summary.json and report.html are drumflow.plots.report's; the study and the
+    error bars are drumflow.closure.trends' (docs/method.md, "Parameter studies"), with the reference
+    ensemble's seed spread and time-block factors (drumflow.io.reference).
+
+    Parameters
+    ----------
+    items : sequence of (Fields, ClosureResult)
+        The pairs, one per rotation speed or study point.
+    out_dir : str or Path
+        Output directory (created if missing; files in it are replaced).
+    **options
+        Passed on to drumflow.plots.report (``formats``, ``progress``, ``scatter_study``,
+        ``scatter_floor``); ``scatter_floor`` defaults to the one drumflow ships.
+
+    Returns
+    -------
+    dict
+        ``{"figures": {name: {fmt: path}}, "summary": path, "html": path, "files": [paths]}``.
+
+    Raises
+    ------
+    DrumflowError
+        When an item is not a (Fields, ClosureResult) pair, there is none, or an option is bad
+        (drumflow.plots.report refuses them, naming the item).
+    """
     from .closure.trends import analyse_study, uncertainty
     from .io.reference import read_block_factors, read_scatter_floor, read_seed_spread
     from .plots import report as draw

@@ -44,9 +44,20 @@ class DrumflowError(ValueError):
     """A user-facing error: the message names the file, key or value at fault.
 
     The CLI prints it on one line and exits non-zero, without a traceback.
-    reason : what kind of failure, for callers that act on it: one of REASONS --
-             CORRUPT (an unreadable file), LOCKED (open for writing by another process),
-             OTHER_FILE (any other file error), or NOT_A_FILE_ERROR ("").
+
+    Parameters
+    ----------
+    message : str
+        The one-line message.
+    reason : str
+        What kind of failure, one of REASONS (see ``reason`` below).
+
+    Attributes
+    ----------
+    reason : str
+        What kind of failure, for callers that act on it: one of REASONS -- CORRUPT (an unreadable
+        file), LOCKED (open for writing by another process), OTHER_FILE (any other file error), or
+        NOT_A_FILE_ERROR ("").
     """
 
     CORRUPT = "corrupt"
@@ -66,10 +77,16 @@ class DrumflowError(ValueError):
 class Drum:
     """The rigid circular drum, lab frame, SI.
 
-    radius  : inner radius R (m)
-    center  : (x, z) of the drum centre (m)
-    omega   : angular velocity (rad/s), positive counter-clockwise
-    gravity : gravity vector (m/s^2), normally (0, -9.81)
+    Attributes
+    ----------
+    radius : float
+        Inner radius R (m).
+    center : tuple of float
+        (x, z) of the drum centre (m).
+    omega : float
+        Angular velocity (rad/s), positive counter-clockwise.
+    gravity : tuple of float
+        Gravity vector (m/s^2), normally (0, -9.81).
     """
 
     radius: float
@@ -92,14 +109,22 @@ class Drum:
 class Frame:
     """One recorded instant of a trajectory, lab frame, SI.
 
-    step             : time-step index
-    time             : simulated time (s)
-    position         : (N, 2) bead centres (m)
-    velocity         : (N, 2) bead velocities of that step (m/s)
-    angular_velocity : (N,) spins (rad/s, +CCW) or None when unknown
-    step_mean_velocity : (N, 2) displacement over the frame's last time step divided by the
-                       step (m/s): the velocity averaged over the step, which is what the
-                       paper's code recorded; None when not recorded (imports)
+    Attributes
+    ----------
+    step : int
+        Time-step index.
+    time : float
+        Simulated time (s).
+    position : ndarray, shape (N, 2)
+        Bead centres (m).
+    velocity : ndarray, shape (N, 2)
+        Bead velocities of that step (m/s).
+    angular_velocity : ndarray, shape (N,), or None
+        Spins (rad/s, +CCW); None when unknown.
+    step_mean_velocity : ndarray, shape (N, 2), or None
+        Displacement over the frame's last time step divided by the step (m/s): the velocity
+        averaged over the step, which is what the paper's code recorded; None when not recorded
+        (imports).
     """
 
     step: int
@@ -131,26 +156,63 @@ class Snapshot:
 class Fields:
     """Coarse-grained fields on square cells of side d, analysis axes, paper units.
 
-    Arrays on the grid have shape (nz, nx); ``x`` and ``z`` are the cell
-    centres (units of d) with z = 0 on the free surface and z < 0 in the pile.
-    Cells with no sample hold NaN (``count`` 0).
+    Arrays on the grid have shape (nz, nx); ``x`` and ``z`` are the cell centres (units of d) with
+    z = 0 on the free surface and z < 0 in the pile. Cells with no sample hold NaN (``count`` 0).
+    docs/formats.md (section 4) gives the fields file that holds them.
 
-    vx, vz : mean drum-frame velocity (sqrt(g d))
-    T      : granular temperature (g d)
-    nu     : Voronoi volume fraction (-)
-    q      : vorticity, q = dz vx - dx vz (sqrt(g/d))
-    psi    : stream function, vx = dz psi, psi = 0 on the wall (d sqrt(g d))
-    count  : number of samples (bead-frames) per cell
-    phase  : 1 flowing (vx > threshold), 0 static, NaN outside
-    theta_deg : free-surface slope used for the axes (degrees)
-    origin_m  : lab position (m) of the analysis origin
-    drum_radius_d : drum radius in units of d (wall at distance R from the centre)
-    center_d  : drum centre on the analysis axes (units of d)
-    variances : optional per-cell variances (name -> (nz, nx)) for error bars
-    series    : optional per-frame observables (name -> (n_frames,)): time_s (s), run (index of
-                the run merged in order), kinetic_energy (g d), slope_deg (deg), layer_d (d);
-                drumflow.coarse.observables, for the steady-state test
-    attrs     : everything else worth keeping (method choices, tallies)
+    Attributes
+    ----------
+    x : ndarray, shape (nx,)
+        Cell centres along the free surface (units of d).
+    z : ndarray, shape (nz,)
+        Cell centres along its normal, z = 0 on the free surface, z < 0 in the pile (units of d).
+    vx : ndarray, shape (nz, nx)
+        Mean drum-frame velocity along x (sqrt(g d)).
+    vz : ndarray, shape (nz, nx)
+        Mean drum-frame velocity along z (sqrt(g d)).
+    T : ndarray, shape (nz, nx)
+        Granular temperature (g d).
+    nu : ndarray, shape (nz, nx)
+        Voronoi volume fraction (-).
+    q : ndarray, shape (nz, nx)
+        Vorticity, q = dz vx - dx vz (sqrt(g/d)).
+    psi : ndarray, shape (nz, nx)
+        Stream function, vx = dz psi, psi = 0 on the wall (d sqrt(g d)).
+    count : ndarray, shape (nz, nx)
+        Number of samples (bead-frames) per cell.
+    phase : ndarray, shape (nz, nx)
+        1 flowing (vx > threshold), 0 static, NaN outside.
+    theta_deg : float
+        Free-surface slope used for the axes (degrees).
+    omega_rpm : float
+        Drum speed (rpm, + counter-clockwise).
+    d_mean_m : float
+        Mean bead diameter d (m).
+    g : float
+        Gravity (m/s^2).
+    n_frames : int
+        Frames coarse-grained.
+    n_runs : int
+        Runs coarse-grained.
+    threshold : float
+        Flowing-phase threshold on vx (sqrt(g d)).
+    origin_m : tuple of float
+        Lab position (m) of the analysis origin.
+    drum_radius_d : float
+        Drum radius in units of d (wall at distance R from the centre).
+    center_d : tuple of float
+        Drum centre on the analysis axes (units of d).
+    snapshot : Snapshot or None
+        Per-bead values of one frame (None for none; ``snapshot_frame`` of
+        :func:`drumflow.coarse_grain`).
+    variances : mapping of str to ndarray
+        Optional per-cell variances (name -> (nz, nx)) for error bars.
+    series : mapping of str to ndarray
+        Optional per-frame observables (name -> (n_frames,)): time_s (s), run (index of the run
+        merged in order), kinetic_energy (g d), slope_deg (deg), layer_d (d);
+        drumflow.coarse.observables, for the steady-state test.
+    attrs : mapping of str to object
+        Everything else worth keeping (method choices, tallies).
     """
 
     x: np.ndarray
@@ -285,10 +347,18 @@ from .closure_results import (  # noqa: E402
 class Run:
     """One trajectory held in memory: the drum, the bead diameters and its frames.
 
-    Anything with the attributes ``drum``, ``diameter`` and a ``frames()``
-    method that returns a fresh iterator of :class:`Frame` can stand in for a
-    Run (``drumflow.io`` returns such a reader for H5MD files, so frames
-    stream from disk and can be read more than once).
+    Anything with the attributes ``drum``, ``diameter`` and a ``frames()`` method that returns a
+    fresh iterator of :class:`Frame` can stand in for a Run (``drumflow.io`` returns such a reader
+    for H5MD files, so frames stream from disk and can be read more than once).
+
+    Attributes
+    ----------
+    drum : Drum
+        The drum (lab frame, SI).
+    diameter : ndarray, shape (N,)
+        Bead diameters (m).
+    frame_list : tuple of Frame
+        The frames; ``frames()`` returns a fresh iterator over them.
     """
 
     drum: Drum

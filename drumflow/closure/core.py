@@ -123,13 +123,36 @@ def closure(fields: Fields, options: ClosureOptions | Mapping | None = None, *, 
             **overrides) -> ClosureResult:
     """Closure analysis of coarse-grained fields (docs/method.md), paper units.
 
-    options   : ClosureOptions (or a mapping of its fields); keyword overrides on top
-                (e.g. ``n_bins=30``, ``solve_2d=False``, ``eos_exclude={"wall_d": 3}``)
-    strict    : raise ClosureStepError at the first step that fails, instead of recording it
-    Returns a ClosureResult whose ``steps`` say, per step, ok / partial / failed / skipped and
-    why; emits one ClosureWarning listing the steps that are not ok. Raises DrumflowError (one
-    line) only for unusable input: inconsistent shapes, uneven grid, a slope outside (-90, 90),
-    a bad option.
+    Parameters
+    ----------
+    fields : Fields
+        The coarse-grained fields.
+    options : ClosureOptions, mapping or None
+        ClosureOptions (or a mapping of its fields); None for the defaults. The keyword overrides
+        apply on top.
+    strict : bool
+        Raise ClosureStepError at the first step that fails, instead of recording it.
+    **overrides
+        Options on top of ``options`` (e.g. ``n_bins=30``, ``solve_2d=False``,
+        ``eos_exclude={"wall_d": 3}``).
+
+    Returns
+    -------
+    ClosureResult
+        Its ``steps`` say, per step, ok / partial / failed / skipped and why.
+
+    Warns
+    -----
+    ClosureWarning
+        One, listing the steps that are not ok.
+
+    Raises
+    ------
+    DrumflowError
+        One line, only for unusable input: inconsistent shapes, uneven grid, a slope outside
+        (-90, 90), a bad option.
+    ClosureStepError
+        With ``strict``, at the first step that fails.
     """
     opts = ClosureOptions.make(options, **overrides)
     fields = with_threshold(fields, opts.threshold)

@@ -30,27 +30,44 @@ def _bad(name, value, allowed):
 class ClosureOptions:
     """Options of :func:`drumflow.closure.closure` (defaults = docs/method.md).
 
-    eos_surface_d, eos_wall_d (d) : EOS cells at least this far below the free surface / from the wall
-    eos_min_count (samples)       : EOS cells with at least this many samples
-    eos_min_cells (1)             : fewest cells the EOS fit accepts
-    eos_weights                   : "count" (weight = samples, default) or "equal"
-    eos_cells                     : "pile" (every cell that passes the bands, default) or
-                                    "flowing" (the flowing phase only: the window where the
-                                    paper's Fig. 3 has its spread, docs/results.md); K and nu* of
-                                    both are always recorded (K_pile, K_flowing)
-    n_bins (1)                    : logarithmic psi bins for F and G
-    psi_range (d sqrt(g d))       : (lo, hi) of the bins, or None (psi_lo_quantile .. max)
-    psi_lo_quantile (1)           : count-weighted quantile of the positive psi giving the lowest edge
-    smoothing                     : penalty of the smoothing splines of F and G in psi, None = GCV
-    min_bin_cells (1)             : bins with fewer cells stay in F and G but not in the smooth fits
-    threshold (sqrt(g d))         : phase threshold (flowing where v_x > threshold); None keeps
-                                    the fields' own phase
-    solve_2d                      : run the 2D consistency check
-    representations               : the smooth F, G the 2D check is solved with ("spline", "forms",
-                                    "logspline"); the first is also reported under the file's
-                                    headline names (newton_converged, psi_pred, ...)
-    tol (1)                       : 2D convergence: relative residual <= tol
-    max_iter (1)                  : 2D solver steps at most
+    Attributes
+    ----------
+    eos_surface_d : float
+        EOS cells at least this far below the free surface (d).
+    eos_wall_d : float
+        EOS cells at least this far from the wall (d).
+    eos_min_count : int
+        EOS cells with at least this many samples (samples).
+    eos_min_cells : int
+        Fewest cells the EOS fit accepts (1).
+    eos_weights : {"count", "equal"}
+        "count" (weight = samples, default) or "equal".
+    eos_cells : {"pile", "flowing"}
+        "pile" (every cell that passes the bands, default) or "flowing" (the flowing phase only:
+        the window where the paper's Fig. 3 has its spread, docs/results.md); K and nu* of both
+        are always recorded (K_pile, K_flowing).
+    n_bins : int
+        Logarithmic psi bins for F and G (1).
+    psi_range : tuple of float or None
+        (lo, hi) of the bins (d sqrt(g d)), or None (psi_lo_quantile .. max).
+    psi_lo_quantile : float
+        Count-weighted quantile of the positive psi giving the lowest edge (1).
+    smoothing : float or None
+        Penalty of the smoothing splines of F and G in psi; None = GCV.
+    min_bin_cells : int
+        Bins with fewer cells stay in F and G but not in the smooth fits (1).
+    threshold : float or None
+        Phase threshold (sqrt(g d)): flowing where v_x > threshold; None keeps the fields' own
+        phase.
+    solve_2d : bool
+        Run the 2D consistency check.
+    representations : tuple of str
+        The smooth F, G the 2D check is solved with ("spline", "forms", "logspline"); the first is
+        also reported under the file's headline names (newton_converged, psi_pred, ...).
+    tol : float
+        2D convergence: relative residual <= tol (1).
+    max_iter : int
+        2D solver steps at most (1).
     """
 
     eos_surface_d: float = 2.0
@@ -115,6 +132,13 @@ class ClosureOptions:
                             min_count=self.eos_min_count, min_cells=self.eos_min_cells)
 
     def to_dict(self) -> dict[str, Any]:
+        """The options as plain values, name -> value (the record of ClosureResult.options).
+
+        Returns
+        -------
+        dict
+            Every field by name; ``psi_range`` and ``representations`` as lists.
+        """
         d = asdict(self)
         d["representations"] = list(self.representations)
         if self.psi_range is not None:
@@ -123,9 +147,28 @@ class ClosureOptions:
 
     @classmethod
     def make(cls, options: ClosureOptions | Mapping | None = None, **overrides) -> ClosureOptions:
-        """Options from an instance or mapping, with keyword overrides. ``eos_exclude`` (an
-        EOSExclusion or mapping of its fields) and the names ``newton_tol``/``newton_max_iter``
-        of earlier versions are accepted."""
+        """Options from an instance or mapping, with keyword overrides.
+
+        ``eos_exclude`` (an EOSExclusion or mapping of its fields) and the names
+        ``newton_tol``/``newton_max_iter`` of earlier versions are accepted.
+
+        Parameters
+        ----------
+        options : ClosureOptions, mapping or None
+            The base: an instance, a mapping of its fields, or None for the defaults.
+        **overrides
+            Fields to set on top of ``options``.
+
+        Returns
+        -------
+        ClosureOptions
+            The options, validated.
+
+        Raises
+        ------
+        DrumflowError
+            For an unknown option, or a value out of its range.
+        """
         if isinstance(options, ClosureOptions):
             base, kw = options, dict(overrides)
         else:  # a mapping's names are checked (and translated) as the keyword overrides are

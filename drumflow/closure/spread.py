@@ -30,11 +30,28 @@ def subset_spread(subsets: Sequence[Fields], options: ClosureOptions | None = No
                   kind: str = "time blocks", whole_frames: int | None = None) -> SpreadResult:
     """The per-speed quantities of each leave-one-out set (Fields on the axes of the whole).
 
-    options      : the closure options of the whole (the 2D check is switched off for the subsets)
-    kind         : "time blocks" or "packings" (recorded; see :class:`drumflow.types.SpreadResult`)
-    whole_frames : frames of the whole; each set's sample counts are scaled by whole_frames over
-                   its own frames, so that the closure's count thresholds (EOS cells, flow profile)
-                   keep the cells the whole keeps (weights are relative: unchanged)
+    Parameters
+    ----------
+    subsets : sequence of Fields
+        The leave-one-out sets, at least 2, each on the axes of the whole.
+    options : ClosureOptions or None
+        The closure options of the whole (the 2D check is switched off for the subsets).
+    kind : {"time blocks", "packings"}
+        Recorded; see :class:`drumflow.types.SpreadResult`.
+    whole_frames : int or None
+        Frames of the whole; each set's sample counts are scaled by whole_frames over its own
+        frames, so that the closure's count thresholds (EOS cells, flow profile) keep the cells
+        the whole keeps (weights are relative: unchanged).
+
+    Returns
+    -------
+    SpreadResult
+        Every per-speed quantity of each set; ``error`` gives its jackknife standard error.
+
+    Raises
+    ------
+    DrumflowError
+        For an unknown ``kind`` or fewer than 2 subsets.
     """
     if kind not in SUBSET_KINDS:
         raise DrumflowError(f"subset_spread: kind {kind!r} is not one of {', '.join(SUBSET_KINDS)}")

@@ -91,7 +91,24 @@ def halves_z(series) -> float:
 
 
 def steady_state(fields: Fields) -> SteadyResult | None:
-    """The stationarity test of every run of ``fields`` (None when the fields hold no per-frame series)."""
+    """The stationarity test of every run of ``fields`` (docs/method.md, "Steady state").
+
+    Parameters
+    ----------
+    fields : Fields
+        Fields whose ``series`` holds the per-frame observables kinetic_energy, slope_deg and
+        layer_d (``run`` tells the runs apart; without it the frames are one run).
+
+    Returns
+    -------
+    SteadyResult or None
+        The test per run; None when the fields hold no per-frame series.
+
+    Raises
+    ------
+    DrumflowError
+        When ``Fields.series`` lacks one of the observables.
+    """
     series = dict(fields.series)
     if not series:
         return None

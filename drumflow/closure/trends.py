@@ -56,14 +56,23 @@ def _attr(part, name) -> float:
 class Estimate:
     """A value with its standard error and where the error comes from.
 
-    source : "packings" (standard error over n >= 2 packings: of their mean, or the jackknife
-             of a file that merges them), "time blocks" (one packing: the jackknife over blocks
-             of its frames, times ``calibration``), "seed spread" (one packing: the
-             packing-to-packing standard deviation measured on a reference ensemble, relative,
-             times the value), "fit" (one packing: the fit's standard error, which understates
-             it) or "none"
-    calibration : for "time blocks", the factor applied to the jackknife so that it covers the
-             packing-to-packing spread, as measured on the reference ensemble (1: none needed)
+    Attributes
+    ----------
+    value : float
+        The value (the quantity's unit, STUDY_QUANTITIES).
+    error : float
+        Its standard error (same unit; NaN when there is none).
+    source : {"packings", "time blocks", "seed spread", "fit", "none"}
+        "packings" (standard error over n >= 2 packings: of their mean, or the jackknife of a
+        file that merges them), "time blocks" (one packing: the jackknife over blocks of its
+        frames, times ``calibration``), "seed spread" (one packing: the packing-to-packing
+        standard deviation measured on a reference ensemble, relative, times the value), "fit"
+        (one packing: the fit's standard error, which understates it) or "none".
+    n_packings : int
+        How many packings the value comes from.
+    calibration : float
+        For "time blocks", the factor applied to the jackknife so that it covers the
+        packing-to-packing spread, as measured on the reference ensemble (1: none needed).
     """
 
     value: float
@@ -162,14 +171,35 @@ def study_points(items: Sequence, keys: Sequence[str] | None = None,
                  seed_spread: dict | None = None, block_factor: dict | None = None) -> list[StudyPoint]:
     """Group (Fields, ClosureResult) pairs into study points, with an error bar per quantity.
 
-    Files with equal values of ``keys`` (default: :func:`study_keys`) are packings of one
-    point: its value is their mean and its error the standard error of that mean.  A point
-    of one file takes its error, in this order, from the jackknife over the packings it merges
-    or over the time blocks of its one packing (ClosureResult.spread; the time blocks' scaled by
-    ``block_factor``, quantity -> factor >= 1 that makes them cover the packing spread of a
-    reference ensemble), else from ``seed_spread`` (quantity -> relative packing-to-packing
-    standard deviation of a reference ensemble, divided by sqrt(n_runs) when the file merges
-    n_runs packings), else from the fit.
+    Files with equal values of ``keys`` are packings of one point: its value is their mean and
+    its error the standard error of that mean. A point of one file takes its error, in this
+    order, from the jackknife over the packings it merges or over the time blocks of its one
+    packing (ClosureResult.spread; the time blocks' scaled by ``block_factor``), else from
+    ``seed_spread``, else from the fit.
+
+    Parameters
+    ----------
+    items : sequence of (Fields, ClosureResult)
+        The pairs, one per fields file.
+    keys : sequence of str or None
+        The configuration keys that tell points apart (default: :func:`study_keys`).
+    seed_spread : dict or None
+        Quantity -> relative packing-to-packing standard deviation of a reference ensemble,
+        divided by sqrt(n_runs) when the file merges n_runs packings.
+    block_factor : dict or None
+        Quantity -> factor >= 1 that makes the time blocks' jackknife cover the packing spread of
+        a reference ensemble.
+
+    Returns
+    -------
+    list of StudyPoint
+        One per point (sorted by the key's value when there is one key), each quantity an
+        :class:`Estimate`.
+
+    Raises
+    ------
+    DrumflowError
+        When ``items`` is empty.
     """
     items = list(items)
     if not items:
@@ -223,8 +253,25 @@ def _single(name, value, f, r, seed_spread, block_factor=None) -> Estimate:
 def fit_law(x, y, err, quantity: str = "", key: str = "") -> Law:
     """The empirical law of y(x) with standard errors ``err``, chosen by AIC (docs/method.md).
 
-    Weighted least squares for each model; the 95 % intervals come from the covariance,
-    scaled by the reduced chi-square when it exceeds 1 (errors that understate the scatter).
+    Weighted least squares for each model; the 95 % intervals come from the covariance, scaled by
+    the reduced chi-square when it exceeds 1 (errors that understate the scatter).
+
+    Parameters
+    ----------
+    x, y : array_like
+        The points; those with a non-finite x, y or err, or err <= 0, are left out.
+    err : array_like
+        Standard errors of y.
+    quantity : str
+        The quantity's name, recorded in the Law.
+    key : str
+        The name of x (the study key), recorded in the Law.
+
+    Returns
+    -------
+    Law
+        Its ``kind`` ("constant", "linear", "power", "none" or "too few points": fewer than 3
+        distinct x), parameters and their 95 % intervals.
     """
     x, y, err = (np.asarray(a, float) for a in (x, y, err))
     ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(err) & (err > 0)

@@ -49,12 +49,27 @@ def coarse_grain(runs, *, theta_deg=None, threshold=0.2, cell=1.0, temperature="
                  progress=False, snapshot_frame=-1) -> Fields:
     """Coarse-grain runs sharing one drum into Fields (docs/method.md, "Coarse-graining"; paper units).
 
-    runs           : a Run-like object (drum, diameter (N,) m, frames()) or a sequence of them
-    theta_deg      : free-surface slope (deg) to use instead of measuring it
-    threshold      : flowing phase where vx > threshold (sqrt(g d))
-    cell           : cell side (units of d)
-    temperature    : "paper" (cell mean subtracted) or "local" (bilinear mean at the bead)
-    snapshot_frame : frame of the first run kept as Fields.snapshot (None for none)
+    Parameters
+    ----------
+    runs : Run or sequence of Run
+        A Run-like object (``drum``, ``diameter`` (N,) in m, ``frames()``) or a sequence of them.
+    theta_deg : float or None
+        Free-surface slope (deg) to use instead of measuring it; None measures it.
+    threshold : float
+        Flowing phase where vx > threshold (sqrt(g d)).
+    cell : float
+        Cell side (units of d).
+    temperature : {"paper", "local"}
+        "paper" (cell mean subtracted) or "local" (bilinear mean at the bead).
+    progress : bool
+        Show a progress bar for each pass over each run.
+    snapshot_frame : int or None
+        Frame of the first run kept as ``Fields.snapshot`` (None for none).
+
+    Returns
+    -------
+    Fields
+        The fields of all the runs together, on the analysis axes, paper units.
     """
     if isinstance(runs, (str, bytes)) or not hasattr(runs, "__iter__"):
         runs = [runs]

@@ -192,9 +192,29 @@ def _grid(where, name, a, shape) -> np.ndarray:
 def write_fields(path, fields: Fields, closure: ClosureResult | None = None, *, force: bool = False) -> Path:
     """Write fields (and the closure result, if any) to a NetCDF-4 file (engine h5netcdf).
 
-    Refuses to overwrite an existing file unless ``force``; the file is written
-    to a temporary name and moved into place, so a failure leaves no partial file.
-    Returns the path written.
+    The file is written to a temporary name and moved into place, so a failure leaves no
+    partial file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The fields file to write (docs/formats.md, section 4).
+    fields : Fields
+        The coarse-grained fields.
+    closure : ClosureResult or None
+        The closure result to store with them, if any.
+    force : bool
+        Overwrite an existing file; refused otherwise.
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    DrumflowError
+        One line, naming the file and the fault (e.g. it exists and ``force`` is not set).
     """
     path = prepare_output(path, force, "fields file")
     where = path
@@ -510,8 +530,23 @@ def _edges_from_bins(pb: np.ndarray) -> np.ndarray:
 def read_fields(path) -> tuple[Fields, ClosureResult | None]:
     """Read a fields file written by :func:`write_fields`: ``(fields, closure or None)``.
 
-    Raises a one-line :class:`DrumflowError` naming the file and the fault (not
-    an HDF5/NetCDF-4 file, missing variables or attributes, wrong dimensions).
+    Parameters
+    ----------
+    path : str or Path
+        The fields file (NetCDF-4, docs/formats.md, section 4).
+
+    Returns
+    -------
+    fields : Fields
+        The coarse-grained fields.
+    closure : ClosureResult or None
+        The closure result, None when the file holds none.
+
+    Raises
+    ------
+    DrumflowError
+        One line, naming the file and the fault (not an HDF5/NetCDF-4 file, missing variables or
+        attributes, wrong dimensions).
     """
     path = Path(path)
     ds = _open(path)

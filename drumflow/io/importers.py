@@ -146,7 +146,32 @@ def _diameters(diameter, n_beads: int | None):
 
 
 def import_trajectory(src, out, fmt: str, drum: Drum | None, **options) -> H5MDRun:
-    """Dispatch on ``fmt`` (one of IMPORT_FORMATS) for ``drumflow import``."""
+    """Dispatch on ``fmt`` (one of IMPORT_FORMATS) for ``drumflow import``.
+
+    Parameters
+    ----------
+    src : str, Path or sequence of them
+        The source file(s), as the format's importer takes them.
+    out : str or Path
+        The H5MD trajectory to write.
+    fmt : str
+        One of IMPORT_FORMATS ("lammps", "liggghts", "csv", "h5md", "vtk", "lmgc90"; any case,
+        "dump" reads as "lammps").
+    drum : Drum or None
+        The drum (SI); None only for "h5md" (an H5MD file may carry its drum).
+    **options
+        The options of the format's importer (e.g. :func:`import_vtk`'s).
+
+    Returns
+    -------
+    H5MDRun
+        The trajectory written, opened for reading.
+
+    Raises
+    ------
+    DrumflowError
+        One line: an unknown ``fmt``, no drum where one is needed, or the importer's refusal.
+    """
     key = str(fmt).lower()
     key = "lammps" if key in ("liggghts", "dump") else key
     if key not in _IMPORTERS:

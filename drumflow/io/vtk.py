@@ -170,11 +170,28 @@ def _write_text(path: Path, text: str) -> Path:
 def export_vtk(src_path, out_dir, *, force: bool = False, stride: int = 1) -> list[Path]:
     """Export an H5MD trajectory or a fields NetCDF file for ParaView.
 
-    src_path : RUN.h5 (H5MD) or FIELDS.nc (fields)
-    out_dir  : output directory (created if missing); existing output files
-               are refused unless ``force``
-    stride   : for trajectories, export every ``stride``-th frame
-    Returns the files written (the .pvd collection first for trajectories).
+    Parameters
+    ----------
+    src_path : str or Path
+        RUN.h5 (H5MD) or FIELDS.nc (fields).
+    out_dir : str or Path
+        Output directory (created if missing); existing output files are refused unless
+        ``force``.
+    force : bool
+        Replace existing output files.
+    stride : int
+        For trajectories, export every ``stride``-th frame.
+
+    Returns
+    -------
+    list of Path
+        The files written (the .pvd collection first for trajectories).
+
+    Raises
+    ------
+    DrumflowError
+        One line, naming the file and the fault (no such file, neither a trajectory nor a fields
+        file, existing output without ``force``).
     """
     src = Path(src_path)
     out = Path(out_dir)

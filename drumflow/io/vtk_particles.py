@@ -300,16 +300,44 @@ def import_vtk(src, out, drum: Drum, *, force: bool = False, plane: str | None =
                check_drum: bool = True) -> H5MDRun:
     """Import a particle series in VTK files (see the module docstring) into H5MD.
 
-    src       : one .pvd collection, or the frame files (one per frame; ordered by the number in
-                their names)
-    plane     : the two source axes of the drum plane (default: the two that vary when the third is
-                constant, as in a 2D run; refused when all three vary)
-    units     : si (default), mm, cgs, micro, nano: the files' lengths and times
-    timestep  : time = step x timestep, the step being the number in the file name (or the frame
-                index); overrides the times the files give
-    first_step : skip the frames before this step
-    columns   : {field: array name} or 'id=Ids,velocity=Velocy,...' for names of another layout
-    bodies    : LMGC90's BODIES.DAT, for the radii its VTK files lack
+    Parameters
+    ----------
+    src : str, Path or sequence of them
+        One .pvd collection, or the frame files (one per frame; ordered by the number in their
+        names).
+    out : str or Path
+        The H5MD trajectory to write.
+    drum : Drum
+        The drum (SI).
+    force : bool
+        Replace an existing ``out``.
+    plane : str or None
+        The two source axes of the drum plane (default: the two that vary when the third is
+        constant, as in a 2D run; refused when all three vary).
+    units : str or None
+        si (default), mm, cgs, micro, nano: the files' lengths and times.
+    timestep : float or None
+        Time = step x timestep, the step being the number in the file name (or the frame index);
+        overrides the times the files give.
+    first_step : int or None
+        Skip the frames before this step.
+    columns : dict or str or None
+        {field: array name} or 'id=Ids,velocity=Velocy,...' for names of another layout.
+    bodies : str, Path or None
+        LMGC90's BODIES.DAT, for the radii its VTK files lack.
+    check_drum : bool
+        Refuse beads whose edge lies beyond the drum wall by more than 2 % (a wrong plane, unit
+        or drum).
+
+    Returns
+    -------
+    H5MDRun
+        The trajectory written, opened for reading.
+
+    Raises
+    ------
+    DrumflowError
+        One line, naming the file and the fault.
     """
     V = _vtk()
     sources = [Path(p) for p in ([src] if isinstance(src, (str, Path)) else src)]

@@ -315,6 +315,29 @@ class Simulation:
 def simulate(config: SimConfig, *, progress: bool = False, record_history: bool = False) -> Simulation:
     """Set up one run of the drum; iterate the result to get its frames.
 
+    Parameters
+    ----------
+    config : SimConfig
+        The run's configuration (e.g. ``preset("quick")``).
+    progress : bool
+        Show a progress bar while settling, in the transient and while recording.
+    record_history : bool
+        Keep the solver's statistics of every step in ``solver.stats.history``, one row per step:
+        (step, iterations, residual, contacts, active, max overlap).
+
+    Returns
+    -------
+    Simulation
+        The run, not started: iterating it settles the fill, runs the transient and yields the
+        recorded frames (:class:`~drumflow.types.Frame`, lab frame, SI).
+
+    Raises
+    ------
+    DrumflowError
+        When ``config`` is not a SimConfig.
+
+    Examples
+    --------
     >>> sim = simulate(preset("quick"))            # doctest: +SKIP
     >>> for frame in sim: ...                      # doctest: +SKIP
     """

@@ -411,22 +411,40 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
                     allow_empty: bool = False) -> H5MDRun:
     """Open an H5MD trajectory for streaming frame by frame (docs/formats.md, section 3).
 
-    path     : the .h5 file
-    drum     : the drum, needed when the file has no /parameters/drum (files
-               from other tools); when given it overrides the stored one
-    diameter : (N,) diameters (m) when the file has no /particles/<group>/diameter
-    group    : the particles group (default 'beads', or the only one present)
-    plane    : for 3D files, the two axes forming the 2D (x, z), e.g. 'xz'
-               (spin sign as in :func:`drumflow.io._common.plane_axes`)
-    validate : scan every frame for NaN/inf (frames() checks each frame anyway) and for
-               beads outside the drum (edge beyond 1.02 R), refused naming the frame and bead
-    velocity : which bead velocity the frames carry: "end" (the end-of-step velocity,
-               /velocity) or "step_mean" (displacement over the last step / dt,
-               /velocity_step_mean, written by drumflow's simulator)
-    allow_empty : accept a file with the layout but no frame yet (a run checkpointed before its
-               first frame, being resumed); otherwise such a file is refused
+    Parameters
+    ----------
+    path : str or Path
+        The .h5 file.
+    drum : Drum or None
+        The drum, needed when the file has no /parameters/drum (files from other tools); when
+        given it overrides the stored one.
+    diameter : array_like, shape (N,), or None
+        Diameters (m) when the file has no /particles/<group>/diameter.
+    group : str or None
+        The particles group (default 'beads', or the only one present).
+    plane : str or None
+        For 3D files, the two axes forming the 2D (x, z), e.g. 'xz' (spin sign as in
+        :func:`drumflow.io._common.plane_axes`).
+    validate : bool
+        Scan every frame for NaN/inf (frames() checks each frame anyway) and for beads outside
+        the drum (edge beyond 1.02 R), refused naming the frame and bead.
+    velocity : {"end", "step_mean"}
+        Which bead velocity the frames carry: "end" (the end-of-step velocity, /velocity) or
+        "step_mean" (displacement over the last step / dt, /velocity_step_mean, written by
+        drumflow's simulator).
+    allow_empty : bool
+        Accept a file with the layout but no frame yet (a run checkpointed before its first
+        frame, being resumed); otherwise such a file is refused.
 
-    Raises a one-line :class:`DrumflowError` naming the file and the fault.
+    Returns
+    -------
+    H5MDRun
+        The trajectory, standing in for :class:`~drumflow.types.Run`; frames stream from disk.
+
+    Raises
+    ------
+    DrumflowError
+        One line, naming the file and the fault.
     """
     path = Path(path)
     if velocity not in VELOCITIES:

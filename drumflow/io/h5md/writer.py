@@ -1,6 +1,7 @@
 """Writing a trajectory: TrajectoryWriter (frame by frame, checkpoints) and copy_trajectory.
 
-Part of drumflow.io.h5md (its docstring describes the layout; docs/formats.md, section 3)."""
+Part of drumflow.io.h5md (its docstring describes the layout; docs/formats.md, section 3).
+(Over 500 lines by its docstrings only: the numpydoc of TrajectoryWriter's fifteen arguments.)"""
 
 from __future__ import annotations
 
@@ -43,33 +44,55 @@ from .reader import read_trajectory
 class TrajectoryWriter:
     """Write one run as an H5MD 1.1 file, frame by frame (context manager).
 
-    path      : output file (.h5)
-    drum      : the drum (SI); stored in /parameters/drum
-    diameter  : (N,) bead diameters (m)
-    config_json : the run's configuration as a JSON string (None: "{}"; in
-                append mode None keeps the stored one)
-    author    : /h5md/author name
-    force     : replace an existing file (otherwise DrumflowError)
-    with_angular_velocity : write /particles/beads/angular_velocity (rad/s)
-    with_step_mean_velocity : also write /particles/beads/velocity_step_mean (m/s), the
-                displacement over each frame's last step divided by the step
-                (docs/formats.md); in append mode the file's own layout decides
-    append    : open an existing file and continue it (N, diameters, drum and
-                the angular-velocity flag must match); a trailing partial frame
-                is dropped first
-    ids       : optional (N,) integer ids stored as /particles/beads/id
-    compression : None (default), "gzip" or "lzf" for the value datasets
-    flush_every : flush to disk every this many frames (1: crash-safe per frame)
-    config_hash : stored as /parameters/drum attribute ``config_hash`` (docs/formats.md):
-                the hash of the configuration that produces this file
-    label     : the name error messages give the file (default ``path``; a writer of a
-                temporary file that will replace ``label`` names ``label``)
-    steady_state : optional mapping stored as JSON in the /parameters/drum attribute
-                ``steady_state`` (docs/formats.md, section 3): when the recorded frames start and
-                when the flow was measured to be steady at that speed
+    ``write(frame)`` appends a :class:`~drumflow.types.Frame`; ``write_checkpoint(arrays, attrs)``
+    stores solver state to resume from.
 
-    ``write(frame)`` appends a :class:`~drumflow.types.Frame`;
-    ``write_checkpoint(arrays, attrs)`` stores solver state to resume from.
+    Parameters
+    ----------
+    path : str or Path
+        Output file (.h5).
+    drum : Drum
+        The drum (SI); stored in /parameters/drum.
+    diameter : array_like, shape (N,)
+        Bead diameters (m).
+    config_json : str or None
+        The run's configuration as a JSON string (None: "{}"; in append mode None keeps the
+        stored one).
+    author : str
+        /h5md/author name.
+    force : bool
+        Replace an existing file (otherwise DrumflowError).
+    with_angular_velocity : bool
+        Write /particles/beads/angular_velocity (rad/s).
+    with_step_mean_velocity : bool
+        Also write /particles/beads/velocity_step_mean (m/s), the displacement over each frame's
+        last step divided by the step (docs/formats.md); in append mode the file's own layout
+        decides.
+    append : bool
+        Open an existing file and continue it (N, diameters, drum and the angular-velocity flag
+        must match); a trailing partial frame is dropped first.
+    ids : array_like of int, shape (N,), or None
+        Optional integer ids stored as /particles/beads/id.
+    compression : {None, "gzip", "lzf"}
+        Compression of the value datasets (default None).
+    flush_every : int
+        Flush to disk every this many frames (1: crash-safe per frame).
+    config_hash : str or None
+        Stored as /parameters/drum attribute ``config_hash`` (docs/formats.md): the hash of the
+        configuration that produces this file.
+    label : str, Path or None
+        The name error messages give the file (default ``path``; a writer of a temporary file
+        that will replace ``label`` names ``label``).
+    steady_state : mapping or None
+        Optional mapping stored as JSON in the /parameters/drum attribute ``steady_state``
+        (docs/formats.md, section 3): when the recorded frames start and when the flow was
+        measured to be steady at that speed.
+
+    Raises
+    ------
+    DrumflowError
+        One line, naming the file and the fault (an existing file without ``force``, bad
+        diameters or ids, a file to append to that does not exist or does not match).
     """
 
     def __init__(
@@ -258,7 +281,18 @@ class TrajectoryWriter:
         return int(self._n)
 
     def write(self, frame: Frame) -> None:
-        """Append one frame (SI, lab frame); flushed to disk every ``flush_every`` frames."""
+        """Append one frame (SI, lab frame); flushed to disk every ``flush_every`` frames.
+
+        Parameters
+        ----------
+        frame : Frame
+            The frame: N beads, finite values, the angular and step-mean velocities the file records.
+
+        Raises
+        ------
+        DrumflowError
+            One line, naming the file, frame and step: a closed writer, or a frame that does not fit.
+        """
         if self._file is None:
             raise fail(self._where, "writer is closed")
         n = self.n_beads
