@@ -266,7 +266,23 @@ PRESETS = {"paper": _paper, "quick": _quick}
 
 
 def preset(name: str) -> SimConfig:
-    """The named preset (``paper`` or ``quick``)."""
+    """The named preset configuration.
+
+    Parameters
+    ----------
+    name : str
+        ``"paper"`` (the paper's drum) or ``"quick"`` (a small drum for demos and tests).
+
+    Returns
+    -------
+    SimConfig
+        A fresh, validated configuration (SI units).
+
+    Raises
+    ------
+    DrumflowError
+        When ``name`` is not a preset (the message lists the allowed names).
+    """
     try:
         return PRESETS[name]()
     except KeyError:
@@ -329,9 +345,26 @@ def read_toml(path: str | Path) -> dict:
 
 def load_config(path: str | Path | None = None, *, preset_name: str | None = None,
                 allow_study: bool = False) -> SimConfig:
-    """Load a TOML config, on top of a preset (``preset = "quick"`` in the file, or the argument).
+    """Load a TOML configuration on top of a preset.
 
-    allow_study: accept (and leave to the caller) a ``[study]`` table, which only sweeps read.
+    Parameters
+    ----------
+    path : str or Path, optional
+        The TOML file (layout of ``drumflow config``, docs/formats.md); None gives the preset alone.
+    preset_name : str, optional
+        The preset under the file's keys; default the file's ``preset = "..."``, else ``"paper"``.
+    allow_study : bool
+        Accept (and leave to the caller) a ``[study]`` table, which only sweeps read.
+
+    Returns
+    -------
+    SimConfig
+        The validated configuration (SI units).
+
+    Raises
+    ------
+    DrumflowError
+        One line naming the file and the key at fault, with the allowed range.
     """
     if path is None:
         return preset(preset_name or "paper")
@@ -353,7 +386,26 @@ def load_config(path: str | Path | None = None, *, preset_name: str | None = Non
 
 
 def with_overrides(cfg: SimConfig, **overrides) -> SimConfig:
-    """Apply dotted overrides, e.g. ``with_overrides(cfg, **{"solver.dt": 5e-4})``; None is ignored."""
+    """A copy of a configuration with some keys changed.
+
+    Parameters
+    ----------
+    cfg : SimConfig
+        The configuration to start from (left unchanged).
+    **overrides
+        Dotted keys and their values, e.g. ``with_overrides(cfg, **{"solver.dt": 5e-4})``; a value
+        of None is ignored.
+
+    Returns
+    -------
+    SimConfig
+        The new, validated configuration.
+
+    Raises
+    ------
+    DrumflowError
+        When a key is unknown or a value out of its range (the message names both).
+    """
     data: dict[str, dict] = {}
     top = {}
     for key, value in overrides.items():

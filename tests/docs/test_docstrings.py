@@ -27,10 +27,6 @@ ROOT = Path(__file__).resolve().parents[2]
 API = ROOT / "docs" / "api.md"
 
 # Not numpydoc yet: docs/conf.py shows them verbatim, in a literal block.
-PENDING = {
-    name: "drumflow/sim/config.py was being edited elsewhere when the API went numpydoc; converted after that"
-    for name in ("drumflow.sim.preset", "drumflow.sim.load_config", "drumflow.sim.with_overrides")
-}
 
 _DIRECTIVE = re.compile(r"^\.\. auto(function|class|exception):: (\S+)\s*$")
 _MEMBERS = re.compile(r"^\s+:members:\s*(.+)$")
@@ -111,7 +107,6 @@ def test_api_md_lists_the_public_api():
     assert {"drumflow.simulate", "drumflow.coarse_grain", "drumflow.closure", "drumflow.report",
             "drumflow.types.Fields", "drumflow.io.read_trajectory", "drumflow.closure.trends.fit_law",
             "drumflow.types.SpreadResult.error", "drumflow.io.TrajectoryWriter.write"} <= names
-    assert set(PENDING) <= names
     import drumflow
     import drumflow.sim
 
@@ -119,8 +114,7 @@ def test_api_md_lists_the_public_api():
     assert drumflow.load_config is drumflow.sim.load_config
 
 
-@pytest.mark.parametrize("dotted, kind", [o for o in API_OBJECTS if o[0] not in PENDING],
-                         ids=[o[0] for o in API_OBJECTS if o[0] not in PENDING])
+@pytest.mark.parametrize("dotted, kind", API_OBJECTS, ids=[o[0] for o in API_OBJECTS])
 def test_docstring_is_numpydoc(dotted, kind):
     obj, raw = _lookup(dotted)
     doc = inspect.getdoc(obj)
@@ -144,11 +138,3 @@ def test_docstring_is_numpydoc(dotted, kind):
     else:
         expected = _parameters(obj, raw)
         assert params == expected, f"{dotted}: Parameters {params}, signature {expected}"
-
-
-def test_the_pending_docstrings_are_still_shown_verbatim():
-    conf = _conf()
-    for dotted, reason in PENDING.items():
-        doc = inspect.getdoc(_resolve(dotted))
-        assert doc and not conf.is_numpydoc(doc.splitlines()), \
-            f"{dotted} is numpydoc now: remove it from PENDING ({reason})"
