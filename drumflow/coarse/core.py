@@ -177,44 +177,11 @@ def _snapshot(snap, grid, mvx, mvz, local):
     return Snapshot(x=snap["x"], z=snap["z"], T=T, nu=snap["nu"], q=snap["q"])
 
 
-def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, threshold=0.2,
-                             local_temperature: GridAccumulator | None = None) -> Fields:
-    """Finalize merged accumulators into Fields (paper units).
-
-    T is ``1/2 (M2_vx + M2_vz) / n`` per cell (the paper's definition, exact from
-    the accumulators) unless ``local_temperature`` (from
-    :func:`accumulate_local_temperature`) is given.
-    """
-    if acc.grid_key != grid.key:
-        raise DrumflowError("the field accumulator was built on a different analysis grid")
-    if not np.isfinite(threshold):
-        raise DrumflowError(f"threshold {threshold!r} must be a finite number (sqrt(g d))")
-    shape = (grid.nz, grid.nx)
-    cells = acc.cells
-    count = cells.counts("vx").reshape(shape).copy()
-    vx, vz = _mean_grids(acc, grid)
-    nu = cells.means("nu").reshape(shape)
-    q = cells.means("q").reshape(shape)
-    local = local_temperature is not None
-    if local:
-        if local_temperature.grid_key != grid.key:
-            raise DrumflowError("the temperature accumulator was built on a different grid")
-        T = local_temperature.cells.means("T").reshape(shape)
-    else:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            T = 0.5 * (cells.m2s("vx") + cells.m2s("vz")).reshape(shape) / count
-    psi, filled = stream_function(vx, grid.x, grid.z, center=grid.center_d,
-                                  radius=grid.radius_d, return_filled=True)
-    psi = np.where(count > 0, psi, np.nan)
-    phase = phase_map(vx, count, threshold)
-    variances = {name: cells.variance(name).reshape(shape) for name in FIELD_NAMES}
-    variances["q_count"] = cells.counts("q").reshape(shape).copy()
-    if local:
-        variances["T"] = local_temperature.cells.variance("T").reshape(shape)
+def _method_attrs(acc: GridAccumulator, grid: AnalysisGrid, local: bool, filled: int) -> dict:
+    """The attributes that say how the fields were made: method choices, tallies, the paper units in SI."""
     d, g = grid.d_mean_m, grid.g
     vs = grid.velocity_scale
     surf = grid.surface
-    snap = acc.snapshot
     attrs = {
         "temperature": "local" if local else "paper",
         "temperature_definition": (
@@ -254,13 +221,52 @@ def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, thresh
         "vorticity_scale_1_s": float(np.sqrt(g / d)),
         "stream_function_scale_m2_s": d * vs,
     }
+    return attrs
+
+
+def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, threshold=0.2,
+                             local_temperature: GridAccumulator | None = None) -> Fields:
+    """Finalize merged accumulators into Fields (paper units).
+
+    T is ``1/2 (M2_vx + M2_vz) / n`` per cell (the paper's definition, exact from
+    the accumulators) unless ``local_temperature`` (from
+    :func:`accumulate_local_temperature`) is given.
+    """
+    if acc.grid_key != grid.key:
+        raise DrumflowError("the field accumulator was built on a different analysis grid")
+    if not np.isfinite(threshold):
+        raise DrumflowError(f"threshold {threshold!r} must be a finite number (sqrt(g d))")
+    shape = (grid.nz, grid.nx)
+    cells = acc.cells
+    count = cells.counts("vx").reshape(shape).copy()
+    vx, vz = _mean_grids(acc, grid)
+    nu = cells.means("nu").reshape(shape)
+    q = cells.means("q").reshape(shape)
+    local = local_temperature is not None
+    if local:
+        if local_temperature.grid_key != grid.key:
+            raise DrumflowError("the temperature accumulator was built on a different grid")
+        T = local_temperature.cells.means("T").reshape(shape)
+    else:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            T = 0.5 * (cells.m2s("vx") + cells.m2s("vz")).reshape(shape) / count
+    psi, filled = stream_function(vx, grid.x, grid.z, center=grid.center_d,
+                                  radius=grid.radius_d, return_filled=True)
+    psi = np.where(count > 0, psi, np.nan)
+    phase = phase_map(vx, count, threshold)
+    variances = {name: cells.variance(name).reshape(shape) for name in FIELD_NAMES}
+    variances["q_count"] = cells.counts("q").reshape(shape).copy()
+    if local:
+        variances["T"] = local_temperature.cells.variance("T").reshape(shape)
+    snap = acc.snapshot
+    attrs = _method_attrs(acc, grid, local, filled)
     if snap is not None:
         attrs.update(snapshot_run=str(snap["run"]), snapshot_frame=int(snap["frame"]),
                      snapshot_step=int(snap["step"]), snapshot_time_s=float(snap["time"]))
     return Fields(
         x=grid.x, z=grid.z, vx=vx, vz=vz, T=T, nu=nu, q=q, psi=psi, count=count, phase=phase,
         theta_deg=float(grid.theta_deg), omega_rpm=grid.drum.omega_rpm,
-        d_mean_m=float(d), g=float(g), n_frames=int(acc.n_frames), n_runs=int(acc.n_runs),
+        d_mean_m=float(grid.d_mean_m), g=float(grid.g), n_frames=int(acc.n_frames), n_runs=int(acc.n_runs),
         threshold=float(threshold), origin_m=grid.origin_m, drum_radius_d=float(grid.radius_d),
         center_d=grid.center_d, snapshot=_snapshot(snap, grid, vx, vz, local),
         variances=variances, series=dict(acc.series), attrs=attrs)

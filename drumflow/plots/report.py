@@ -157,17 +157,8 @@ def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("
     Existing files in out_dir are replaced (the CLI decides about --force).
     """
     items = list(items)
-    if not items:
-        raise DrumflowError("report: no (Fields, ClosureResult) items given")
-    for i, it in enumerate(items):
-        if not (isinstance(it, (tuple, list)) and len(it) == 2):
-            raise DrumflowError(f"report: item {i} is not a (Fields, ClosureResult) pair")
     formats = tuple(formats)
-    bad = [f for f in formats if f not in ("png", "pdf", "svg")]
-    if bad or not formats:
-        raise DrumflowError(f"report: formats {formats!r}; choose from png, pdf, svg")
-    if uncertainties is not None and len(uncertainties) != len(items):
-        raise DrumflowError(f"report: {len(uncertainties)} uncertainties for {len(items)} items")
+    _check_arguments(items, formats, uncertainties)
     keys = list(study.keys) if study is not None else []
     order = sorted(range(len(items)), key=lambda i: (items[i][0].omega_rpm,
                                                      study.x_of(items[i][0]) if study is not None else 0.0))
@@ -179,6 +170,32 @@ def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("
     used: set = set()
     tags = [_tag(f, used, keys) for f, _ in items]
     labels = [_point_label(f, keys) for f, _ in items]
+    tasks = _figure_tasks(items, tags, scatter_study, scatter_floor, study)
+    written, captions = _draw(tasks, out, formats, progress)
+    summ = _summary(items, uncertainties, labels, study, scatter_floor, written)
+    summary_path = out / "summary.json"
+    write_text_atomic(summary_path, json.dumps(summ, indent=2, allow_nan=False))
+    html_path = out / "report.html"
+    write_text_atomic(html_path, _html(items, tags, summ, written, captions, formats, labels, scatter_floor))
+    files = [p for v in written.values() for p in v.values()] + [str(summary_path), str(html_path)]
+    return {"figures": written, "summary": str(summary_path), "html": str(html_path), "files": files}
+
+
+def _check_arguments(items, formats, uncertainties) -> None:
+    if not items:
+        raise DrumflowError("report: no (Fields, ClosureResult) items given")
+    for i, it in enumerate(items):
+        if not (isinstance(it, (tuple, list)) and len(it) == 2):
+            raise DrumflowError(f"report: item {i} is not a (Fields, ClosureResult) pair")
+    bad = [f for f in formats if f not in ("png", "pdf", "svg")]
+    if bad or not formats:
+        raise DrumflowError(f"report: formats {formats!r}; choose from png, pdf, svg")
+    if uncertainties is not None and len(uncertainties) != len(items):
+        raise DrumflowError(f"report: {len(uncertainties)} uncertainties for {len(items)} items")
+
+
+def _figure_tasks(items, tags, scatter_study, scatter_floor, study) -> list:
+    """(name, make, caption, tag) of every figure of the report, in the page's order."""
     tasks = []
     for (f, r), tag in zip(items, tags):
         for name, fn, cap in _PER_SPEED:
@@ -202,6 +219,11 @@ def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("
         tasks.append(("study_families", lambda: S.fig_study_families(by_x, study),
                       f"F and G coloured by {html.escape(study.x_key)}: raw (left) and rescaled (right), with the "
                       "collapse quality R² about the mean curve", None))
+    return tasks
+
+
+def _draw(tasks, out: Path, formats, progress) -> tuple[dict, dict]:
+    """Draw and save every figure (atomically); ({name: {fmt: path}}, {name: (caption, tag)})."""
     it = tasks
     if progress:
         try:
@@ -223,6 +245,11 @@ def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("
                 written[name][fmt] = str(p)
             captions[name] = (cap, tag)
             fig.clear()
+    return written, captions
+
+
+def _summary(items, uncertainties, labels, study, scatter_floor, written) -> dict:
+    """The content of summary.json (docs/formats.md, section 5)."""
     summ = summary_dict(items, uncertainties)
     for d, label in zip(summ["speeds"], labels):
         if label:
@@ -234,12 +261,7 @@ def report(items: Sequence[tuple[Fields, ClosureResult]], out_dir, *, formats=("
                                      "floor_interval": f["floor_interval"], "units": f.get("units", "")}
                                  for k, f in (scatter_floor.get("fits") or {}).items()}
     summ["figures"] = {k: {fmt: os.path.basename(p) for fmt, p in v.items()} for k, v in written.items()}
-    summary_path = out / "summary.json"
-    write_text_atomic(summary_path, json.dumps(summ, indent=2, allow_nan=False))
-    html_path = out / "report.html"
-    write_text_atomic(html_path, _html(items, tags, summ, written, captions, formats, labels, scatter_floor))
-    files = [p for v in written.values() for p in v.values()] + [str(summary_path), str(html_path)]
-    return {"figures": written, "summary": str(summary_path), "html": str(html_path), "files": files}
+    return summ
 
 
 _CSS = """body{font-family:Georgia,serif;max-width:1100px;margin:2em auto;color:#222;line-height:1.4}
