@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from .types import DrumflowError
+from .types import DrumflowError, rpm_to_rad_s
 
 __all__ = ["main"]
 
@@ -538,7 +538,7 @@ def _import_drum(fmt: str, *, radius, center, omega, rpm, gravity):
     if omega is None and rpm is None:
         raise DrumflowError("the drum speed is missing: pass --omega W (rad/s) or --rpm X "
                             "(+ counter-clockwise in the drum plane; 0 for a drum at rest)")
-    w = float(omega) if omega is not None else float(rpm) * 2.0 * np.pi / 60.0
+    w = float(omega) if omega is not None else rpm_to_rad_s(rpm)
     if not np.isfinite(w):
         raise DrumflowError(f"--{'omega' if omega is not None else 'rpm'} must be a finite number")
     return Drum(radius=float(radius), center=(float(center[0]), float(center[1])), omega=w,
