@@ -178,6 +178,17 @@ def _h5_copy(src: Path, dst: Path, edit) -> Path:
     return dst
 
 
+def _damaged_header(src: Path, dst: Path, name: str) -> Path:
+    """A copy of ``src`` whose object ``name`` has a bad header version: h5py then raises the HDF5
+    failure to open it as a KeyError (found by the bit-flip fuzzing of a trajectory)."""
+    with h5py.File(src, "r") as f:
+        addr = h5py.h5o.get_info(f[name].id).addr
+    raw = bytearray(src.read_bytes())
+    raw[addr] ^= 0x40  # version 1 -> 65
+    dst.write_bytes(bytes(raw))
+    return dst
+
+
 def _set(name, index, value):
     def edit(f):
         ds = f[name]
@@ -260,6 +271,11 @@ def test_known_leaks_and_refusals(inputs, tmp_path):
         Case("csv bead leaves the drum", ["import", _csv_edit(csv, tmp_path / "far.csv", 600, 3, "500.0"),
                                           *CSV_FLAGS, "--out", tmp_path / "l.h5"],
              words=("far.csv:", "outside the drum")),
+        Case("damaged group header, import", ["import", _damaged_header(run, tmp_path / "hdr.h5", f"{P}/position"),
+                                              "--format", "h5md", "--out", tmp_path / "n.h5"],
+             words=("hdr.h5", "is corrupt", "bad object header version")),
+        Case("damaged group header, analyze", ["analyze", tmp_path / "hdr.h5", "--out", tmp_path / "o.nc"],
+             words=("hdr.h5", "is corrupt", "bad object header version")),
         Case("scheduler where nothing listens", ["sweep", "--preset", "quick", "--rpm", "6", "--out", tmp_path / "sw",
                                                  "--scheduler", f"tcp://127.0.0.1:{_free_port()}"],
              words=("--scheduler tcp://127.0.0.1:", "cannot connect within 10 s")),
@@ -271,7 +287,7 @@ def test_known_leaks_and_refusals(inputs, tmp_path):
     assert sched.seconds < 40, sched.seconds
     for c in done:  # nothing half-written under an output's name
         outs = [a for a in c.argv if isinstance(a, Path) and a.suffix in (".h5", ".nc") and a.parent == tmp_path
-                and a.name in ("a.h5", "b.h5", "c.nc", "i.h5", "j.h5", "k.h5", "l.h5", "m.h5")]
+                and a.name in ("a.h5", "b.h5", "c.nc", "i.h5", "j.h5", "k.h5", "l.h5", "m.h5", "n.h5", "o.nc")]
         assert not any(o.exists() for o in outs), c.name
     assert read_fields(inputs["netcdf"])[1] is not None
 

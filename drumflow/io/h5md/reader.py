@@ -42,6 +42,15 @@ class _open_h5:
         if exc_type is not None and issubclass(exc_type, (OSError, RuntimeError)):
             # h5py's errors on damaged metadata or chunks, raised while reading
             raise hdf5_error(self.path, exc, "read the HDF5 file") from None
+        if exc_type is not None and issubclass(exc_type, KeyError) and _hdf5_message(exc):
+            # h5py raises HDF5's failure to open a damaged object as a KeyError ("Unable to ...")
+            raise hdf5_error(self.path, OSError(_hdf5_message(exc)), "read the HDF5 file") from None
+
+
+def _hdf5_message(exc: KeyError) -> str:
+    """The HDF5 library's message carried by a KeyError from h5py, '' for a plain missing key."""
+    text = str(exc.args[0]) if exc.args else ""
+    return text if text.lower().startswith("unable to") else ""
 
 
 def is_h5md(path) -> bool:
