@@ -141,7 +141,10 @@ def _member_configs(paths) -> tuple[list, dict]:
         hashes.append(digest)
         if common == {}:
             continue
-        flat = _result_config(stored) if stored else {}
+        try:
+            flat = _result_config(stored) if stored else {}
+        except ValueError:  # a damaged file: the stored JSON does not parse
+            raise DrumflowError(f"{p}: /parameters/drum attribute config is not valid JSON") from None
         common = flat if common is None else {k: v for k, v in common.items() if k in flat and flat[k] == v}
     return hashes, common or {}
 

@@ -276,6 +276,10 @@ def test_known_leaks_and_refusals(inputs, tmp_path):
              words=("hdr.h5", "is corrupt", "bad object header version")),
         Case("damaged group header, analyze", ["analyze", tmp_path / "hdr.h5", "--out", tmp_path / "o.nc"],
              words=("hdr.h5", "is corrupt", "bad object header version")),
+        Case("trajectory with a damaged config attribute",
+             ["analyze", _h5_copy(run, tmp_path / "cfg.h5",
+                                  lambda f: f["parameters/drum"].attrs.modify("config", "{,}")),
+              "--out", tmp_path / "p.nc", "--no-progress"], words=("cfg.h5", "attribute config is not valid JSON")),
         Case("scheduler where nothing listens", ["sweep", "--preset", "quick", "--rpm", "6", "--out", tmp_path / "sw",
                                                  "--scheduler", f"tcp://127.0.0.1:{_free_port()}"],
              words=("--scheduler tcp://127.0.0.1:", "cannot connect within 10 s")),
@@ -287,7 +291,7 @@ def test_known_leaks_and_refusals(inputs, tmp_path):
     assert sched.seconds < 40, sched.seconds
     for c in done:  # nothing half-written under an output's name
         outs = [a for a in c.argv if isinstance(a, Path) and a.suffix in (".h5", ".nc") and a.parent == tmp_path
-                and a.name in ("a.h5", "b.h5", "c.nc", "i.h5", "j.h5", "k.h5", "l.h5", "m.h5", "n.h5", "o.nc")]
+                and a.name in ("a.h5", "b.h5", "c.nc", "i.h5", "j.h5", "k.h5", "l.h5", "m.h5", "n.h5", "o.nc", "p.nc")]
         assert not any(o.exists() for o in outs), c.name
     assert read_fields(inputs["netcdf"])[1] is not None
 
