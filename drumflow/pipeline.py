@@ -141,10 +141,7 @@ def _member_configs(paths) -> tuple[list, dict]:
         hashes.append(digest)
         if common == {}:
             continue
-        try:
-            flat = _result_config(stored) if stored else {}
-        except ValueError:  # a damaged file: the stored JSON does not parse
-            raise DrumflowError(f"{p}: /parameters/drum attribute config is not valid JSON") from None
+        flat = _result_config(stored) if stored else {}
         common = flat if common is None else {k: v for k, v in common.items() if k in flat and flat[k] == v}
     return hashes, common or {}
 

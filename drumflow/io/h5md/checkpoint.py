@@ -46,6 +46,11 @@ def read_run_config(path) -> tuple[str | None, str | None]:
             return None, None
         config = _attr_read(grp.attrs["config"]) if "config" in grp.attrs else None
         digest = _attr_read(grp.attrs["config_hash"]) if "config_hash" in grp.attrs else None
+    if config is not None:
+        try:
+            json.loads(str(config))
+        except ValueError:  # a damaged file: every reader of the stored config is refused here, naming it
+            raise fail(path, "/parameters/drum attribute config is not valid JSON") from None
     return (None if config is None else str(config)), (None if digest is None else str(digest))
 
 
