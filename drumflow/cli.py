@@ -198,10 +198,7 @@ def _resume_config(args):
     if not stored:
         raise DrumflowError(f"{args.out}: holds no configuration to resume with (not written by drumflow simulate); "
                             "use --force to start a new run")
-    try:
-        data = json.loads(stored)
-    except ValueError as exc:
-        raise DrumflowError(f"{args.out}: /parameters/drum attribute config is not valid JSON ({exc})") from None
+    data = json.loads(stored)  # read_run_config refused a stored config that does not parse
     return with_overrides(config_from_dict(data), **{"solver.threads": args.threads})
 
 
