@@ -38,6 +38,7 @@ from .closure_results import (
     StepStatus,
 )
 from .errors import DrumflowError
+from .geometry import Geometry
 
 __all__ = ["Drum", "Frame", "Run", "Snapshot", "Fields", "ClosureResult", "DrumflowError", "StepStatus",
            "STUDY_QUANTITIES", "FRAME_SERIES", "STRESS_FIELDS", "TEMPERATURES",
@@ -363,11 +364,14 @@ class Run:
         Bead diameters (m).
     frame_list : tuple of Frame
         The frames; ``frames()`` returns a fresh iterator over them.
+    geometry : Geometry or None
+        What the beads flow in (drumflow.geometry); None is the drum of ``drum``.
     """
 
     drum: Drum
     diameter: np.ndarray
     frame_list: tuple[Frame, ...]
+    geometry: Geometry | None = None
 
     def frames(self):
         return iter(self.frame_list)

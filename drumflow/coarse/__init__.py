@@ -18,6 +18,12 @@ Methods, in short (details in each module):
   over the dilated area; beads on the wall or the cap get no q.
 - psi (:mod:`.stream`): exact integral of the piecewise-linear vx profile of
   each column from the exact wall height.
+
+A run with a ``geometry`` (drumflow.geometry) that is a silo or an incline takes the same entry
+points: the axes come from the geometry (:func:`geometry_grid`, no surface fit), the cells are
+clipped by its walls (:func:`geometry_walls`), psi is integrated from its walls
+(:func:`silo_stream_function`, :func:`incline_stream_function`); docs/method.md, "Geometries
+beyond the drum".
 """
 
 from .accumulators import CellAccumulator, GridAccumulator
@@ -26,6 +32,7 @@ from .axes import (
     SurfaceDensity,
     analysis_grid,
     free_surface_slope,
+    geometry_grid,
     grid_from_density,
     mean_diameter,
     surface_density,
@@ -38,8 +45,8 @@ from .field_pass import (
     subset_fields,
 )
 from .passes import CoarseGrained, coarse_grain, coarse_grain_runs
-from .stream import phase_map, stream_function
-from .voronoi import VoronoiCells, voronoi_cells
+from .stream import incline_stream_function, phase_map, silo_stream_function, stream_function
+from .voronoi import VoronoiCells, geometry_walls, voronoi_cells
 
 __all__ = [
     "coarse_grain",
@@ -48,6 +55,7 @@ __all__ = [
     "analysis_grid",
     "surface_density",
     "grid_from_density",
+    "geometry_grid",
     "free_surface_slope",
     "mean_diameter",
     "accumulate_run",
@@ -56,8 +64,11 @@ __all__ = [
     "subset_fields",
     "time_blocks",
     "stream_function",
+    "silo_stream_function",
+    "incline_stream_function",
     "phase_map",
     "voronoi_cells",
+    "geometry_walls",
     "VoronoiCells",
     "AnalysisGrid",
     "SurfaceDensity",

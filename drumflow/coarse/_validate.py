@@ -89,3 +89,35 @@ def check_frame(frame, n_beads, label, index):
             raise DrumflowError(f"{where}: {name} is NaN or infinite for {int(bad.sum())} "
                                 f"bead(s), first bead {i}")
     return np.ascontiguousarray(pos), np.ascontiguousarray(vel)
+
+
+GEOMETRY_KINDS = ("drum", "silo", "incline")  # the kinds the coarse-graining knows the frame of
+
+
+def run_geometry(run, label):
+    """The run's Geometry when it is a silo or an incline; None for a drum (``run.geometry``
+    absent, None or of kind 'drum'), which keeps the drum's own path."""
+    geo = getattr(run, "geometry", None)
+    if geo is None:
+        return None
+    kind = getattr(geo, "kind", None)
+    if kind == "drum":
+        return None
+    if kind not in GEOMETRY_KINDS or not hasattr(geo, "box"):
+        raise DrumflowError(f"{label}: geometry kind = {kind!r} cannot be coarse-grained: allowed "
+                            f"{list(GEOMETRY_KINDS)}")
+    return geo
+
+
+def geometry_key(geo):
+    """What identifies a geometry for the checks (its stored form), None for a drum."""
+    return None if geo is None else geo.to_json()
+
+
+def same_geometry(runs, labels):
+    """All runs must share one geometry (a drum, or the same silo or incline)."""
+    ref = geometry_key(run_geometry(runs[0], labels[0]))
+    for run, label in zip(runs[1:], labels[1:]):
+        if geometry_key(run_geometry(run, label)) != ref:
+            raise DrumflowError(f"{label}: geometry differs from that of {labels[0]}; all runs must share "
+                                "one geometry")

@@ -30,6 +30,14 @@ Conventions (lab frame x right, z up, gravity -z; in general "up" is -g):
 - Cells: square, side ``cell`` d; column centres at x = k cell (a column runs
   through x = 0), row edges at z = k cell (the surface z = 0 is a row edge);
   the grid covers the whole drum.
+
+Other geometries (a run's ``geometry``, drumflow.geometry; docs/method.md, "Geometries beyond
+the drum") take their axes from the geometry, with no surface fit: the silo the lab axes with the
+origin at the outlet's centre (0, 0), the incline its simulation frame (x down the slope, z normal
+to the base, origin on the base line, periodic x).  Their grid covers the geometry's box: row
+edges at z = k cell (the floor or the base line z = 0 is a row edge), the columns centred on the
+box (the silo: symmetric about the outlet) or, when periodic, starting at the period's x0.  Their
+surface pass bins the bead area on the box in the lab frame (X = x, Z = z, m), a diagnostic only.
 """
 
 from __future__ import annotations
@@ -38,13 +46,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drumflow.geometry import Geometry
 from drumflow.types import Drum, DrumflowError
 
 from ._kernels import cell_index, histogram_spread, to_analysis_frame
-from ._validate import check_frame, check_run, run_label, same_drum
+from ._validate import check_frame, check_run, geometry_key, run_geometry, run_label, same_drum, same_geometry
 
 __all__ = ["AnalysisGrid", "SurfaceDensity", "surface_density", "free_surface_slope",
-           "grid_from_density", "analysis_grid", "mean_diameter", "time_blocks"]
+           "grid_from_density", "geometry_grid", "analysis_grid", "mean_diameter", "time_blocks"]
 
 FLAT_DEG = 1.0  # below this measured slope the downhill sense comes from omega
 
@@ -57,13 +66,15 @@ def _gravity_frame(drum: Drum):
 
 
 def mean_diameter(runs) -> float:
-    """Mean bead diameter (m) over all beads of all runs, which must share one drum (reads no frames)."""
+    """Mean bead diameter (m) over all beads of all runs, which must share one drum and one
+    geometry (reads no frames)."""
     runs = list(runs)
     if not runs:
         raise DrumflowError("no runs given")
     labels = [run_label(run, k) for k, run in enumerate(runs)]
     for run, label in zip(runs, labels):
         check_run(run, label)
+    same_geometry(runs, labels)
     same_drum(runs, labels)
     return float(np.concatenate([np.asarray(run.diameter, dtype=float) for run in runs]).mean())
 
@@ -72,7 +83,8 @@ def mean_diameter(runs) -> float:
 class SurfaceDensity:
     """Bead area deposited on a gravity-aligned lab grid (mergeable by sum).
 
-    Coordinates X (horizontal) and Z (up) relative to the drum centre, m.
+    Coordinates X (horizontal) and Z (up) relative to the drum centre, m; for a silo or an
+    incline (``geometry`` not None) the lab x, z (m, x wrapped into the period), over its box.
     hist : (nz, nx) sum over frames of the area pi d_i^2 / 4, each bead's spread
            over a d x d square about its centre (m^2)
     """
@@ -88,11 +100,18 @@ class SurfaceDensity:
     n_samples: int = 0
     outside: int = 0
     blocks: list = field(default_factory=list, compare=False, repr=False)  # per time block (one run only)
+    geometry: Geometry | None = field(default=None, compare=False, repr=False)  # None: the drum
 
     @classmethod
-    def empty(cls, drum: Drum, d_mean_m: float) -> SurfaceDensity:
-        r = float(drum.radius)
+    def empty(cls, drum: Drum, d_mean_m: float, geometry: Geometry | None = None) -> SurfaceDensity:
         bx, bz = d_mean_m, 0.5 * d_mean_m
+        if geometry is not None:
+            x_min, z_min, x_max, z_max = geometry.box
+            nx = int(np.ceil((x_max - x_min) / bx))
+            nz = int(np.ceil((z_max - z_min) / bz))
+            return cls(drum, float(d_mean_m), bx, bz, float(x_min), float(z_min), np.zeros((nz, nx)),
+                       geometry=geometry)
+        r = float(drum.radius)
         nx = int(np.ceil(2 * r / bx))
         nz = int(np.ceil(2 * r / bz))
         return cls(drum, float(d_mean_m), bx, bz, -0.5 * nx * bx, -0.5 * nz * bz,
@@ -103,6 +122,8 @@ class SurfaceDensity:
                 or other.bin_x != self.bin_x):
             raise DrumflowError("cannot merge surface densities built with different grids "
                                 "(mean diameter or drum differ)")
+        if geometry_key(other.geometry) != geometry_key(self.geometry):
+            raise DrumflowError("cannot merge surface densities of different geometries")
         self.hist = self.hist + other.hist
         self.blocks = []  # the time blocks of one run do not survive a merge with another
         self.n_frames += other.n_frames
@@ -131,19 +152,24 @@ def surface_density(run, d_mean_m: float, *, label=None, progress=False, blocks:
     label = label or run_label(run)
     n_beads = check_run(run, label)
     drum = run.drum
-    dens = SurfaceDensity.empty(drum, d_mean_m)
+    geo = run_geometry(run, label)
+    dens = SurfaceDensity.empty(drum, d_mean_m, geo)
     block_of = time_blocks(getattr(run, "n_frames", None), blocks)
     if block_of is not None:
-        dens.blocks = [SurfaceDensity.empty(drum, d_mean_m) for _ in range(int(block_of.max()) + 1)]
+        dens.blocks = [SurfaceDensity.empty(drum, d_mean_m, geo) for _ in range(int(block_of.max()) + 1)]
     hor, up = _gravity_frame(drum)
     c = np.asarray(drum.center, dtype=float)
     w = np.pi * np.asarray(run.diameter, dtype=float) ** 2 / 4.0
     nz, nx = dens.hist.shape
     for k, frame in enumerate(_progress(run.frames(), progress, f"{label}: surface pass", run)):
         pos, _ = check_frame(frame, n_beads, label, k)
-        rel = pos - c
-        X = np.ascontiguousarray(rel @ hor)
-        Z = np.ascontiguousarray(rel @ up)
+        if geo is None:
+            rel = pos - c
+            X = np.ascontiguousarray(rel @ hor)
+            Z = np.ascontiguousarray(rel @ up)
+        else:
+            X = np.ascontiguousarray(pos[:, 0] if geo.periodic is None else geo.periodic.wrap(pos[:, 0]))
+            Z = np.ascontiguousarray(pos[:, 1])
         dens.outside += histogram_spread(X, Z, w, d_mean_m, dens.x0, dens.z0, dens.bin_x,
                                          dens.bin_z, nx, nz, dens.hist)
         dens.n_frames += 1
@@ -220,6 +246,9 @@ def free_surface_slope(density: SurfaceDensity, *, theta_deg=None, central_fract
     Returns a dict: intercept_m a, slope b, theta_deg (magnitude), lab_slope_deg
     (signed, + rising towards +X), n_columns, rms_d, bulk_nu, half_level, method.
     """
+    if density.geometry is not None:
+        raise DrumflowError(f"free surface: a {density.geometry.kind} has no fitted free surface: allowed "
+                            "for a drum only")
     drum = density.drum
     d = density.d_mean_m
     r = float(drum.radius)
@@ -270,7 +299,9 @@ class AnalysisGrid:
     drum, d_mean_m (m), g (m/s^2); theta_deg (slope magnitude), lab_slope_deg
     (signed, + rising towards lab +x); origin_m, e_x, e_z (lab, m / unit);
     cell (d); x0, z0 lower-left grid corner (d); nx, nz; center_d (d);
-    radius_d (d); theta_method; surface (fit diagnostics).
+    radius_d (d); theta_method; surface (fit diagnostics); geometry: the silo or incline whose
+    axes these are (:func:`geometry_grid`), None for the drum (then center_d and radius_d are its
+    placeholder drum's: the box centre and half its diagonal).
     """
 
     drum: Drum
@@ -290,6 +321,13 @@ class AnalysisGrid:
     radius_d: float
     theta_method: str
     surface: dict = field(default_factory=dict, compare=False)
+    geometry: Geometry | None = field(default=None, compare=False)
+
+    @property
+    def gravity(self) -> tuple:
+        """(g_x, g_z) in the lab (m/s^2): the geometry's, else the drum's."""
+        src = self.drum.gravity if self.geometry is None else self.geometry.gravity
+        return tuple(float(v) for v in src)
 
     @property
     def n_cells(self) -> int:
@@ -318,17 +356,26 @@ class AnalysisGrid:
     @property
     def key(self) -> tuple:
         dr = self.drum
-        return (self.origin_m, self.e_x, self.e_z, self.d_mean_m, self.g, self.cell, self.x0,
-                self.z0, self.nx, self.nz, float(dr.radius), tuple(map(float, dr.center)),
-                float(dr.omega))
+        key = (self.origin_m, self.e_x, self.e_z, self.d_mean_m, self.g, self.cell, self.x0,
+               self.z0, self.nx, self.nz, float(dr.radius), tuple(map(float, dr.center)),
+               float(dr.omega))
+        return key if self.geometry is None else (*key, geometry_key(self.geometry))
 
     def transform(self, position, velocity):
-        """Lab (N, 2) position (m), velocity (m/s) -> x, z (d), drum-frame vx, vz (sqrt(g d))."""
+        """Lab (N, 2) position (m), velocity (m/s) -> x, z (d), drum-frame vx, vz (sqrt(g d)).
+
+        A silo or an incline has no moving frame (lab velocity); a periodic x is first wrapped
+        into its period."""
         n = position.shape[0]
         x, z, vx, vz = (np.empty(n) for _ in range(4))
         dr = self.drum
-        to_analysis_frame(position, velocity, float(dr.center[0]), float(dr.center[1]),
-                          float(dr.omega), self.origin_m[0], self.origin_m[1], self.e_x[0],
+        cx, cz, omega = float(dr.center[0]), float(dr.center[1]), float(dr.omega)
+        geo = self.geometry
+        if geo is not None:
+            cx = cz = omega = 0.0
+            if geo.periodic is not None:
+                position = np.column_stack((geo.periodic.wrap(position[:, 0]), position[:, 1]))
+        to_analysis_frame(position, velocity, cx, cz, omega, self.origin_m[0], self.origin_m[1], self.e_x[0],
                           self.e_x[1], self.e_z[0], self.e_z[1], 1.0 / self.d_mean_m,
                           1.0 / self.velocity_scale, x, z, vx, vz)
         return x, z, vx, vz
@@ -342,9 +389,16 @@ class AnalysisGrid:
 
 def grid_from_density(density: SurfaceDensity, *, theta_deg=None, cell=1.0,
                       central_fraction=0.5) -> AnalysisGrid:
-    """Analysis axes and cells from a (merged) SurfaceDensity; see the module docstring."""
+    """Analysis axes and cells from a (merged) SurfaceDensity; see the module docstring.
+
+    A density of a silo or an incline gives :func:`geometry_grid` (theta_deg must then be None)."""
     if not (np.isfinite(cell) and cell > 0):
         raise DrumflowError(f"cell size {cell!r} must be a positive number (units of d)")
+    if density.geometry is not None:
+        if theta_deg is not None:
+            raise DrumflowError(f"theta_deg = {theta_deg!r} applies to a drum only: allowed None for a "
+                                f"{density.geometry.kind} (its axes come from the geometry)")
+        return geometry_grid(density.geometry, density.drum, density.d_mean_m, cell=cell)
     if theta_deg is not None and not (np.isfinite(theta_deg) and 0 <= theta_deg < 90):
         raise DrumflowError(f"theta_deg {theta_deg!r} must be in [0, 90) degrees")
     drum = density.drum
@@ -382,6 +436,45 @@ def grid_from_density(density: SurfaceDensity, *, theta_deg=None, cell=1.0,
         cell=float(cell), x0=(kx0 - 0.5) * cell, z0=kz0 * cell, nx=kx1 - kx0 + 1,
         nz=kz1 - kz0, center_d=(float(center_d[0]), float(center_d[1])), radius_d=r_d,
         theta_method=method, surface=fit)
+
+
+GEOMETRY_AXES = {
+    "silo": "silo: lab axes (e_x = +x, e_z = +z), origin at the outlet's centre, no surface fit",
+    "incline": "incline: the slope frame of the simulation (e_x down the slope, e_z normal to the base), "
+               "origin on the base line (z = 0), periodic x, no surface fit",
+}
+
+
+def geometry_grid(geometry: Geometry, drum: Drum, d_mean_m: float, *, cell=1.0) -> AnalysisGrid:
+    """The AnalysisGrid of a silo or an incline: the geometry's axes, cells of ``cell`` d over its box.
+
+    drum : the run's placeholder drum (kept for the grid's identity; nothing geometric is read from it)
+    theta_deg is the tilt of gravity from -e_z (the incline's angle; 0 for the silo), lab_slope_deg
+    its negative (the base falls towards +x); center_d and radius_d are the box's centre and half its
+    diagonal (d).
+    """
+    if not (np.isfinite(cell) and cell > 0):
+        raise DrumflowError(f"cell size {cell!r} must be a positive number (units of d)")
+    if geometry.kind not in GEOMETRY_AXES:
+        raise DrumflowError(f"geometry kind = {geometry.kind!r} has no analysis frame here: allowed "
+                            f"{list(GEOMETRY_AXES)}")
+    d = float(d_mean_m)
+    x_min, z_min, x_max, z_max = (float(v) / d for v in geometry.box)
+    nx = max(1, int(np.ceil((x_max - x_min) / cell - 1e-9)))
+    if geometry.periodic is not None:
+        x0 = float(geometry.periodic.x0) / d
+    else:
+        x0 = 0.5 * (x_min + x_max) - 0.5 * nx * cell
+    kz0 = int(np.floor(z_min / cell + 1e-9))
+    kz1 = max(kz0 + 1, int(np.ceil(z_max / cell - 1e-9)))
+    gx, gz = geometry.gravity
+    theta = float(np.degrees(np.arctan2(gx, -gz)))
+    return AnalysisGrid(
+        drum=drum, d_mean_m=d, g=geometry.g, theta_deg=theta, lab_slope_deg=0.0 - theta, origin_m=(0.0, 0.0),
+        e_x=(1.0, 0.0), e_z=(0.0, 1.0), cell=float(cell), x0=float(x0), z0=kz0 * float(cell), nx=nx,
+        nz=kz1 - kz0, center_d=(0.5 * (x_min + x_max), 0.5 * (z_min + z_max)),
+        radius_d=0.5 * float(np.hypot(x_max - x_min, z_max - z_min)), theta_method=GEOMETRY_AXES[geometry.kind],
+        surface={}, geometry=geometry)
 
 
 def analysis_grid(runs, *, theta_deg=None, cell=1.0, progress=False,

@@ -23,13 +23,13 @@ import numpy as np
 from drumflow.types import DrumflowError, Fields, Snapshot
 
 from ._kernels import bilinear
-from ._validate import check_frame, check_run, compare_drums, run_label
+from ._validate import check_frame, check_run, compare_drums, geometry_key, run_geometry, run_label
 from .accumulators import GridAccumulator
 from .axes import AnalysisGrid, _progress, free_surface_slope, time_blocks
 from .observables import OBSERVABLES, frame_observables
-from .stream import phase_map, stream_function
+from .stream import incline_stream_function, phase_map, silo_stream_function, stream_function
 from .stress import StressAccumulator, bead_density, rotate, stress_fields
-from .voronoi import voronoi_cells
+from .voronoi import geometry_walls, voronoi_cells
 
 __all__ = ["accumulate_run", "accumulate_local_temperature", "fields_from_accumulators", "subset_fields",
            "FIELD_NAMES"]
@@ -40,7 +40,20 @@ WALL_TOL_D = 1e-4    # largest outward offset of the polygonal wall (d)
 
 
 def _check_against_grid(run, grid: AnalysisGrid, label):
+    if geometry_key(run_geometry(run, label)) != geometry_key(grid.geometry):
+        raise DrumflowError(f"{label}: geometry differs from that of the analysis grid; the grid must be "
+                            "built from runs of the same geometry")
     compare_drums(grid.drum, "the analysis grid", run.drum, label)
+
+
+def _cells_of(grid: AnalysisGrid):
+    """frame (x, z, vx, vz, diameter, all in d and sqrt(g d)) -> VoronoiCells, for the grid's walls."""
+    if grid.geometry is None:
+        return lambda x, z, vx, vz, diam: voronoi_cells(x, z, vx, vz, diam, drum_center=grid.center_d,
+                                                        drum_radius=grid.radius_d, cap=CAP_D,
+                                                        wall_tolerance=WALL_TOL_D)
+    walls = geometry_walls(grid.geometry, grid.d_mean_m)
+    return lambda x, z, vx, vz, diam: voronoi_cells(x, z, vx, vz, diam, cap=CAP_D, **walls)
 
 
 def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=False,
@@ -83,14 +96,14 @@ def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=Fal
     stress_ok = True
     bead_area = np.pi * np.asarray(run.diameter, dtype=float) ** 2 / 4.0
     rot = np.array([grid.e_x, grid.e_z])
+    cells_of = _cells_of(grid)
     for k, frame in enumerate(_progress(run.frames(), progress, f"{label}: field pass", run)):
         pos, vel = check_frame(frame, n_beads, label, k)
         x, z, vx, vz = grid.transform(pos, vel)
         block = acc.blocks[block_of[k]] if block_of is not None and k < block_of.size else None
         stress_ok, stress = _add_stress(acc, stress, stress_ok, frame, k, rho_p, grid, rot, bead_area, vel,
                                         x, z, n_beads, label, block)
-        vor = voronoi_cells(x, z, vx, vz, diam_d, drum_center=grid.center_d,
-                            drum_radius=grid.radius_d, cap=CAP_D, wall_tolerance=WALL_TOL_D)
+        vor = cells_of(x, z, vx, vz, diam_d)
         cells, n_out = grid.cells(x, z)
         values = np.column_stack((vx, vz, vor.nu, vor.vorticity))
         series["time_s"].append(float(getattr(frame, "time", np.nan)))
@@ -264,6 +277,7 @@ def _method_attrs(acc: GridAccumulator, grid: AnalysisGrid, local: bool, filled:
         "psi_method": "trapezoid in z from the exact wall position; empty cells in a column "
                       "interpolated linearly in z",
         "psi_filled_cells": int(filled),
+        **({} if grid.geometry is None else _geometry_attrs(grid)),
         "variances": "per-sample population variance M2/n per cell",
         "length_scale_m": d,
         "velocity_scale_m_s": vs,
@@ -272,6 +286,39 @@ def _method_attrs(acc: GridAccumulator, grid: AnalysisGrid, local: bool, filled:
         "stream_function_scale_m2_s": d * vs,
     }
     return attrs
+
+
+def _geometry_attrs(grid: AnalysisGrid) -> dict:
+    """The method attributes that differ for a silo or an incline (replacing the drum's)."""
+    kind = grid.geometry.kind
+    walls = {"silo": "the silo's wall and floor segments (a floor segment clips only the beads above it, "
+                     "so the outlet stays open)",
+             "incline": "the glued base beads (seeds whose own cells are dropped), periodic x (images of the "
+                        "beads near the ends)"}[kind]
+    psi = {"silo": "psi = -integral of vz dx along each row from psi = 0 on the left wall (trapezoid in x "
+                   "from the exact wall position, empty cells interpolated linearly in x); vx = dz psi, "
+                   "vz = -dx psi, psi at the right wall = the row's discharge",
+           "incline": "psi = integral of vx dz up each column from psi = 0 on the base line z = 0 "
+                      "(trapezoid in z, empty cells interpolated linearly in z)"}[kind]
+    return {
+        "geometry_kind": kind,
+        "axes": grid.theta_method,
+        "surface_columns": 0,
+        "velocity_frame": "lab frame (static walls)",
+        "voronoi": f"Voronoi cell clipped by {walls} and by a disk of radius {CAP_D:g} d about the bead "
+                   "(free-surface cap)",
+        "psi_method": psi,
+    }
+
+
+def _stream(vx, vz, grid: AnalysisGrid):
+    """(psi, filled) of the mean velocity from the grid's walls (docs/method.md, "Geometries beyond the drum")."""
+    geo = grid.geometry
+    if geo is None:
+        return stream_function(vx, grid.x, grid.z, center=grid.center_d, radius=grid.radius_d, return_filled=True)
+    if geo.kind == "silo":
+        return silo_stream_function(vz, grid.x, grid.z, x_wall=geo.box[0] / grid.d_mean_m, return_filled=True)
+    return incline_stream_function(vx, grid.x, grid.z, z_base=0.0, return_filled=True)
 
 
 def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, threshold=0.2,
@@ -300,8 +347,7 @@ def fields_from_accumulators(acc: GridAccumulator, grid: AnalysisGrid, *, thresh
     else:
         with np.errstate(invalid="ignore", divide="ignore"):
             T = 0.5 * (cells.m2s("vx") + cells.m2s("vz")).reshape(shape) / count
-    psi, filled = stream_function(vx, grid.x, grid.z, center=grid.center_d,
-                                  radius=grid.radius_d, return_filled=True)
+    psi, filled = _stream(vx, vz, grid)
     psi = np.where(count > 0, psi, np.nan)
     phase = phase_map(vx, count, threshold)
     variances = {name: cells.variance(name).reshape(shape) for name in FIELD_NAMES}
@@ -338,7 +384,7 @@ def subset_fields(acc: GridAccumulator, grid: AnalysisGrid, density, *, threshol
 
     sub = fields_from_accumulators(acc, grid, threshold=threshold)
     theta = grid.theta_deg
-    if density is not None and not grid.theta_method.startswith("given"):
+    if density is not None and grid.geometry is None and not grid.theta_method.startswith("given"):
         theta = float(free_surface_slope(density)["theta_deg"])
     return replace(sub, theta_deg=theta, snapshot=None, variances={}, series={},
                    attrs={**sub.attrs, "subset_frames": int(acc.n_frames)})

@@ -96,11 +96,36 @@ def _wrap90(a):
 
 
 def _inside_drum(grid):
-    """(nz, nx) True where the whole cell lies inside the drum wall."""
+    """(nz, nx) True where the whole cell lies inside the drum wall (inside the geometry's walls for
+    a silo or an incline: :func:`_inside_geometry`)."""
+    if getattr(grid, "geometry", None) is not None:
+        return _inside_geometry(grid)
     X, Z = np.meshgrid(grid.x, grid.z)
     dx = np.abs(X - grid.center_d[0]) + 0.5 * grid.cell
     dz = np.abs(Z - grid.center_d[1]) + 0.5 * grid.cell
     return np.hypot(dx, dz) < grid.radius_d
+
+
+def _inside_geometry(grid):
+    """(nz, nx) True where the whole cell lies in the geometry's box (any x when periodic) and on the
+    beads' side of every segment wall that its centre projects into (the silo's floor, not its
+    outlet; analysis axes = lab axes, units of d)."""
+    geo = grid.geometry
+    d, h = grid.d_mean_m, 0.5 * grid.cell
+    X, Z = np.meshgrid(grid.x, grid.z)
+    x_min, z_min, x_max, z_max = (v / d for v in geo.box)
+    inside = (Z - h >= z_min) & (Z + h <= z_max)
+    if geo.periodic is None:
+        inside &= (X - h >= x_min) & (X + h <= x_max)
+    for seg in geo.segments:
+        p0, p1 = np.asarray(seg.p0) / d, np.asarray(seg.p1) / d
+        e = p1 - p0
+        t = ((X - p0[0]) * e[0] + (Z - p0[1]) * e[1]) / (e @ e)
+        nx_, nz_ = seg.inward_normal
+        # the corner of the cell nearest the wall: h (|n_x| + |n_z|) closer than the centre
+        gap = (X - p0[0]) * nx_ + (Z - p0[1]) * nz_ - h * (abs(nx_) + abs(nz_))
+        inside &= ~((t >= 0) & (t <= 1)) | (gap >= 0)
+    return inside
 
 
 def _median(a, mask):
@@ -152,7 +177,8 @@ def stress_fields(sacc: StressAccumulator, grid, phase) -> tuple[dict, dict]:
         inertial = np.where(P > 0, gdot / np.sqrt(P), np.nan)
         # momentum balance, steady in the lab frame: 0 = -d_b sigma_ab + rho g_a - rho u_b d_b u_a
         R = np.array([grid.e_x, grid.e_z])
-        gh = R @ (np.asarray(grid.drum.gravity, dtype=float) / g)
+        gravity = grid.drum.gravity if getattr(grid, "geometry", None) is None else grid.geometry.gravity
+        gh = R @ (np.asarray(gravity, dtype=float) / g)
         div_x = central(sxx, 1, h) + central(sxz, 0, h)
         div_z = central(szx, 1, h) + central(szz, 0, h)
         conv_x = nu_m * (ux * dux_dx + uz * dux_dz)
@@ -165,7 +191,10 @@ def stress_fields(sacc: StressAccumulator, grid, phase) -> tuple[dict, dict]:
     for arr in (res_x, res_z, res_rel):
         arr[~stencil] = np.nan
     # the bulk: stencil cells 2 cells inside the stencil's region and 2 cells below the free surface
-    bulk = stencil & (grid.z[:, None] < -2 * grid.cell)
+    if getattr(grid, "geometry", None) is None:
+        bulk = stencil & (grid.z[:, None] < -2 * grid.cell)
+    else:  # no free surface is known here: the stencil cells 2 cells inside their region
+        bulk = stencil.copy()
     for _ in range(2):
         bulk = with_neighbours(bulk)
     flowing, static = phase == 1, phase == 0

@@ -23,9 +23,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._voronoi_kernels import voronoi_kernel
+from drumflow.types import DrumflowError
 
-__all__ = ["VoronoiCells", "voronoi_cells"]
+from ._voronoi_kernels import voronoi_kernel, walls_voronoi_kernel
+
+__all__ = ["VoronoiCells", "voronoi_cells", "geometry_walls"]
+
+IMAGE_CAPS = 2.5  # periodic images of the seeds within this many caps of either end (2 caps suffice)
 
 
 class VoronoiCells(NamedTuple):
@@ -43,8 +47,8 @@ class VoronoiCells(NamedTuple):
     interior: np.ndarray
 
 
-def voronoi_cells(x, z, vx, vz, diameter, *, drum_center, drum_radius, cap=None,
-                  wall_tolerance=None, bin_size=None) -> VoronoiCells:
+def voronoi_cells(x, z, vx, vz, diameter, *, drum_center=None, drum_radius=None, cap=None,
+                  wall_tolerance=None, bin_size=None, segments=None, period=None, fixed=None) -> VoronoiCells:
     """Bounded Voronoi cells of one frame, with nu and q per bead.
 
     x, z         : (N,) bead centres (any length unit, e.g. d)
@@ -54,7 +58,18 @@ def voronoi_cells(x, z, vx, vz, diameter, *, drum_center, drum_radius, cap=None,
     cap          : cap radius about each bead; default one mean diameter
     wall_tolerance : largest outward offset of the polygonal wall; default 1e-4 d
     bin_size     : cell-list bin; default 0.7 mean diameter
+    Instead of a drum (the walls of a silo or an incline, :func:`geometry_walls` gives them):
+    segments     : (S, 4) p0x, p0z, p1x, p1z, beads on the left of p0 -> p1; each clips, by its
+                   line, the beads that project into its span (a gap between segments stays open)
+    period       : (x0, length): x periodic, cells built with the images of the seeds within
+                   2.5 caps of either end (length at least 2.5 caps)
+    fixed        : (K, 2) glued beads, at rest: seeds that cut the cells and get none
     """
+    if drum_radius is None:
+        return _walls_cells(x, z, vx, vz, diameter, cap, bin_size, segments, period, fixed)
+    if segments is not None or period is not None or fixed is not None:
+        raise DrumflowError("voronoi_cells: give either the drum (drum_center, drum_radius) or segments, "
+                            "period and fixed seeds, not both")
     x = np.ascontiguousarray(x, dtype=np.float64)
     z = np.ascontiguousarray(z, dtype=np.float64)
     vx = np.ascontiguousarray(vx, dtype=np.float64)
@@ -79,3 +94,67 @@ def voronoi_cells(x, z, vx, vz, diameter, *, drum_center, drum_radius, cap=None,
         nu = np.pi * diameter**2 / (4.0 * area)
         q = circ / (4.0 * area)
     return VoronoiCells(area, nu, q, interior)
+
+
+def _walls_cells(x, z, vx, vz, diameter, cap, bin_size, segments, period, fixed) -> VoronoiCells:
+    """voronoi_cells without a drum: segment walls, periodic x and glued beads (see there)."""
+    if segments is None and period is None and fixed is None:
+        raise DrumflowError("voronoi_cells: no wall: give drum_center and drum_radius, or segments, period "
+                            "or fixed seeds")
+    x = np.array(x, dtype=np.float64)
+    z = np.ascontiguousarray(z, dtype=np.float64)
+    vx = np.ascontiguousarray(vx, dtype=np.float64)
+    vz = np.ascontiguousarray(vz, dtype=np.float64)
+    diameter = np.ascontiguousarray(diameter, dtype=np.float64)
+    n = x.shape[0]
+    area = np.empty(n)
+    circ = np.empty(n)
+    interior = np.empty(n, dtype=np.bool_)
+    if n == 0:
+        return VoronoiCells(area, area.copy(), circ, interior)
+    d_mean = float(diameter.mean())
+    cap = d_mean if cap is None else float(cap)
+    h = 0.7 * d_mean if bin_size is None else float(bin_size)
+    seg = np.zeros((0, 4)) if segments is None else np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 4)
+    fx = np.zeros((0, 2)) if fixed is None else np.asarray(fixed, dtype=np.float64).reshape(-1, 2)
+    sx = np.concatenate((x, fx[:, 0]))
+    sz = np.concatenate((z, fx[:, 1]))
+    svx = np.concatenate((vx, np.zeros(fx.shape[0])))
+    svz = np.concatenate((vz, np.zeros(fx.shape[0])))
+    if period is not None:
+        x0, length = float(period[0]), float(period[1])
+        margin = IMAGE_CAPS * cap
+        if not (np.isfinite(x0) and np.isfinite(length) and length >= margin):
+            raise DrumflowError(f"voronoi_cells: period length = {length!r} is out of range: allowed at "
+                                f"least {IMAGE_CAPS:g} caps ({margin!r})")
+        sx = x0 + np.mod(sx - x0, length)
+        lo = np.flatnonzero(sx < x0 + margin)          # images one period to the right
+        hi = np.flatnonzero(sx >= x0 + length - margin)  # and to the left
+        src = np.concatenate((np.arange(sx.size), lo, hi))
+        sx = np.concatenate((sx, sx[lo] + length, sx[hi] - length))
+        sz, svx, svz = sz[src], svx[src], svz[src]
+    walls_voronoi_kernel(np.ascontiguousarray(sx), np.ascontiguousarray(sz), np.ascontiguousarray(svx),
+                         np.ascontiguousarray(svz), n, seg, cap, h, area, circ, interior)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nu = np.pi * diameter**2 / (4.0 * area)
+        q = circ / (4.0 * area)
+    return VoronoiCells(area, nu, q, interior)
+
+
+def geometry_walls(geometry, length_m: float) -> dict:
+    """The walls of a silo or an incline as :func:`voronoi_cells` keywords (segments, period, fixed),
+    in units of ``length_m`` (m) on the geometry's analysis axes (its lab frame, origin (0, 0)).
+
+    Arcs are refused: a drum goes through drum_center and drum_radius."""
+    if geometry.arcs:
+        raise DrumflowError(f"geometry kind = {geometry.kind!r} has an arc wall: allowed only segments, "
+                            "periodic x and glued beads here (a drum takes drum_center and drum_radius)")
+    inv = 1.0 / float(length_m)
+    out = {}
+    if geometry.segments:
+        out["segments"] = np.array([(*s.p0, *s.p1) for s in geometry.segments], dtype=float) * inv
+    if geometry.periodic is not None:
+        out["period"] = (geometry.periodic.x0 * inv, geometry.periodic.length * inv)
+    if geometry.fixed is not None:
+        out["fixed"] = geometry.fixed.position * inv
+    return out
