@@ -72,6 +72,8 @@ def accumulate_run(run, grid: AnalysisGrid, *, snapshot_frame=None, progress=Fal
     (:func:`~.stress.bead_density`), the per-cell sums of the stress fields in ``.stress``
     (:class:`~.stress.StressAccumulator`; ``.stress_note`` says why not otherwise).
     Units: vx, vz sqrt(g d) (drum frame, analysis axes), nu -, q sqrt(g/d).
+    A silo or an incline (``run.geometry``, the grid's): lab velocity on its axes, cells clipped
+    by its walls (:func:`~.voronoi.geometry_walls`).
     """
     label = label or run_label(run)
     n_beads = check_run(run, label)

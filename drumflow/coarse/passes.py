@@ -47,12 +47,14 @@ class CoarseGrained:
 
 def coarse_grain(runs, options: AnalysisOptions | Mapping | None = None, *, progress=False, snapshot_frame=-1,
                  **overrides) -> Fields:
-    """Coarse-grain runs sharing one drum into Fields (docs/method.md, "Coarse-graining"; paper units).
+    """Coarse-grain runs sharing one drum (or one silo or incline, ``run.geometry``) into Fields
+    (docs/method.md, "Coarse-graining" and "Geometries beyond the drum"; paper units).
 
     Parameters
     ----------
     runs : Run or sequence of Run
-        A Run-like object (``drum``, ``diameter`` (N,) in m, ``frames()``) or a sequence of them.
+        A Run-like object (``drum``, ``diameter`` (N,) in m, ``frames()``, optionally ``geometry``)
+        or a sequence of them.
     options : AnalysisOptions, mapping or None
         How to coarse-grain (None: the defaults): ``theta_deg`` (None measures the free-surface
         slope), ``threshold`` (flowing where vx > threshold, sqrt(g d)), ``cell`` (units of d),

@@ -15,6 +15,11 @@ counter-clockwise rotation ``w (-z, x)`` gives ``-2 w``).  Boundary beads --
 those whose cell has a wall edge or a cap edge, or reaches farther than
 ``cap`` -- have no neighbour on some edge; their q is NaN and they are left
 out of the q averages (their nu is kept).
+
+Other geometries (a silo, an incline: :func:`geometry_walls`) replace the drum by their walls: a
+segment clips, by its line, the cells of the beads that project into its span (so the silo's
+floor does not close its outlet); a periodic x adds the images of the seeds near either end; the
+glued beads of a rough base are seeds at rest whose own cells are dropped.  The cap stays.
 """
 
 from __future__ import annotations

@@ -326,3 +326,18 @@ def test_a_drum_geometry_keeps_the_drum_path():
     for name in ("vx", "vz", "T", "nu", "q", "psi", "count"):
         assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
     assert a.attrs == b.attrs
+
+
+def test_two_silo_runs_merge_and_the_grid_pickles():
+    """Two runs of one silo merge (the leave-one-out fields of each packing), and the grid of a
+    geometry survives pickling with the same key (the tasks of a dask map carry it)."""
+    import pickle
+
+    _, a = _silo_lattice_run(n_frames=2, U=0.05)
+    _, b = _silo_lattice_run(n_frames=3, U=0.05)
+    out = coarse_grain_runs([a, b], time_blocks=1)
+    assert out.subsets == "packings" and len(out.leave_one_out) == 2
+    assert out.fields.n_runs == 2 and out.fields.n_frames == 5
+    grid = analysis_grid([a])
+    again = pickle.loads(pickle.dumps(grid))
+    assert again.key == grid.key and again.geometry.kind == "silo"
