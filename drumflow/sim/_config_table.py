@@ -71,6 +71,8 @@ SECTIONS = {
     "materials": "Contact laws: Newton restitution and Coulomb friction, bead-bead and bead-wall.",
     "solver": "Moreau-Jean time stepping and the nonlinear Gauss-Seidel (NLGS) contact solver.",
     "protocol": "Fill, settle at rest, turn through the transient, then record frames evenly.",
+    "geometry": "What the beads flow in: the drum (above), a silo or a periodic inclined plane (docs/method.md, "
+                "\"Geometries\"); the silo and the incline count their transient and recording in seconds.",
 }
 
 _POSITIVE = dict(lo=0.0, lo_open=True)  # (0, inf)
@@ -124,6 +126,22 @@ CONFIG_KEYS: dict[str, Key] = {
     "protocol.transient_turns": Key(float, "drum turns before recording starts", lo=0.0, hi=1e4),
     "protocol.record_turns": Key(float, "drum turns over which frames are recorded", lo=0.0, lo_open=True, hi=1e4),
     "protocol.frames": Key(int, "frames recorded, evenly spaced", **_COUNT),
+    "geometry.kind": Key(str, 'the flow: "drum" (the [drum] section), "silo" (flat bottom, central outlet, beads '
+                              're-injected at the top) or "incline" (periodic in x, a base of glued beads)',
+                         choices=("drum", "silo", "incline")),
+    "geometry.width": Key(float, "silo: distance between the side walls", "m", lo=0.0,
+                          also="> 0 for a silo"),
+    "geometry.height": Key(float, "silo: height of the side walls, where beads are re-injected; incline: the "
+                                  "top of the region beads may reach", "m", lo=0.0, also="> 0 for a silo or incline"),
+    "geometry.outlet": Key(float, "silo: width of the central outlet", "m", lo=0.0,
+                           also="in (0, width - 2 d_max) for a silo"),
+    "geometry.length": Key(float, "incline: periodic length along the slope (rounded to whole base beads)", "m",
+                           lo=0.0, also="at least 4 base beads for an incline"),
+    "geometry.angle_deg": Key(float, "incline: slope angle", "degree", lo=0.0, hi=90.0, hi_open=True),
+    "geometry.transient_time": Key(float, "silo and incline: flow time before recording starts", "s", lo=0.0,
+                                   hi=1e4),
+    "geometry.record_time": Key(float, "silo and incline: flow time over which frames are recorded", "s", lo=0.0,
+                                hi=1e4, also="> 0 for a silo or incline"),
 }
 
 

@@ -1,8 +1,8 @@
 """Numba kernels: contact detection with a cell list, and the warm-start match.
 
-Contacts come out sorted by (i, j), bead i < bead j, with the wall written as
-body j = N (one past the last bead) and so listed last for each bead; that
-order makes the warm start a linear merge with the previous step's list.
+Contacts come out sorted by (i, j), bead i < bead j, with wall w of the geometry's wall table
+written as body j = N + w (past the last bead; the drum's one wall is N) and so listed last for
+each bead; that order makes the warm start a linear merge with the previous step's list.
 """
 
 from __future__ import annotations
@@ -23,18 +23,44 @@ _PER_BEAD = 24  # partners j > i per bead in the first pass (more: a second pass
 _U = np.uint64
 
 
+#: wall kinds of the wall table (drumflow.geometry: ARC, SEGMENT, DISK; columns kind, ax, az, bx, bz,
+#: radius, omega)
+_ARC, _SEGMENT, _DISK = 0, 1, 2
+
+
+def wall_table_of_drum(cx, cz, R, omega=0.0):
+    """The wall table (1, 7) of a drum: one arc (drumflow.geometry.Geometry.wall_table)."""
+    return np.array([[_ARC, cx, cz, 0.0, 0.0, R, omega]])
+
+
+def grid_of(box, cell, period):
+    """The cell list's grid for a box (x_min, z_min, x_max, z_max) m and a spacing cell (m):
+    (x0, z0, ncx, ncz, width) with a margin of one cell around the box; periodic x (period > 0):
+    ncx cells of width period / ncx >= cell across one period from x_min, no margin."""
+    bx0, bz0, bx1, bz1 = box
+    z0 = bz0 - cell
+    ncz = int((bz1 - bz0 + 2.0 * cell) / cell) + 1
+    if period > 0.0:
+        ncx = int(period / cell)
+        if ncx < 3:
+            raise ValueError(f"periodic length {period!r} m is below 3 cell-list cells ({3 * cell!r} m)")
+        return bx0, z0, ncx, ncz, period / ncx
+    return bx0 - cell, z0, int((bx1 - bx0 + 2.0 * cell) / cell) + 1, ncz, cell
+
+
 @njit(cache=True)
-def _bin_beads(x, cx, cz, R, cell):
-    """Cell list: (ncx, cell_of, counts, order) with the beads of cell c at order[counts[c]:counts[c+1]]."""
+def _bin_beads(x, x0, z0, ncx, ncz, width, cell, period):
+    """Cell list: (cell_of, counts, order) with the beads of cell c at order[counts[c]:counts[c+1]];
+    columns of ``width`` (m) from x0, wrapped when period > 0, rows of ``cell`` from z0; beads
+    beyond the grid go to its edge cells."""
     n = x.shape[0]
-    x0 = cx - R - cell
-    z0 = cz - R - cell
-    ncx = int((2.0 * R + 2.0 * cell) / cell) + 1
-    ncz = ncx
     cell_of = np.empty(n, np.int64)
     counts = np.zeros(ncx * ncz + 1, np.int64)
     for i in range(n):
-        ix = min(max(int((x[i, 0] - x0) / cell), 0), ncx - 1)
+        if period > 0.0:
+            ix = int(np.floor((x[i, 0] - x0) / width)) % ncx
+        else:
+            ix = min(max(int((x[i, 0] - x0) / width), 0), ncx - 1)
         iz = min(max(int((x[i, 1] - z0) / cell), 0), ncz - 1)
         c = iz * ncx + ix
         cell_of[i] = c
@@ -46,24 +72,37 @@ def _bin_beads(x, cx, cz, R, cell):
     for i in range(n):
         order[fill[cell_of[i]]] = i
         fill[cell_of[i]] += 1
-    return ncx, cell_of, counts, order
+    return cell_of, counts, order
 
 
 @njit(cache=True, inline="always")
-def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
+def image(dx, period):
+    """The shortest periodic image of an x separation (m); dx itself when period = 0."""
+    if period > 0.0:
+        return dx - period * np.floor(dx / period + 0.5)
+    return dx
+
+
+@njit(cache=True, inline="always")
+def _partners(i, x, r, alert, ncx, ncz, period, cell_of, counts, order, out, cap):
     """Partners j > i of bead i within gap ``alert``, written sorted into out[:k]; returns k
     (k > cap: the buffer was too small and out holds only its first cap entries, unsorted).
     out has cap + 1 entries: the last one takes the writes of the non-partners."""
     k = 0
     icx = cell_of[i] % ncx
     icz = cell_of[i] // ncx
-    for jz in range(max(icz - 1, 0), min(icz + 2, ncx)):  # the grid is square: ncz = ncx
-        for jx in range(max(icx - 1, 0), min(icx + 2, ncx)):
+    for jz in range(max(icz - 1, 0), min(icz + 2, ncz)):
+        for a in range(3):
+            jx = icx - 1 + a
+            if period > 0.0:
+                jx = (jx + ncx) % ncx
+            elif jx < 0 or jx >= ncx:
+                continue
             cc = jz * ncx + jx
             for q in range(counts[cc], counts[cc + 1]):
                 j = order[q]
                 ju = _U(j)
-                dx = x[i, 0] - x[ju, 0]
+                dx = image(x[i, 0] - x[ju, 0], period)
                 dz = x[i, 1] - x[ju, 1]
                 lim = r[i] + r[ju] + alert
                 # without branches (whether j > i is a coin toss for the branch predictor): j is
@@ -83,40 +122,79 @@ def _partners(i, x, r, alert, ncx, cell_of, counts, order, out, cap):
     return k
 
 
+@njit(cache=True, inline="always")
+def wall_gap(walls, w, px, pz, ri, period):
+    """Gap (m) of a bead (centre px, pz, radius ri) to wall w of the table, and (dx, dz, dist):
+    the vector from the wall's contact side to the bead, whose direction is the contact normal
+    (towards the beads), and its length.  An arc is seen from inside (the vector points from
+    the bead to the centre), a segment from either side, a glued bead from outside."""
+    kind = int(walls[w, 0])
+    ax = walls[w, 1]
+    az = walls[w, 2]
+    if kind == _ARC:
+        dx = ax - px
+        dz = az - pz
+        dist = np.sqrt(dx * dx + dz * dz)
+        return walls[w, 5] - dist - ri, dx, dz, dist
+    if kind == _SEGMENT:
+        ex = walls[w, 3] - ax
+        ez = walls[w, 4] - az
+        s = ((px - ax) * ex + (pz - az) * ez) / (ex * ex + ez * ez)
+        s = min(max(s, 0.0), 1.0)
+        dx = px - (ax + s * ex)
+        dz = pz - (az + s * ez)
+        dist = np.sqrt(dx * dx + dz * dz)
+        return dist - ri, dx, dz, dist
+    dx = image(px - ax, period)
+    dz = pz - az
+    dist = np.sqrt(dx * dx + dz * dz)
+    return dist - ri - walls[w, 5], dx, dz, dist
+
+
 def candidate_pairs(x, r, cx, cz, R, alert, cell):
-    """Bead-bead and bead-wall pairs whose gap is below ``alert`` (m), by a cell list.
+    """Bead-bead and bead-wall pairs of a drum whose gap is below ``alert`` (m), by a cell list.
 
     x: (N, 2) centres, r: (N,) radii, (cx, cz): drum centre, R: drum radius,
     cell: cell-list spacing (>= max diameter + alert).  Returns (ci, cj), sorted
-    by (i, j), the wall as j = N.  Each bead's partners are searched in parallel
-    (the list does not depend on the thread count).
+    by (i, j), the wall as j = N.  (:func:`candidate_pairs_into` takes any wall table.)
     """
-    return candidate_pairs_into(x, r, cx, cz, R, alert, cell, np.empty((x.shape[0], _PER_BEAD + 1), np.int64))
+    walls = wall_table_of_drum(cx, cz, R)
+    x0, z0, ncx, ncz, width = grid_of((cx - R, cz - R, cx + R, cz + R), cell, 0.0)
+    return candidate_pairs_into(x, r, walls, 0.0, x0, z0, ncx, ncz, width, alert, cell,
+                                np.empty((x.shape[0], _PER_BEAD + 1), np.int64))
 
 
 @njit(cache=True, parallel=True)
-def candidate_pairs_into(x, r, cx, cz, R, alert, cell, part):
-    """:func:`candidate_pairs` with the scratch array part (N, _PER_BEAD + 1) given (it is reused
-    from one search to the next instead of allocated each time)."""
+def candidate_pairs_into(x, r, walls, period, x0, z0, ncx, ncz, width, alert, cell, part):
+    """Bead-bead and bead-wall pairs whose gap is below ``alert`` (m), sorted by (i, j), wall w of
+    the table ``walls`` (:func:`wall_gap`) as j = N + w; the grid (x0, z0, ncx, ncz, width) from
+    :func:`grid_of`; period (m) of periodic x, 0 for none.  part (N, _PER_BEAD + 1) is scratch
+    (reused from one search to the next).  Each bead's partners are searched in parallel (the
+    list does not depend on the thread count)."""
     n = x.shape[0]
-    ncx, cell_of, counts, order = _bin_beads(x, cx, cz, R, cell)
+    n_walls = walls.shape[0]
+    cell_of, counts, order = _bin_beads(x, x0, z0, ncx, ncz, width, cell, period)
     k_of = np.empty(n, np.int64)
-    wall = np.empty(n, np.bool_)
+    n_wall = np.empty(n, np.int64)
     for i in prange(n):
-        k_of[i] = _partners(i, x, r, alert, ncx, cell_of, counts, order, part[i], _PER_BEAD)
-        dist = np.sqrt((x[i, 0] - cx) ** 2 + (x[i, 1] - cz) ** 2)
-        wall[i] = R - dist - r[i] < alert
+        k_of[i] = _partners(i, x, r, alert, ncx, ncz, period, cell_of, counts, order, part[i], _PER_BEAD)
+        m = 0
+        for w in range(n_walls):
+            g, _, _, _ = wall_gap(walls, w, x[i, 0], x[i, 1], r[i], period)
+            if g < alert:
+                m += 1
+        n_wall[i] = m
     kmax = 0
     for i in range(n):
         kmax = max(kmax, k_of[i])
     if kmax > _PER_BEAD:  # crowded beads (a very wide alert): search again with room for all
         part = np.empty((n, kmax + 1), np.int64)
         for i in prange(n):
-            _partners(i, x, r, alert, ncx, cell_of, counts, order, part[i], kmax)
+            _partners(i, x, r, alert, ncx, ncz, period, cell_of, counts, order, part[i], kmax)
     start = np.empty(n + 1, np.int64)
     start[0] = 0
     for i in range(n):
-        start[i + 1] = start[i] + k_of[i] + (1 if wall[i] else 0)
+        start[i + 1] = start[i] + k_of[i] + n_wall[i]
     m = start[n]
     ci = np.empty(m, np.int64)
     cj = np.empty(m, np.int64)
@@ -125,14 +203,19 @@ def candidate_pairs_into(x, r, cx, cz, R, alert, cell, part):
         for a in range(k_of[i]):
             ci[o + a] = i
             cj[o + a] = part[i, a]
-        if wall[i]:
-            ci[o + k_of[i]] = i
-            cj[o + k_of[i]] = n
+        o += k_of[i]
+        if n_wall[i] > 0:
+            for w in range(n_walls):
+                g, _, _, _ = wall_gap(walls, w, x[i, 0], x[i, 1], r[i], period)
+                if g < alert:
+                    ci[o] = i
+                    cj[o] = n + w
+                    o += 1
     return ci, cj
 
 
 def detect_contacts(x, r, cx, cz, R, alert, cell):
-    """Bead-bead and bead-wall contacts whose gap is below ``alert`` (m).
+    """Bead-bead and bead-wall contacts of a drum whose gap is below ``alert`` (m).
 
     Returns (ci, cj, nx, nz, gap), sorted by (i, j), the wall as j = N, with n
     along the line of centres from j to i (towards the drum centre for the wall).
@@ -191,24 +274,28 @@ def warm_start(ci, cj, prev_i, prev_j, prev_pn, prev_pt, pn, pt):
     return hits.sum()
 
 
-def filter_candidates(x, r, cx, cz, R, alert, cand_i, cand_j):
+def filter_candidates(x, r, cx, cz, R, alert, cand_i, cand_j, walls=None, period=0.0):
     """The contacts (gap < alert) among candidate pairs (sorted by (i, j), e.g. from
     :func:`candidate_pairs` with a wider alert): (ci, cj, nx, nz, gap) in the same order,
-    n from j to i, towards the drum centre for the wall (j = N).
+    n from j to i, towards the drum centre for the wall (j = N); ``walls``: another wall table
+    than the drum's (:func:`wall_gap`; then cx, cz, R are unused), period (m) of periodic x.
     """
+    if walls is None:
+        walls = wall_table_of_drum(cx, cz, R)
     m_all = cand_i.shape[0]
     work = [np.empty(m_all) for _ in range(3)]
     ci = np.empty(m_all, np.int64)
     cj = np.empty(m_all, np.int64)
     out = [np.empty(m_all) for _ in range(3)]
-    m = filter_into(x, r, cx, cz, R, alert, cand_i, cand_j, *work, ci, cj, *out)
+    m = filter_into(x, r, walls, period, alert, cand_i, cand_j, *work, ci, cj, *out)
     return (ci[:m].copy(), cj[:m].copy()) + tuple(a[:m].copy() for a in out)
 
 
 @njit(cache=True, parallel=True)
-def filter_into(x, r, cx, cz, R, alert, cand_i, cand_j, g_all, nx_all, nz_all, ci, cj, nx, nz, gap):
+def filter_into(x, r, walls, period, alert, cand_i, cand_j, g_all, nx_all, nz_all, ci, cj, nx, nz, gap):
     """:func:`filter_candidates` into given arrays: g_all, nx_all, nz_all are scratch, and the
     contacts go to ci, cj, nx, nz, gap[:m] (all at least as long as cand_i); returns m.
+    walls: the wall table (j = N + w is wall w, :func:`wall_gap`); period (m) of periodic x.
 
     Chunks of the candidates are measured and counted in parallel, then each copies its
     contacts to its place in the output (the order of the candidates is kept).
@@ -222,13 +309,11 @@ def filter_into(x, r, cx, cz, R, alert, cand_i, cand_j, g_all, nx_all, nz_all, c
         for a in range(q * _CHUNK, min(m_all, (q + 1) * _CHUNK)):
             i = _U(cand_i[a])
             j = _U(cand_j[a])
-            if j == _U(n):  # the wall: normal towards the drum centre
-                dx = cx - x[i, 0]
-                dz = cz - x[i, 1]
-                dist = np.sqrt(dx * dx + dz * dz)
-                g_all[a] = R - dist - r[i]
+            if j >= _U(n):  # a wall: normal towards the beads' side
+                g, dx, dz, dist = wall_gap(walls, j - _U(n), x[i, 0], x[i, 1], r[i], period)
+                g_all[a] = g
             else:  # a bead pair: normal from j to i
-                dx = x[i, 0] - x[j, 0]
+                dx = image(x[i, 0] - x[j, 0], period)
                 dz = x[i, 1] - x[j, 1]
                 dist = np.sqrt(dx * dx + dz * dz)
                 g_all[a] = dist - r[i] - r[j]

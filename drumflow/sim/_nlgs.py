@@ -4,20 +4,22 @@
 records below, and run_steps calls them all.)
 
 Conventions (docs/method.md, "Simulation").  For a contact between bead i and body j (a
-bead, or the wall, body N), n points from j to i, t is n turned by +90
-degrees, and the impulse P = Pn n + Pt t acts on i (and -P on j).  The local
+bead, or wall w of the geometry's wall table, body N + w), n points from j to i, t is n turned
+by +90 degrees, and the impulse P = Pn n + Pt t acts on i (and -P on j).  The local
 relative velocity of the contact points is
 
     u_n = (v_i - v_j) . n
     u_t = (v_i - v_j) . t - r_i w_i - r_j w_j - V_wall . t
 
-(V_wall . t = -Omega |p - c| for the wall, 0 between beads), so an impulse
+(V_wall . t = -Omega |p - c| for an arc turning at Omega, 0 for the static walls and between
+beads), so an impulse
 changes (u_n, u_t) through the diagonal Delassus block
 W_nn = 1/m_i + 1/m_j, W_tt = W_nn + r_i^2/I_i + r_j^2/I_j.
 
 Layout, chosen for the sweep's memory traffic (one cache line per contact,
 one per body, no branch on the wall):
-    bodies   V (N + 1, 3) = (v_x, v_z, w); row N is the wall (1/m = 1/I = r = 0)
+    bodies   V (N + W, 3) = (v_x, v_z, w); rows N.. the W walls (1/m = 1/I = 0; r = 0 but for
+             a glued bead, whose radius enters the branch vector of the stress)
     contacts C (nc, 9)    = (n_x, n_z, 1/W_nn, 1/W_tt, mu, target, V_wall.t, P_n, P_t)
 """
 
@@ -30,7 +32,17 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit, objmode, prange
 
-from ._detect import _CHUNK, _PER_BEAD, _U, candidate_pairs_into, filter_into, max_displacement, warm_start
+from ._detect import (
+    _ARC,
+    _CHUNK,
+    _DISK,
+    _PER_BEAD,
+    _U,
+    candidate_pairs_into,
+    filter_into,
+    max_displacement,
+    warm_start,
+)
 from ._stress import add_contact_load
 
 # columns of the contact table C
@@ -87,8 +99,10 @@ ORDER_GRAVITY = 1  # each domain's contacts from the top of the pile down (along
 #: Scalars of a step; one record, so that no two floats can be swapped silently.
 StepParams = namedtuple("StepParams", [
     "gx", "gz",            # gravity (m/s^2)
-    "cx", "cz", "R",       # drum centre and radius (m)
-    "omega",               # drum angular velocity (rad/s, +CCW)
+    "walls",               # the wall table (W, 7) of drumflow.geometry.Geometry.wall_table: wall w is body N + w
+    "period",              # periodic length along x (m), 0 for none
+    "grid",                # the cell list's (x0, z0, ncx, ncz, width) for spacing cell + skin (_detect.grid_of)
+    "tcx", "tcz",          # the point the wall torque is taken about (m): the drum's centre
     "h", "theta",          # time step (s), theta-method parameter
     "e_bead", "e_wall",    # Newton restitution coefficients
     "mu_bead", "mu_wall",  # Coulomb friction coefficients
@@ -108,15 +122,15 @@ SweepRule = namedtuple("SweepRule", [
     "relax",               # over-relaxation of the local solve (1 = plain Gauss-Seidel)
     "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
 ])
-#: The beads as the kernels see them: x (N, 2) m; V (N + 1, 3) = (v_x, v_z, w), row N the wall;
-#: rb, im, iI (N + 1,) radius (m), 1/m, 1/I, zero for the wall.
+#: The beads as the kernels see them: x (N, 2) m; V (N + W, 3) = (v_x, v_z, w), rows N.. the W walls;
+#: rb, im, iI (N + W,) radius (m), 1/m, 1/I; 1/m = 1/I = 0 for the walls, r = 0 but for glued beads.
 Bodies = namedtuple("Bodies", ["x", "V", "rb", "im", "iI"])
-#: A contact list sorted by (i, j), the wall as j = N, with its impulses (N s/m per unit thickness).
+#: A contact list sorted by (i, j), wall w as j = N + w, with its impulses (N s/m per unit thickness).
 ContactList = namedtuple("ContactList", ["i", "j", "pn", "pt"])
 #: Verlet list of candidate pairs built at positions x_build; state = [rebuild now, rebuilds so far].
 Verlet = namedtuple("Verlet", ["cand_i", "cand_j", "x_build", "state"])
-#: The contacts of a step as the filter finds them, in list order (sorted by (i, j), the wall as
-#: j = N): unit normal (nx, nz) from j to i, gap (m) at the intermediate positions.
+#: The contacts of a step as the filter finds them, in list order (sorted by (i, j), wall w as
+#: j = N + w): unit normal (nx, nz) from j to i, gap (m) at the intermediate positions.
 Contacts = namedtuple("Contacts", ["i", "j", "nx", "nz", "gap"])
 #: The contact load summed over the steps (:mod:`._stress`): stress (N, 4) the beads' shares of f (x) l
 #: (N, rows xx, xz, zx, zz), wall (3,) the force (N/m) and torque (N) the beads exert on the wall.
@@ -163,7 +177,9 @@ def assemble(found, x_m, V0, bodies, p, C):
 
     found: the step's :data:`Contacts`; x_m (N, 2) the intermediate positions (m); V0 the
     velocities at the start of the step, bodies.V the free ones (:func:`predict`); p: the
-    :data:`StepParams` (drum, omega, h, theta, materials, restore).
+    :data:`StepParams` (walls, h, theta, materials, restore).  Arcs move at their omega; the
+    other walls are static; a glued bead (DISK) has the beads' restitution and friction, the
+    other walls the wall's.
 
     A contact predicted to close within the step (gap at the intermediate
     configuration + h theta u_n,free <= 0) gets Newton's law
@@ -176,23 +192,32 @@ def assemble(found, x_m, V0, bodies, p, C):
     """
     ci, cj, nx, nz, gap = found.i, found.j, found.nx, found.nz, found.gap
     Vfree, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
-    cx, cz, omega, h, theta = p.cx, p.cz, p.omega, p.h, p.theta
+    walls, h, theta = p.walls, p.h, p.theta
     e_bead, e_wall, mu_bead, mu_wall = p.e_bead, p.e_wall, p.mu_bead, p.mu_wall
     restore, restore_free = p.restore, p.restore_free
     nc = ci.shape[0]
-    wall = V0.shape[0] - 1
+    n = _U(x_m.shape[0])
     n_closed = 0
     for c in prange(nc):
         i = _U(ci[c])
         j = _U(cj[c])
         C[c, NX] = nx[c]
         C[c, NZ] = nz[c]
-        if j == _U(wall):
-            dx = x_m[i, 0] - cx
-            dz = x_m[i, 1] - cz
-            C[c, WUT] = -omega * (np.sqrt(dx * dx + dz * dz) + rb[i])
-            e = e_wall
-            C[c, MU] = mu_wall
+        if j >= n:
+            w = j - n
+            kind = int(walls[w, 0])
+            if kind == _ARC:
+                dx = x_m[i, 0] - walls[w, 1]
+                dz = x_m[i, 1] - walls[w, 2]
+                C[c, WUT] = -walls[w, 6] * (np.sqrt(dx * dx + dz * dz) + rb[i])
+            else:
+                C[c, WUT] = 0.0
+            if kind == _DISK:
+                e = e_bead
+                C[c, MU] = mu_bead
+            else:
+                e = e_wall
+                C[c, MU] = mu_wall
         else:
             C[c, WUT] = 0.0
             e = e_bead
@@ -412,7 +437,7 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
         for c in range(q * _CHUNK, min(nc, (q + 1) * _CHUNK)):
             gi = dom[_U(ci[c])]
             j = _U(cj[c])
-            g = gi if j == _U(wall) or gi == dom[j] else n_dom
+            g = gi if j >= _U(wall) or gi == dom[j] else n_dom
             group[c] = g
             place[q, g] += 1
     starts = np.zeros(n_dom + 2, np.int64)
@@ -438,7 +463,7 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
                 i = ci[c]
                 j = cj[c]
                 hi_ = x_m[i, 0] * upx + x_m[i, 1] * upz
-                if j != wall:
+                if j < wall:
                     hi_ = 0.5 * (hi_ + x_m[j, 0] * upx + x_m[j, 1] * upz)
                 depth[a] = -hi_
             perm[starts[g]:starts[g + 1]] = seg[np.argsort(depth, kind="mergesort")]
@@ -641,8 +666,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
         # Verlet list: candidates within alert + skin of each other at x_build stay valid
         # while every bead has moved less than skin / 2 from x_build
         if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * p.skin:
-            cand_i, cand_j = candidate_pairs_into(x_m, rb, p.cx, p.cz, p.R, p.alert + p.skin, p.cell + p.skin,
-                                                  part)
+            gx0, gz0, ncx, ncz, width = p.grid
+            cand_i, cand_j = candidate_pairs_into(x_m, rb, p.walls, p.period, gx0, gz0, ncx, ncz, width,
+                                                  p.alert + p.skin, p.cell + p.skin, part)
             x_build[:, :] = x_m
             cand_state[0] = 0
             cand_state[1] += 1
@@ -652,7 +678,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
             filt = _filter_scratch(cand_cap)
             fill = _contact_buffer(cand_cap)
             spare = _contact_buffer(cand_cap)
-        nc = filter_into(x_m, rb, p.cx, p.cz, p.R, p.alert, cand_i, cand_j, filt.gap_all, filt.nx_all,
+        nc = filter_into(x_m, rb, p.walls, p.period, p.alert, cand_i, cand_j, filt.gap_all, filt.nx_all,
                          filt.nz_all, fill.i, fill.j, filt.nx, filt.nz, filt.gap)
         found = Contacts(i=fill.i[:nc], j=fill.j[:nc], nx=filt.nx[:nc], nz=filt.nz[:nc], gap=filt.gap[:nc])
         now = ContactList(i=found.i, j=found.j, pn=fill.pn[:nc], pt=fill.pt[:nc])
@@ -690,8 +716,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
         max_overlap, sum_overlap, n_overlap = finish(table, bodies, x_m, found.gap, p, now.pn, now.pt,
                                                      work.overlap[:nc])
         if load.stress.shape[0] == n:
-            add_contact_load(found.i, found.j, found.nx, found.nz, found.gap, now.pn, now.pt, x_m, rb, p.h, p.cx,
-                             p.cz, load.stress, load.wall)
+            add_contact_load(found.i, found.j, found.nx, found.nz, found.gap, now.pn, now.pt, x_m, rb, p.h, p.tcx,
+                             p.tcz, load.stress, load.wall)
         _lap(timers, T_FINISH, t, prof)
         stats[k, S_SWEEPS] = it
         stats[k, S_RESIDUAL] = err

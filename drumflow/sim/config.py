@@ -1,7 +1,8 @@
 """Simulation configuration: typed, frozen, validated, loadable from TOML.
 
-Two presets: ``paper`` (the drum of Bonamy et al.; every value in drumflow/presets/paper.toml) and
-``quick`` (same beads and materials in a smaller drum, for demos and tests).
+Presets: ``paper`` (the drum of Bonamy et al.; every value in drumflow/presets/paper.toml),
+``quick`` (same beads and materials in a smaller drum, for demos and tests), and ``silo`` and
+``incline`` (the same beads in the other two flows, docs/method.md "Geometries").
 All values are SI.  Every value is checked on construction against the table of the keys
 (:mod:`drumflow.sim._config_table`: type, range, unit, meaning of each) and a bad one is
 refused with a :class:`~drumflow.types.DrumflowError` that names the key, the
@@ -22,6 +23,7 @@ from ._config_table import FILL_MAX, check
 
 __all__ = [
     "DrumConfig",
+    "GeometryConfig",
     "BeadConfig",
     "MaterialConfig",
     "SolverConfig",
@@ -172,8 +174,34 @@ class ProtocolConfig:
 
 
 @dataclass(frozen=True)
+class GeometryConfig:
+    """What the beads flow in (each key: :data:`~drumflow.sim._config_table.CONFIG_KEYS`): the drum
+    of the [drum] section, a silo or an inclined plane; :meth:`SimConfig.make_geometry` builds the
+    :class:`~drumflow.geometry.Geometry`.  Stored only when not a drum (files without it are drums)."""
+
+    kind: str = "drum"
+    width: float = 0.10
+    height: float = 0.20
+    outlet: float = 0.02
+    length: float = 0.132
+    angle_deg: float = 24.0
+    transient_time: float = 3.0
+    record_time: float = 3.0
+
+    def __post_init__(self):
+        _check_fields(self, "geometry")
+        need = {"silo": ("width", "height", "outlet", "record_time"),
+                "incline": ("length", "height", "record_time")}.get(self.kind, ())
+        for name in need:
+            if not getattr(self, name) > 0:
+                raise DrumflowError(f"config: geometry.{name} = {getattr(self, name)!r} is out of range: "
+                                    f"allowed (0, inf) for a {self.kind}")
+
+
+@dataclass(frozen=True)
 class SimConfig:
-    """A whole run: drum, beads, materials, solver, protocol, gravity (m/s^2), seed."""
+    """A whole run: drum, beads, materials, solver, protocol, gravity (m/s^2), seed, and the
+    geometry (the drum unless geometry.kind says otherwise)."""
 
     drum: DrumConfig = field(default_factory=DrumConfig)
     beads: BeadConfig = field(default_factory=BeadConfig)
@@ -182,9 +210,13 @@ class SimConfig:
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     gravity: float = 9.81
     seed: int = 0
+    geometry: GeometryConfig = field(default_factory=GeometryConfig)
 
     def __post_init__(self):
         _check_fields(self)  # gravity, seed
+        if self.geometry.kind != "drum":
+            self.make_geometry()  # refuses a silo or incline that cannot be built, naming the key
+            return
         if self.beads.d_max >= self.drum.radius:
             raise DrumflowError(
                 f"config: beads.d_max = {self.beads.d_max!r} is out of range: "
@@ -202,24 +234,50 @@ class SimConfig:
             )
 
     @property
+    def kind(self) -> str:
+        """The flow: "drum", "silo" or "incline" (geometry.kind)."""
+        return self.geometry.kind
+
+    def make_geometry(self):
+        """The :class:`~drumflow.geometry.Geometry` of the run (SI, lab frame; the incline's frame is
+        the slope's: x down the slope, z normal to the base)."""
+        from ..geometry import Geometry
+
+        g = self.geometry
+        if g.kind == "silo":
+            return Geometry.silo(g.width, g.height, g.outlet, self.beads.d_max, self.gravity)
+        if g.kind == "incline":
+            return Geometry.incline(g.length, g.angle_deg, self.beads.d_mean, g.height, self.gravity)
+        return Geometry.drum(self.drum.radius, self.drum.omega, gravity=(0.0, -self.gravity))
+
+    @property
     def fill(self) -> float:
         """Solid area fraction of the drum: total disk area over drum area (derived from beads.count)."""
         return self.beads.count * self.beads.mean_area / (math.pi * self.drum.radius**2)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The nested sections (TOML layout); [geometry] only when not a drum, so that a drum's
+        stored configuration and its config_hash are what they were before geometries existed."""
+        out = dataclasses.asdict(self)
+        geometry = out.pop("geometry")
+        if geometry["kind"] != "drum":
+            out["geometry"] = geometry
+        return out
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     def to_toml(self) -> str:
         lines = [f"gravity = {self.gravity!r}", f"seed = {self.seed}", ""]
-        for section in ("drum", "beads", "materials", "solver", "protocol"):
+        sections = ["drum", "beads", "materials", "solver", "protocol"] + (["geometry"] if self.kind != "drum" else [])
+        for section in sections:
             lines.append(f"[{section}]")
-            for f in fields(getattr(self, section)):
-                lines.append(f"{f.name} = {toml_value(getattr(getattr(self, section), f.name))}")
+            part = getattr(self, section)
+            for f in fields(part):
+                lines.append(f"{f.name} = {toml_value(getattr(part, f.name))}")
             lines.append("")
         return "\n".join(lines)
+
 
 
 def toml_value(value) -> str:
@@ -237,6 +295,7 @@ _SECTIONS = {
     "materials": MaterialConfig,
     "solver": SolverConfig,
     "protocol": ProtocolConfig,
+    "geometry": GeometryConfig,
 }
 
 
@@ -253,7 +312,27 @@ def _quick() -> SimConfig:
     )
 
 
-PRESETS = {"paper": _paper, "quick": _quick}
+def _silo() -> SimConfig:
+    # 1000 paper beads in a silo 10 cm wide (about 30 d) with a 2 cm outlet (about 6 d): the heap
+    # stands about 12 cm high; discharge at about 350 beads/s, so 3 s of transient turn it over
+    return SimConfig(
+        beads=BeadConfig(count=1000),
+        protocol=ProtocolConfig(settle_time=1.5, frames=100),
+        geometry=GeometryConfig(kind="silo", record_time=4.0),
+    )
+
+
+def _incline() -> SimConfig:
+    # 600 paper beads on a periodic plane 40 d long (a layer about 17 d thick), at 24 degrees: above
+    # h_stop for mu = 0.4 disks, a steady dense flow within a few seconds
+    return SimConfig(
+        beads=BeadConfig(count=600),
+        protocol=ProtocolConfig(settle_time=1.5, frames=100),
+        geometry=GeometryConfig(kind="incline", height=0.30, transient_time=4.0),
+    )
+
+
+PRESETS = {"paper": _paper, "quick": _quick, "silo": _silo, "incline": _incline}
 
 
 def preset(name: str) -> SimConfig:
@@ -262,7 +341,8 @@ def preset(name: str) -> SimConfig:
     Parameters
     ----------
     name : str
-        ``"paper"`` (the paper's drum) or ``"quick"`` (a small drum for demos and tests).
+        ``"paper"`` (the paper's drum), ``"quick"`` (a small drum for demos and tests), ``"silo"``
+        (a small silo with re-injection) or ``"incline"`` (a periodic inclined plane).
 
     Returns
     -------

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..types import Drum, DrumflowError, Frame
 from .config import SimConfig, config_from_dict
-from .fill import FillReport, fill_report, initial_packing
+from .fill import FillReport, box_fill_report, fill_report, initial_packing
 from .solver import BeadState, Solver, StepStats
 
 __all__ = ["RunCheckpoint", "Simulation", "simulate"]
@@ -44,6 +44,8 @@ class RunCheckpoint:
     position, velocity, spin, radius : bead state, (N, 2) m, (N, 2) m/s, (N,) rad/s, (N,) m
     contact_*     : the contact list and its impulses (warm start of the next step)
     summary       : the run summary, stored with the last checkpoint of a finished run
+    outflow       : beads re-injected so far (a silo), and outflow_series: the count at each
+                    recorded frame
 
     :meth:`to_store` / :meth:`from_store` turn it into the arrays and attributes that
     ``drumflow.io.TrajectoryWriter.write_checkpoint`` keeps (docs/formats.md, section 3).
@@ -67,6 +69,8 @@ class RunCheckpoint:
     contact_pn: np.ndarray
     contact_pt: np.ndarray
     summary: dict | None = None
+    outflow: int = 0
+    outflow_series: tuple = ()
 
     _ARRAYS = ("position", "velocity", "spin", "radius", "contact_i", "contact_j", "contact_pn", "contact_pt")
 
@@ -84,6 +88,9 @@ class RunCheckpoint:
                  "transient_done": self.transient_done, "rotation_start": self.rotation_start,
                  "settle_time": self.settle_time, "config": self.config.to_json(),
                  "fill": json.dumps(None if self.fill is None else self.fill.__dict__)}
+        if self.outflow or self.outflow_series:
+            attrs["outflow"] = int(self.outflow)
+            attrs["outflow_series"] = json.dumps(list(self.outflow_series))
         if self.summary is not None:
             attrs["summary"] = json.dumps(self.summary)
         return arrays, attrs
@@ -101,6 +108,7 @@ class RunCheckpoint:
                 rotation_start=float(attrs["rotation_start"]), settle_time=float(attrs["settle_time"]),
                 fill=FillReport(**fill) if fill else None,
                 summary=None if summary is None else dict(_json(summary)),
+                outflow=int(attrs.get("outflow", 0)), outflow_series=tuple(_json(attrs.get("outflow_series", "[]"))),
                 **{name: np.asarray(arrays[name]) for name in cls._ARRAYS})
         except KeyError as exc:
             raise DrumflowError(f"checkpoint: missing entry {exc.args[0]!r}") from None
@@ -112,11 +120,14 @@ def _json(value):
 
 
 class Simulation:
-    """One run of the drum protocol (docs/formats.md, section 2).
+    """One run of the protocol (docs/formats.md, section 2): the drum's, or a silo's or incline's.
 
-    Attributes available before iterating: ``drum`` (:class:`Drum`, omega of
-    the rotation phase), ``diameter`` (N,) m, ``config``.  After settling:
-    ``fill`` (:class:`FillReport`).  ``solver.stats`` holds the NLGS statistics.
+    Attributes available before iterating: ``geometry`` (:class:`~drumflow.geometry.Geometry`),
+    ``drum`` (:class:`Drum`, omega of the rotation phase; for a silo or incline a stand-in: the
+    circle around the geometry's box, at rest), ``diameter`` (N,) m, ``config``.  After settling:
+    ``fill`` (:class:`FillReport`).  ``solver.stats`` holds the NLGS statistics.  A silo or
+    incline settles in :meth:`Geometry.settling` (outlet closed, slope level), then flows for
+    geometry.transient_time and records over geometry.record_time (s).
 
     ``on_transient_checkpoint``: a callable (no argument) called every
     :data:`TRANSIENT_CHECKPOINT_STEPS` steps of the transient, where :meth:`checkpoint`
@@ -130,10 +141,18 @@ class Simulation:
         self.progress = progress
         self.rng = np.random.default_rng(config.seed)
         state = initial_packing(config, self.rng)
-        self.solver = Solver(config, state, omega=0.0, record_history=record_history)
+        self.geometry = config.make_geometry()
+        settling = self.geometry.settling()
+        self.solver = Solver(config, state, omega=0.0, record_history=record_history, geometry=settling)
         self.diameter = 2.0 * state.radius.copy()
-        self.drum = Drum(radius=config.drum.radius, center=(0.0, 0.0), omega=config.drum.omega,
-                         gravity=(0.0, -config.gravity))
+        if config.kind == "drum":
+            self.drum = Drum(radius=config.drum.radius, center=(0.0, 0.0), omega=config.drum.omega,
+                             gravity=(0.0, -config.gravity))
+        else:
+            x0, z0, x1, z1 = self.geometry.box
+            self.drum = Drum(radius=0.5 * float(np.hypot(x1 - x0, z1 - z0)), center=(0.5 * (x0 + x1), 0.5 * (z0 + z1)),
+                             omega=0.0, gravity=self.geometry.gravity)
+        self.outflow_series: list[int] = []
         self.fill: FillReport | None = None
         self.settle_stats: StepStats | None = None
         self.phase = "fill"          # fill -> transient -> record -> done
@@ -151,18 +170,29 @@ class Simulation:
 
     @property
     def turn_period(self) -> float:
-        om = abs(self.config.drum.omega)
+        om = abs(self.config.drum.omega) if self.config.kind == "drum" else 0.0
         return 2.0 * math.pi / om if om > 0 else 0.0
 
     @property
     def steps_per_frame(self) -> int:
         p = self.config.protocol
-        interval = p.record_turns * self.turn_period / p.frames if self.turn_period else p.record_turns / p.frames
+        if self.config.kind != "drum":
+            interval = self.config.geometry.record_time / p.frames
+        else:
+            interval = p.record_turns * self.turn_period / p.frames if self.turn_period else p.record_turns / p.frames
         return max(1, int(round(interval / self.config.solver.dt)))
 
     def _transient_steps(self) -> int:
         p = self.config.protocol
+        if self.config.kind != "drum":
+            return int(round(self.config.geometry.transient_time / self.config.solver.dt))
         return int(round(p.transient_turns * self.turn_period / self.config.solver.dt))
+
+    def _flow_geometry(self) -> None:
+        """The solver in the geometry of the flow (after settling in :meth:`Geometry.settling`)."""
+        solver = self.solver
+        solver.geometry = self.geometry
+        solver.gravity = (0.0, -self.config.gravity) if self.config.kind == "drum" else self.geometry.gravity
 
     def total_steps(self) -> int:
         """Steps of the rotation phases (transient + recording)."""
@@ -194,7 +224,13 @@ class Simulation:
         # statistics of the rotation phases start afresh (the settling collapse has its own)
         self.settle_stats = solver.stats
         solver.stats = StepStats()
-        self.fill = fill_report(self.state, self.config.drum.radius)
+        if self.config.kind == "drum":
+            self.fill = fill_report(self.state, self.config.drum.radius)
+        else:
+            x0, _, x1, z1 = self.geometry.box
+            floor = 0.0 if self.geometry.fixed is None else float(self.geometry.fixed.radius.max())
+            self.fill = box_fill_report(self.state, x0, x1, floor, z1 - floor)
+        self._flow_geometry()
         self.phase = "transient"
         return self.fill
 
@@ -230,9 +266,10 @@ class Simulation:
                 solver.advance(spf - 1)
             before = st.position.copy()
             solver.advance(1)
-            step_mean = (st.position - before) / self.config.solver.dt
+            step_mean = self._step_mean(st.position - before, st)
             _update(bar, spf, solver)
             self.frames_done += 1
+            self.outflow_series.append(int(solver.outflow))
             if self.frames_done == frames:
                 self.phase = "done"
             self.wall_time += _time.perf_counter() - t0
@@ -245,6 +282,19 @@ class Simulation:
         _close(bar)
         self.wall_time += _time.perf_counter() - t0
 
+    def _step_mean(self, moved: np.ndarray, st: BeadState) -> np.ndarray:
+        """The velocity averaged over the last step from its displacement (m), across periodic x;
+        a bead re-injected in that step (it jumped) gets its end-of-step velocity."""
+        geo = self.geometry
+        if geo.periodic is not None:
+            moved[:, 0] = geo.periodic.image(moved[:, 0])
+        dt = self.config.solver.dt
+        v = moved / dt
+        if geo.inflow is not None:
+            jumped = np.hypot(*(moved - st.velocity * dt).T) > st.radius
+            v[jumped] = st.velocity[jumped]
+        return v
+
     # -- checkpoints ----------------------------------------------------------------
     def checkpoint(self) -> RunCheckpoint:
         """The state that resumes this run exactly (see :meth:`from_checkpoint`)."""
@@ -255,7 +305,8 @@ class Simulation:
             frames_done=int(self.frames_done), transient_done=int(self.transient_done),
             rotation_start=float(self.rotation_start), settle_time=float(self.settle_time), fill=self.fill,
             position=st.position.copy(), velocity=st.velocity.copy(), spin=st.spin.copy(),
-            radius=st.radius.copy(), contact_i=ci, contact_j=cj, contact_pn=pn, contact_pt=pt)
+            radius=st.radius.copy(), contact_i=ci, contact_j=cj, contact_pn=pn, contact_pt=pt,
+            outflow=int(self.solver.outflow), outflow_series=tuple(self.outflow_series))
 
     @classmethod
     def from_checkpoint(cls, checkpoint: RunCheckpoint, *, threads: int | None = None,
@@ -287,8 +338,11 @@ class Simulation:
         sim.rotation_start = ck.rotation_start
         sim.settle_time = ck.settle_time
         sim.fill = ck.fill
+        sim.solver.outflow = int(ck.outflow)
+        sim.outflow_series = list(ck.outflow_series)
         if sim.phase != "fill":
             sim.solver.omega = cfg.drum.omega
+            sim._flow_geometry()
         return sim
 
     def summary(self) -> dict:
@@ -312,7 +366,20 @@ class Simulation:
             "settle_max_overlap_over_d": (None if self.settle_stats is None
                                           else self.settle_stats.max_overlap / d_mean),
             "wall_time_s": self.wall_time,
+            **self._outflow_summary(),
         }
+
+    def _outflow_summary(self) -> dict:
+        """A silo's discharge over the recording (beads re-injected per second, and the counts at each
+        frame, cumulative since the flow started); empty for other geometries."""
+        if self.geometry.inflow is None:
+            return {}
+        series = self.outflow_series
+        out = {"outflow_beads": int(self.solver.outflow), "outflow_series": list(series)}
+        if len(series) >= 2:
+            span = (len(series) - 1) * self.steps_per_frame * self.config.solver.dt
+            out["discharge_beads_per_s"] = (series[-1] - series[0]) / span
+        return out
 
 
 def simulate(config: SimConfig, *, progress: bool = False, record_history: bool = False) -> Simulation:

@@ -10,8 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry import DISK, Geometry
 from ..types import DrumflowError
 from . import _nlgs
+from ._detect import grid_of
 from .config import SimConfig
 
 __all__ = ["BeadState", "Solver", "StepStats", "SimulationDiverged", "ContactLoad"]
@@ -26,8 +28,9 @@ class ContactLoad:
     stress : (N, 2, 2) each bead's share of sum f (x) l over its contacts (Pa m^2 = N per unit
              thickness; [a, b] = f_a l_b, compression positive): half of each bead pair's, all of a
              wall contact's
-    wall_force : (2,) the force the beads exert on the drum wall (N/m)
-    wall_torque : the torque they exert on it about the drum centre (N, + counter-clockwise)
+    wall_force : (2,) the force the beads exert on the walls, all together (N/m)
+    wall_torque : the torque they exert on them about the drum centre (N, + counter-clockwise;
+                  about the origin without a drum)
     steps : the steps averaged over
     """
 
@@ -38,8 +41,8 @@ class ContactLoad:
 
 
 class SimulationDiverged(DrumflowError):
-    """The runtime guard stopped the run: NaN, a bead out of the drum, a large overlap, or the
-    iteration cap hit too often.  The message says which, where and when."""
+    """The runtime guard stopped the run: NaN, a bead out of the drum (or the geometry's box), a
+    large overlap, or the iteration cap hit too often.  The message says which, where and when."""
 
 
 @dataclass
@@ -106,12 +109,18 @@ class StepStats:
 
 
 class Solver:
-    """NSCD solver for disks in a rotating circular drum (docs/method.md, "Simulation").
+    """NSCD solver for disks in a geometry: the rotating drum by default (docs/method.md,
+    "Simulation"; "Geometries").
 
-    omega (rad/s) can be changed between calls to :meth:`advance` (settling
-    at rest, then rotation); ``gravity`` (m/s^2, a vector) overrides the
-    config's (0, -g), e.g. to switch it off in a collision test.  ``record_history`` keeps one row per step:
-    (step, iterations, residual, contacts, active, max overlap).
+    ``geometry`` (a :class:`~drumflow.geometry.Geometry`; default the config's drum) gives the
+    walls, periodic x and the re-injection of a silo; it can be replaced between calls to
+    :meth:`advance` when the contact list is reset (:meth:`set_contacts`), e.g. a silo settled
+    with its outlet closed.  omega (rad/s) turns every arc of the geometry and can be changed
+    between calls (settling at rest, then rotation); ``gravity`` (m/s^2, a vector) overrides the
+    geometry's (the drum's: the config's (0, -g)), e.g. to switch it off in a collision test.
+    ``record_history`` keeps one row per step: (step, iterations, residual, contacts, active, max
+    overlap).  Beads re-injected so far: ``outflow`` (count) and ``outflow_log`` (time s, count
+    of each re-injection).
     """
 
     CHUNK = 50  # steps per numba call; the alert distance is updated between calls
@@ -122,7 +131,8 @@ class Solver:
     MIN_STRETCH = 1024
 
     def __init__(self, config: SimConfig, state: BeadState, *, omega: float = 0.0,
-                 gravity: tuple[float, float] | None = None, record_history: bool = False):
+                 gravity: tuple[float, float] | None = None, record_history: bool = False,
+                 geometry: Geometry | None = None):
         self.config = config
         self.state = state
         self.omega = float(omega)
@@ -143,9 +153,14 @@ class Solver:
         # (a _nlgs.PhaseTimes); off by default (no clock is read)
         self.profile = False
         self.timers = _nlgs.PhaseTimes()
-        self.R = config.drum.radius
-        self.center = (0.0, 0.0)
-        self.gravity = (0.0, -config.gravity) if gravity is None else (float(gravity[0]), float(gravity[1]))
+        if geometry is None:
+            geometry = Geometry.drum(config.drum.radius, gravity=(0.0, -config.gravity))
+        self.geometry = geometry
+        if gravity is None:
+            gravity = (0.0, -config.gravity) if geometry.kind == "drum" else geometry.gravity
+        self.gravity = (float(gravity[0]), float(gravity[1]))
+        self.outflow = 0
+        self.outflow_log: list[tuple[float, int]] = []
         r = state.radius
         self.inv_m = 1.0 / state.mass
         self.inv_I = 1.0 / state.inertia
@@ -173,6 +188,21 @@ class Solver:
         # advance() call and restored after it, so that no process-wide setting leaks out
         self.threads = int(s.threads)
 
+    @property
+    def R(self) -> float:
+        """The drum's radius (m): the geometry's first arc (a geometry without one has none)."""
+        return self._arc().radius
+
+    @property
+    def center(self) -> tuple[float, float]:
+        """The drum's centre (m): the geometry's first arc's."""
+        return self._arc().center
+
+    def _arc(self):
+        if not self.geometry.arcs:
+            raise DrumflowError(f"solver: a {self.geometry.kind} geometry has no drum (no arc wall)")
+        return self.geometry.arcs[0]
+
     def _splits(self) -> np.ndarray:
         """x positions cutting the beads into ``solver.domains`` groups of equal count."""
         n_dom = self.config.solver.domains
@@ -185,7 +215,7 @@ class Solver:
         # the alert distance must exceed the relative motion over a step
         v = self.state.velocity
         vmax = float(np.sqrt((v**2).sum(axis=1).max())) if v.size else 0.0
-        vmax += abs(self.omega) * self.R
+        vmax += abs(self.omega) * max((a.radius for a in self.geometry.arcs), default=0.0)
         # rounded up to steps of alert_base / 4, so that it seldom changes (each change
         # rebuilds the Verlet list)
         q = 0.25 * self.alert_base
@@ -199,22 +229,23 @@ class Solver:
         """
         x = self.state.position
         width = 4.0 * 2.0 * float(self.state.radius.mean())
-        strip = np.floor((x[:, 0] + self.R) / width).astype(np.int64)
+        strip = np.floor((x[:, 0] - self.geometry.box[0]) / width).astype(np.int64)
         z = np.where(strip % 2 == 0, x[:, 1], -x[:, 1])
         return np.lexsort((z, strip))
 
     @staticmethod
-    def _relabel(ci, cj, pn, pt, new_of_old, wall_old, wall_new):
-        """Contacts under a new bead numbering, pairs as (min, max), sorted by (i, j).
+    def _relabel(ci, cj, pn, pt, new_of_old, n, n_walls):
+        """Contacts under a new numbering of the n beads (walls j >= n keep theirs), pairs as
+        (min, max), sorted by (i, j).
 
         Swapping i and j flips n and t, so (Pn, Pt) keep their values."""
         a = new_of_old[ci]
-        b = np.where(cj == wall_old, wall_new, new_of_old[np.minimum(cj, wall_old - 1)])
+        b = np.where(cj >= n, cj, new_of_old[np.minimum(cj, n - 1)])
         i = np.minimum(a, b)
         j = np.maximum(a, b)
-        # the pairs are distinct, so sorting one key (i, j) -> i (N + 1) + j gives the order of
+        # the pairs are distinct, so sorting one key (i, j) -> i (N + W) + j gives the order of
         # np.lexsort((j, i)), ten times faster
-        order = np.argsort(i * (wall_new + 1) + j)
+        order = np.argsort(i * (n + n_walls) + j)
         return (np.ascontiguousarray(i[order]), np.ascontiguousarray(j[order]),
                 np.ascontiguousarray(pn[order]), np.ascontiguousarray(pt[order]))
 
@@ -241,19 +272,23 @@ class Solver:
         """The beads in the internal numbering (:meth:`_ordering`), as the kernels take them.
 
         Returns (perm, inv, bodies): perm maps internal to caller's index, inv the reverse,
-        bodies a :data:`_nlgs.Bodies` with (v_x, v_z, w) per bead and the wall as body N
-        (infinite mass, zero radius)."""
+        bodies a :data:`_nlgs.Bodies` with (v_x, v_z, w) per bead and wall w as body N + w
+        (infinite mass; zero radius but for a glued bead)."""
         st = self.state
         n = st.position.shape[0]
         perm = self._ordering()
         inv = np.empty(n, np.int64)
         inv[perm] = np.arange(n)
-        V = np.zeros((n + 1, 3))
+        table = self.geometry.wall_table()
+        n_walls = table.shape[0]
+        V = np.zeros((n + n_walls, 3))
         V[:n, :2] = st.velocity[perm]
         V[:n, 2] = st.spin[perm]
+        zero = np.zeros(n_walls)
+        r_wall = np.where(table[:, 0] == DISK, table[:, 5], 0.0)
         bodies = _nlgs.Bodies(x=np.ascontiguousarray(st.position[perm]), V=V,
-                              rb=np.append(st.radius[perm], 0.0), im=np.append(self.inv_m[perm], 0.0),
-                              iI=np.append(self.inv_I[perm], 0.0))
+                              rb=np.append(st.radius[perm], r_wall), im=np.append(self.inv_m[perm], zero),
+                              iI=np.append(self.inv_I[perm], zero))
         return perm, inv, bodies
 
     def _step_params(self, alert: float):
@@ -263,18 +298,25 @@ class Solver:
         f = float
         rule = _nlgs.SweepRule(tol=f(self.tol), max_it=int(self.max_it), criterion=int(self.criterion),
                                v_ref=f(self.v_ref), relax=f(self.relax), symmetric=int(self.symmetric))
+        geo = self.geometry
+        period = f(geo.period)
+        cell = d_max + alert
+        x0, z0, ncx, ncz, width = grid_of(geo.box, cell + self.skin, period)
+        tcx, tcz = geo.torque_center
         return _nlgs.StepParams(
-            gx=f(self.gravity[0]), gz=f(self.gravity[1]), cx=f(self.center[0]), cz=f(self.center[1]),
-            R=f(self.R), omega=f(self.omega), h=f(self.h), theta=f(self.theta),
+            gx=f(self.gravity[0]), gz=f(self.gravity[1]), walls=geo.wall_table(omega=f(self.omega)),
+            period=period, grid=(f(x0), f(z0), int(ncx), int(ncz), f(width)), tcx=f(tcx), tcz=f(tcz),
+            h=f(self.h), theta=f(self.theta),
             e_bead=f(m.restitution_bead), e_wall=f(m.restitution_wall),
             mu_bead=f(m.friction_bead), mu_wall=f(m.friction_wall),
-            alert=f(alert), cell=f(d_max + alert), nlgs=rule, restore=f(self.restore),
+            alert=f(alert), cell=f(cell), nlgs=rule, restore=f(self.restore),
             restore_free=f(self.restore_free), skin=f(self.skin), order=int(self.order),
             interleave=int(self.interleave), min_stretch=int(self.MIN_STRETCH), profile=int(self.profile))
 
     def _advance(self, n_steps: int) -> None:
         st = self.state
         n = st.position.shape[0]
+        n_walls = self.geometry.n_walls
         left = int(n_steps)
         while left > 0:
             k = min(left, self.CHUNK)
@@ -282,7 +324,7 @@ class Solver:
             splits = self._splits()
             perm, inv, bodies = self._packed()
             x, V = bodies.x, bodies.V
-            pi, pj, ppn, ppt = self._relabel(self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, inv, n, n)
+            pi, pj, ppn, ppt = self._relabel(self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, inv, n, n_walls)
             if alert != self._cand_alert or not np.array_equal(perm, self._cand_perm):
                 self._cand_state[0] = 1  # the Verlet list holds for one alert distance and numbering
                 self._cand_alert = alert
@@ -301,7 +343,7 @@ class Solver:
             if self.profile:
                 self.timers.add(seconds)
             self._cand_i, self._cand_j = verlet.cand_i, verlet.cand_j
-            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = self._relabel(*last, perm, n, n)
+            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = self._relabel(*last, perm, n, n_walls)
             st.position[perm] = x
             st.velocity[perm] = V[:n, :2]
             st.spin[perm] = V[:n, 2]
@@ -309,8 +351,22 @@ class Solver:
                 st.step += 1
                 self._record(row)
             st.time = self.t0 + st.step * self.h
+            self._boundaries()
             self._guard(rows)
             left -= k
+
+    def _boundaries(self) -> None:
+        """After a chunk: periodic x wrapped back into its period, fallen beads re-injected (the
+        Verlet list sees the jump and is rebuilt)."""
+        st = self.state
+        geo = self.geometry
+        if geo.periodic is not None:
+            st.position[:, 0] = geo.periodic.wrap(st.position[:, 0])
+        if geo.inflow is not None:
+            moved = geo.inflow.reinject(st.position, st.velocity, st.spin, st.radius)
+            if moved.size:
+                self.outflow += int(moved.size)
+                self.outflow_log.append((float(st.time), int(moved.size)))
 
     def _guard(self, rows) -> None:
         """Stop the run (SimulationDiverged) when the last chunk left a state not worth going on from."""
@@ -324,11 +380,12 @@ class Solver:
                                      f"bead {int(np.flatnonzero(bad)[0])}; try a smaller solver.dt")
         d_min = 2.0 * float(st.radius.min())
         limit = s.guard_overlap * d_min
-        out = np.hypot(st.position[:, 0] - self.center[0], st.position[:, 1] - self.center[1]) + st.radius - self.R
+        out = self.geometry.escaped(st.position, st.radius)
         if out.max() > limit:
             k = int(np.argmax(out))
+            where = "the drum wall" if self.geometry.arcs else "the geometry's box"
             raise SimulationDiverged(f"simulation diverged at {t}: bead {k} is {out[k] / d_min:.2f} d_min "
-                                     f"outside the drum wall (solver.guard_overlap = {s.guard_overlap:g}); "
+                                     f"outside {where} (solver.guard_overlap = {s.guard_overlap:g}); "
                                      "try a smaller solver.dt")
         worst = float(rows[:, _nlgs.S_MAX_OVERLAP].max()) if rows.size else 0.0
         if worst > limit:
@@ -378,7 +435,7 @@ class Solver:
         self._load_steps = 0
 
     def contacts(self):
-        """The last step's contact list: (i, j, Pn, Pt), j = N (the bead count) for the wall."""
+        """The last step's contact list: (i, j, Pn, Pt), j = N + w (N the bead count) for wall w."""
         return self.prev_i.copy(), self.prev_j.copy(), self.prev_pn.copy(), self.prev_pt.copy()
 
     @property

@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_presets_shipped_are_the_dataclass_presets():
-    assert names() == ["paper", "quick"]
+    assert names() == ["incline", "paper", "quick", "silo"]
     for name in names():
         text = shipped(name)
         assert text == render(preset(name), name), f"{name}.toml is stale: run python -m drumflow.presets"
