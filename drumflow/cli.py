@@ -21,7 +21,8 @@ __all__ = ["main"]
 
 
 def _add_sim_options(p: argparse.ArgumentParser, *, speeds: bool = False) -> None:
-    p.add_argument("--preset", choices=["quick", "paper"], default=None, help="base configuration (default: paper)")
+    p.add_argument("--preset", choices=["quick", "paper", "silo", "incline"], default=None,
+                   help="base configuration (default: paper; silo and incline: the other flows)")
     p.add_argument("--config", type=Path, help="TOML file on top of the preset")
     if speeds:
         p.add_argument("--rpm", "--speeds", dest="speeds", type=float, nargs="+", default=None,
@@ -119,7 +120,8 @@ def _study(args):
         if table is not None:
             speeds, runs, axes = study_table(table, str(args.config))
     axes += [parse_set(items) for items in args.set or []]
-    quick = (args.preset or "paper") == "quick"
+    # quick, silo and incline: one run (the silo and incline do not turn: their one "speed" is unused)
+    quick = (args.preset or "paper") in ("quick", "silo", "incline")
     speeds = list(args.speeds or speeds or ([6.0] if quick else SPEEDS))
     runs = args.runs if args.runs is not None else runs if runs is not None else (1 if quick else 20)
     return speeds, runs, axes
@@ -444,7 +446,8 @@ def _add_slurm_sweep_options(p: argparse.ArgumentParser) -> None:
     """slurm-sweep's options: what to sweep (forwarded to sweep or reproduce) and the jobs (drumflow.sweep.slurm)."""
     p.add_argument("--verb", dest="sweep_verb", choices=["sweep", "reproduce"], default="reproduce",
                    help="reproduce = sweep + analyze + report (default)")
-    p.add_argument("--preset", choices=["quick", "paper"], default=None, help="base configuration (default: paper)")
+    p.add_argument("--preset", choices=["quick", "paper", "silo", "incline"], default=None,
+                   help="base configuration (default: paper; silo and incline: the other flows)")
     p.add_argument("--config", type=Path, help="TOML file on top of the preset (drumflow config --preset paper)")
     p.add_argument("--rpm", type=float, nargs="+", default=None, help="drum speeds (rpm)")
     p.add_argument("--runs", type=int, default=None, help="independent packings per speed")

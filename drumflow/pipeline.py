@@ -218,7 +218,7 @@ def _new_run(out: Path, config, force: bool, progress: bool):
     target = temp_sibling(out) if out.exists() else out  # --force: the old file stays until replaced
     writer = TrajectoryWriter(target, sim.drum, sim.diameter, run_identity(config, label=out),
                               force=force or target != out, with_step_mean_velocity=True,
-                              with_contact_stress=True)
+                              with_contact_stress=True, geometry=sim.geometry)
     return sim, writer
 
 

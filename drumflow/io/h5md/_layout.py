@@ -18,6 +18,7 @@ from .._common import (
 H5MD_VERSION = (1, 1)
 PARTICLES = "/particles/beads"
 DRUM_GROUP = "/parameters/drum"
+GEOMETRY_GROUP = "/parameters/geometry"  # extension: a silo's or incline's walls (attrs kind, json)
 STEP_MEAN_VELOCITY = "velocity_step_mean"  # extension: displacement over the frame's last step / dt
 CONTACT_STRESS = "contact_stress"  # extension: each bead's share of sum f (x) l, mean over the frame's steps
 WALL_FORCE = "/observables/wall_force"  # extension: the beads' force on the drum wall, same mean

@@ -15,7 +15,17 @@ import numpy as np
 
 from ...types import Drum, Frame, Run
 from .._common import fail, h5file, hdf5_error, require_hdf5
-from ._layout import _DRUM_KEYS, _STEP_FILL, CONTACT_STRESS, DRUM_GROUP, VELOCITIES, WALL_FORCE, WALL_TORQUE, _attr_read
+from ._layout import (
+    _DRUM_KEYS,
+    _STEP_FILL,
+    CONTACT_STRESS,
+    DRUM_GROUP,
+    GEOMETRY_GROUP,
+    VELOCITIES,
+    WALL_FORCE,
+    WALL_TORQUE,
+    _attr_read,
+)
 from .foreign import Adaptation, diameters, pick_group, projection, with_units
 
 # --------------------------------------------------------------------------- reader
@@ -87,9 +97,10 @@ class H5MDRun:
 
     def __init__(self, path: Path, drum: Drum, diameter: np.ndarray, n_frames: int, config_json: str,
                  steps: np.ndarray, times: np.ndarray, ids, layout: _Layout, config_hash: str | None = None,
-                 steady_state: dict | None = None):
+                 steady_state: dict | None = None, geometry=None):
         self.path = path
         self.drum = drum
+        self.geometry = geometry  # a drumflow.geometry.Geometry for a silo or incline, None for a drum
         self.diameter = diameter
         self.n_frames = int(n_frames)
         self.config_json = config_json
@@ -177,7 +188,8 @@ class H5MDRun:
 
     def to_run(self) -> Run:
         """Load every frame into an in-memory :class:`~drumflow.types.Run`."""
-        return Run(drum=self.drum, diameter=self.diameter.copy(), frame_list=tuple(self.frames()))
+        return Run(drum=self.drum, diameter=self.diameter.copy(), frame_list=tuple(self.frames()),
+                   geometry=self.geometry)
 
 
 
@@ -188,6 +200,27 @@ def _require(f, path, name) -> h5py.Dataset:
     if not isinstance(obj, h5py.Dataset):
         raise fail(path, f"{name} is not a dataset")
     return obj
+
+
+def _read_geometry(f, path, config_json):
+    """A silo's or incline's :class:`~drumflow.geometry.Geometry`: /parameters/geometry, else the
+    [geometry] of the stored configuration; None for a drum (every file without either)."""
+    from ...geometry import Geometry
+
+    if GEOMETRY_GROUP in f:
+        try:
+            return Geometry.from_json(str(f[GEOMETRY_GROUP].attrs["json"]))
+        except (KeyError, ValueError) as exc:
+            raise fail(path, f"{GEOMETRY_GROUP} is not a readable geometry ({exc})") from None
+    try:
+        cfg = json.loads(config_json) if config_json else {}
+    except ValueError:
+        return None
+    if not isinstance(cfg, dict) or cfg.get("geometry", {}).get("kind", "drum") == "drum":
+        return None
+    from ...sim.config import config_from_dict
+
+    return config_from_dict(cfg).make_geometry()
 
 
 def _read_drum(f, path, drum: Drum | None) -> Drum:
@@ -405,7 +438,11 @@ def _first_nonfinite(chunk: np.ndarray) -> int:
 
 
 def _scan_positions(ds, n: int, adapt: Adaptation, diameter: np.ndarray, drum: Drum, path, steps) -> None:
-    """Every frame's positions finite and every bead inside the drum (one read of the positions)."""
+    """Every frame's positions finite and every bead inside the drum (one read of the positions;
+    drum None: a silo or incline, positions only finite)."""
+    if drum is None:
+        _scan_finite(ds, n, adapt.columns, "positions", path, steps)
+        return
     cx, cz = drum.center
     limit = drum.radius * OUTSIDE_TOLERANCE + 1e-12
     half = 0.5 * diameter
@@ -501,13 +538,14 @@ def read_trajectory(path, drum: Drum | None = None, *, diameter=None, group: str
         ids = _ids(f, path, g, nb)
         the_drum = _read_drum(f, path, drum)
         config, stored_hash, steady = _run_record(f, path)
+        geometry = _read_geometry(f, path, config)
         has_av = len(elements) == 3
         adapt = with_units(adapt, path, g, elements[0].value, elements[1].value,
                            elements[2].value if has_av else None, elements[0].time)
         if validate:
-            _validate(path, elements, adapt, d, the_drum, steps)
+            _validate(path, elements, adapt, d, the_drum if geometry is None else None, steps)
         has_stress = _has_load(f, path, g, nb, steps.size)
     layout = _Layout(group=g, velocity=VELOCITIES[velocity], has_av=has_av, adapt=adapt, has_stress=has_stress)
     return H5MDRun(path=path, drum=the_drum, diameter=d, n_frames=steps.size, config_json=config,
                    steps=steps, times=times * adapt.f_time, ids=ids, layout=layout, config_hash=stored_hash,
-                   steady_state=steady)
+                   steady_state=steady, geometry=geometry)

@@ -26,6 +26,7 @@ from ._layout import (
     CHECKPOINT,
     CONTACT_STRESS,
     DRUM_GROUP,
+    GEOMETRY_GROUP,
     H5MD_VERSION,
     PARTICLES,
     STEP_MEAN_VELOCITY,
@@ -115,8 +116,10 @@ class TrajectoryWriter:
         config_hash: str | None = None,
         label=None,
         steady_state: Mapping[str, Any] | None = None,
+        geometry=None,
     ):
         self.path = Path(path)
+        self.geometry = None if geometry is None or geometry.kind == "drum" else geometry
         loose = RunIdentity(config_json=config_json, config_hash=config_hash, steady_state=steady_state, label=label)
         if identity is None:
             identity = loose
@@ -240,6 +243,10 @@ class TrajectoryWriter:
             for k, val in _drum_attrs(self.drum).items():
                 drum_grp.attrs[k] = val
             drum_grp.attrs["config"] = config
+            if self.geometry is not None:  # a silo or incline: its walls (docs/formats.md, section 3)
+                geo_grp = f.create_group(GEOMETRY_GROUP)
+                geo_grp.attrs["kind"] = self.geometry.kind
+                geo_grp.attrs["json"] = self.geometry.to_json()
             if self.config_hash is not None:
                 drum_grp.attrs["config_hash"] = str(self.config_hash)
             if self.steady_state is not None:
