@@ -178,7 +178,8 @@ def test_the_geometry_round_trips_through_its_stored_form():
         assert back.to_json() == geo.to_json()
 
 
-@pytest.mark.parametrize("over, key", [({"geometry.outlet": 0.2}, "outlet"), ({"geometry.angle_deg": 95.0}, "angle_deg"),
+@pytest.mark.parametrize("over, key", [({"geometry.outlet": 0.2}, "outlet"),
+                                       ({"geometry.angle_deg": 95.0}, "angle_deg"),
                                        ({"geometry.kind": "chute"}, "geometry.kind")])
 def test_a_bad_geometry_is_refused_naming_the_key(over, key):
     from drumflow.types import DrumflowError
