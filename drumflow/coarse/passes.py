@@ -47,8 +47,9 @@ class CoarseGrained:
 
 def coarse_grain(runs, options: AnalysisOptions | Mapping | None = None, *, progress=False, snapshot_frame=-1,
                  **overrides) -> Fields:
-    """Coarse-grain runs sharing one drum (or one silo or incline, ``run.geometry``) into Fields
-    (docs/method.md, "Coarse-graining" and "Geometries beyond the drum"; paper units).
+    """Coarse-grain runs sharing one drum, silo or incline (``run.geometry``) into Fields.
+
+    docs/method.md, "Coarse-graining" and "Geometries beyond the drum"; paper units.
 
     Parameters
     ----------

@@ -88,6 +88,9 @@ class TrajectoryWriter:
     config_json, config_hash, label, steady_state
         The fields of ``identity`` one by one, as before it existed (still accepted; not together
         with ``identity``).
+    geometry : drumflow.geometry.Geometry or None
+        A silo's or incline's walls, written as /parameters/geometry (docs/formats.md, section 3);
+        None or a drum: not written.
 
     Raises
     ------
