@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 OUTLETS_D = (4.0, 5.0, 6.0, 7.0, 8.0, 10.0)  # outlet widths in mean diameters
+STEADY = 0.2  # the largest relative difference of the discharge between the record's two halves
 
 
 def run_outlet(outlet_d: float, *, threads: int, record_time: float, transient_time: float) -> dict:
@@ -79,13 +80,17 @@ def main(argv=None) -> int:
         tmp.replace(path)
         print(f"D = {D:g} d: {row['beads_per_s']:.1f} +- {row['beads_per_s_error']:.1f} beads/s "
               f"(halves differ by {100 * row['half_difference']:.1f} %), {row['wall_time_s']:.0f} s", flush=True)
-    if len(data["runs"]) >= 3:
+    # an outlet near clogging flows in bursts (its two halves differ by more than STEADY): reported,
+    # not fitted, as Beverloo's law is for continuous flow
+    steady = [r for r in data["runs"] if abs(r["half_difference"]) <= STEADY]
+    if len(steady) >= 3:
         from drumflow.stats.flow_laws import fit_beverloo
 
-        q, qe = zip(*(scaled_discharge(r) for r in data["runs"]), strict=True)
-        fit = fit_beverloo([r["outlet_d"] for r in data["runs"]], q, qe)
+        q, qe = zip(*(scaled_discharge(r) for r in steady), strict=True)
+        fit = fit_beverloo([r["outlet_d"] for r in steady], q, qe)
         data["fit"] = {"C": fit.C, "k": fit.k, "C_interval": fit.C_interval, "k_interval": fit.k_interval,
-                       "q": list(q), "q_error": list(qe), "residual": fit.residual}
+                       "outlets_d": [r["outlet_d"] for r in steady], "q": list(q), "q_error": list(qe),
+                       "residual": fit.residual, "steady_rule": f"|half_difference| <= {STEADY}"}
         path.write_text(json.dumps(data, indent=1))
         print(f"Beverloo: C = {fit.C:.3f} [{fit.C_interval[0]:.3f}, {fit.C_interval[1]:.3f}], "
               f"k = {fit.k:.2f} [{fit.k_interval[0]:.2f}, {fit.k_interval[1]:.2f}], residual {fit.residual:.3f}")
