@@ -343,6 +343,12 @@ def _coarse_grain(paths: Sequence, options: AnalysisOptions, *, map_fn: Callable
                              map_fn=map_fn, merge=_merge, progress=progress)
     fields = replace(Provenance.of(done.fields), velocity=options.velocity,
                      analysis_options=options.to_dict()).applied_to(done.fields)
+    if fields.attrs.get("geometry_kind", "drum") != "drum":  # a silo or incline: z = 0 on its free surface
+        from .closure.surface import surface_frame
+
+        fields = surface_frame(fields)
+        shift = fields.attrs["surface_shift_d"]
+        done = replace(done, leave_one_out=tuple(surface_frame(f, shift) for f in done.leave_one_out))
     return replace(done, fields=fields)
 
 
