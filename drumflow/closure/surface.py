@@ -29,7 +29,8 @@ def free_surface_height(fields) -> tuple[float, np.ndarray]:
     nu = np.asarray(fields.nu, float)
     filled = np.isfinite(nu) & (np.asarray(fields.count) > 0)
     if filled.sum() < 10:
-        raise DrumflowError(f"surface: only {int(filled.sum())} filled cells; need at least 10 to find the free surface")
+        raise DrumflowError(f"surface: only {int(filled.sum())} filled cells; need at least 10 to find the free "
+                            "surface")
     half = 0.5 * float(np.median(nu[filled]))
     order = np.argsort(z)[::-1]  # top row first
     heights = np.full(nu.shape[1], np.nan)
@@ -63,7 +64,8 @@ def surface_frame(fields, shift_d: float | None = None):
         h = float(shift_d)
     attrs = dict(fields.attrs)
     ok = np.isfinite(heights)
-    attrs.update(surface_shift_d=h, surface_min_d=float(heights[ok].min()) - h, surface_max_d=float(heights[ok].max()) - h,
+    attrs.update(surface_shift_d=h, surface_min_d=float(heights[ok].min()) - h,
+                 surface_max_d=float(heights[ok].max()) - h,
                  surface_rule="nu = half its bulk value, coming down each column; median over the columns")
     out = replace(fields, z=np.asarray(fields.z, float) - h, drum_radius_d=float("nan"),
                   center_d=(float(fields.center_d[0]), float(fields.center_d[1]) - h), attrs=attrs)
