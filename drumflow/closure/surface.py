@@ -67,8 +67,11 @@ def surface_frame(fields, shift_d: float | None = None):
     attrs.update(surface_shift_d=h, surface_min_d=float(heights[ok].min()) - h,
                  surface_max_d=float(heights[ok].max()) - h,
                  surface_rule="nu = half its bulk value, coming down each column; median over the columns")
+    snap = fields.snapshot
+    if snap is not None:
+        snap = replace(snap, z=np.asarray(snap.z, float) - h)
     out = replace(fields, z=np.asarray(fields.z, float) - h, drum_radius_d=float("nan"),
-                  center_d=(float(fields.center_d[0]), float(fields.center_d[1]) - h), attrs=attrs)
+                  center_d=(float(fields.center_d[0]), float(fields.center_d[1]) - h), attrs=attrs, snapshot=snap)
     if kind == "silo":
         speed = np.hypot(np.asarray(fields.vx, float), np.asarray(fields.vz, float))
         with np.errstate(invalid="ignore"):
