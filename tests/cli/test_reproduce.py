@@ -23,3 +23,47 @@ def test_reproduce_prints_a_few_lines_and_keeps_the_json_in_sweep_json(tmp_path)
     assert speed["rheology_reason"] == "" and speed["rheology_cells"] > 0, speed.get("rheology_reason")
     assert {"stress_maps_rpm30", "rheology_rpm30"} <= set(summary["figures"])
     assert not list((out / "report").glob("*.pdf"))  # the formats asked for, only
+
+
+SMALL_SILO = """
+[beads]
+count = 200
+[geometry]
+kind = "silo"
+width = 0.05
+height = 0.08
+outlet = 0.02
+transient_time = 0.3
+record_time = 0.4
+[protocol]
+settle_time = 0.3
+frames = 20
+[solver]
+threads = 1
+"""
+
+
+def test_reproduce_runs_a_silo_end_to_end_with_its_geometry_in_the_files(tmp_path):
+    import h5py
+
+    from drumflow.io import read_checkpoint, read_fields
+
+    cfg = write(tmp_path / "silo.toml", SMALL_SILO)
+    out = tmp_path / "rep"
+    p = drumflow("reproduce", "--preset", "silo", "--config", cfg, "--out", out, "--formats", "png")
+    ok(p)
+    manifest = json.loads((out / "sweep.json").read_text())
+    (fields_path,) = manifest["fields"]
+    traj = sorted(out.glob("*/run00.h5"))
+    assert len(traj) == 1
+    with h5py.File(traj[0]) as f:
+        assert f["/parameters/geometry"].attrs["kind"] == "silo"
+    summary = read_checkpoint(traj[0]).attrs["summary"]
+    summary = json.loads(summary) if isinstance(summary, str) else summary
+    assert summary["outflow_beads"] > 0 and len(summary["outflow_series"]) == 20
+    fields, result = read_fields(fields_path)
+    # the closure's axes: z = 0 on the heap's free surface, the floor below it
+    assert fields.attrs["geometry_kind"] == "silo" and fields.attrs["surface_shift_d"] > 5
+    assert result.eos is not None and result.eos.K > 0
+    figures = {p.stem for p in (out / "report").glob("*.png")}
+    assert {"fields_rpm0", "eos_rpm0", "collapse"} <= figures
