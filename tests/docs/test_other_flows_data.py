@@ -1,0 +1,58 @@
+"""The committed results of the other flows (docs/data/silo, docs/data/incline; docs/results.md,
+"Other flows") regenerate from their own data: the closure of each fields file (a run of the
+``silo`` and ``incline`` presets, made by ``drumflow reproduce --preset silo|incline``) from its
+fields, the Beverloo fit from the discharges of studies/silo_beverloo.py, the Bagnold fits from the
+profiles of studies/incline_study.py."""
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drumflow.closure import ClosureWarning, fit_closure
+from drumflow.io import read_fields
+from drumflow.stats.flow_laws import fit_bagnold, fit_beverloo
+
+DATA = Path(__file__).resolve().parents[2] / "docs" / "data"
+# least squares and sparse solves (BLAS, CPU-specific kernels): equal to this relative tolerance on
+# any x86-64 CPU, not bit for bit
+RTOL = 1e-6
+
+
+@pytest.mark.parametrize("path", [DATA / "silo" / "fields_silo.nc", DATA / "incline" / "fields_incline.nc"],
+                         ids=["silo", "incline"])
+def test_each_flow_regenerates_its_closure_from_its_fields(path):
+    fields, stored = read_fields(path)
+    kind = path.parent.name
+    assert fields.attrs["geometry_kind"] == kind and "surface_shift_d" in fields.attrs
+    with warnings.catch_warnings():  # a step the stored result also reports partial (no static phase)
+        warnings.simplefilter("ignore", ClosureWarning)
+        again = fit_closure(fields, stored.options)
+    assert again.failed_steps == stored.failed_steps
+    for name in ("K", "nu_star", "R2_F", "R2_G"):
+        assert getattr(again, name) == pytest.approx(getattr(stored, name), rel=RTOL), name
+    assert again.check2d.psi_rel_L2 == pytest.approx(stored.check2d.psi_rel_L2, rel=RTOL)
+
+
+def test_the_beverloo_fit_is_the_one_of_the_stored_discharges():
+    data = json.loads((DATA / "silo" / "beverloo.json").read_text())
+    fit = data["fit"]
+    again = fit_beverloo(fit["outlets_d"], fit["q"], fit["q_error"])
+    assert again.C == pytest.approx(fit["C"], rel=RTOL) and again.k == pytest.approx(fit["k"], rel=RTOL)
+    # the outlets left out are the unsteady ones, by the stated rule
+    left_out = [r["outlet_d"] for r in data["runs"] if r["outlet_d"] not in fit["outlets_d"]]
+    assert all(abs(r["half_difference"]) > 0.2 for r in data["runs"] if r["outlet_d"] in left_out)
+
+
+def test_the_bagnold_fits_are_the_ones_of_the_stored_profiles():
+    path = DATA / "incline" / "incline.json"
+    if not path.exists():
+        pytest.skip("docs/data/incline/incline.json: studies/incline_study.py not committed yet")
+    for run in json.loads(path.read_text())["runs"]:
+        if "bagnold" not in run or "error" in run["bagnold"]:
+            continue
+        p = run["profile"]
+        fit = fit_bagnold(np.asarray(p["z_d"]), np.asarray(p["vx"]), run["surface_d"], z_min=2.0)
+        assert fit.exponent == pytest.approx(run["bagnold"]["exponent"], rel=RTOL)
