@@ -56,3 +56,22 @@ def test_the_bagnold_fits_are_the_ones_of_the_stored_profiles():
         p = run["profile"]
         fit = fit_bagnold(np.asarray(p["z_d"]), np.asarray(p["vx"]), run["surface_d"], z_min=2.0)
         assert fit.exponent == pytest.approx(run["bagnold"]["exponent"], rel=RTOL)
+
+
+def test_the_incline_carries_tan_theta_in_its_measured_stress():
+    # steady uniform flow down a slope: the momentum balance makes sigma_xz / sigma_zz = tan(theta)
+    # at every depth (GDR MiDi 2004), kinetic and contact stress together. Over the layer's interior
+    # (3 d from the base and from the surface) the rows of the measured fields scatter by 1 % about it
+    # (100 frames; rows 1 d apart share beads' contacts, so they are not independent): 1.5 % row by
+    # row, and 1 % for the interior taken together (0.443 against tan 24 deg = 0.445 here)
+    fields, _ = read_fields(DATA / "incline" / "fields_incline.nc")
+    s = fields.stress
+    z = np.asarray(fields.z)
+    base = z[np.isfinite(np.nanmean(np.asarray(s["sigma_zz"]), axis=1))].min()
+    rows = (z > base + 3.0) & (z < -3.0)
+    sxz = np.nanmean(np.asarray(s["sigma_xz"])[rows], axis=1)
+    szz = np.nanmean(np.asarray(s["sigma_zz"])[rows], axis=1)
+    assert rows.sum() >= 8
+    tan = np.tan(np.radians(fields.theta_deg))
+    assert -sxz.sum() / szz.sum() == pytest.approx(tan, rel=0.01)
+    np.testing.assert_allclose(-sxz / szz, tan, rtol=0.015)
