@@ -132,7 +132,31 @@ def main(argv=None) -> int:
                   f"{row['speed_halves'][1]:.3f} m/s, h = {row['thickness_d']:.1f} d, I = "
                   f"{row.get('I_bulk_median', float('nan')):.3f}, Bagnold exponent "
                   f"{b.get('exponent', float('nan')):.2f}, {row['wall_time_s']:.0f} s", flush=True)
+    data["mu_of_I"] = mu_of_I(data["runs"])
+    path.write_text(json.dumps(data))
+    m = data["mu_of_I"]
+    if m:
+        print(f"mu = tan(a) against I over {m['runs']} steady layers: mu = {m['mu_1']:.3f} + {m['b']:.3f} I "
+              f"(95 %: mu_1 [{m['mu_1_interval'][0]:.3f}, {m['mu_1_interval'][1]:.3f}], b "
+              f"[{m['b_interval'][0]:.3f}, {m['b_interval'][1]:.3f}])")
     return 0
+
+
+def mu_of_I(runs) -> dict:
+    """mu = tan(a) against the layer's median I over the steady runs of at least 10 d: the linear
+    law mu = mu_1 + b I with 95 % intervals (least squares, t quantile)."""
+    from scipy.stats import t as student
+
+    pts = [(r["I_bulk_median"], math.tan(math.radians(r["angle_deg"]))) for r in runs
+           if r["state"] == "steady" and r.get("thickness_d", 0) >= 10 and np.isfinite(r.get("I_bulk_median", np.nan))]
+    if len(pts) < 3:
+        return {}
+    x, y = map(np.asarray, zip(*pts, strict=True))
+    (b, mu1), cov = np.polyfit(x, y, 1, cov=True)
+    q = float(student.ppf(0.975, len(x) - 2))
+    sb, sm = (float(np.sqrt(v)) for v in np.diag(cov))
+    return {"mu_1": float(mu1), "b": float(b), "mu_1_interval": [mu1 - q * sm, mu1 + q * sm],
+            "b_interval": [b - q * sb, b + q * sb], "runs": len(x), "I": x.tolist(), "mu": y.tolist()}
 
 
 if __name__ == "__main__":
