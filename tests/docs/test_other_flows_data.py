@@ -75,3 +75,16 @@ def test_the_incline_carries_tan_theta_in_its_measured_stress():
     tan = np.tan(np.radians(fields.theta_deg))
     assert -sxz.sum() / szz.sum() == pytest.approx(tan, rel=0.01)
     np.testing.assert_allclose(-sxz / szz, tan, rtol=0.015)
+
+
+def test_the_flow_laws_hold_with_their_stated_tolerances():
+    # Beverloo (2D): over the steady outlets the law fits the discharge to an RMS 3 % (measured 1.2 %),
+    # with k in the range of the fits to disks and spheres (0 < k < 3)
+    fit = json.loads((DATA / "silo" / "beverloo.json").read_text())["fit"]
+    assert fit["residual"] < 0.03 and 0.0 < fit["k"] < 3.0 and len(fit["outlets_d"]) >= 4
+    # Bagnold: the free exponent of every steady layer of 10 d or more lies within 1.5 +- 0.35, their
+    # median within 1.5 +- 0.1 (measured 1.41-1.81, median 1.50)
+    runs = json.loads((DATA / "incline" / "incline.json").read_text())["runs"]
+    n = [r["bagnold"]["exponent"] for r in runs if r["state"] == "steady" and r["thickness_d"] >= 10]
+    assert len(n) >= 6
+    assert all(abs(v - 1.5) < 0.35 for v in n) and abs(float(np.median(n)) - 1.5) < 0.1
