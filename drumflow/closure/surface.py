@@ -73,9 +73,29 @@ def surface_frame(fields, shift_d: float | None = None):
     out = replace(fields, z=np.asarray(fields.z, float) - h, drum_radius_d=float("nan"),
                   center_d=(float(fields.center_d[0]), float(fields.center_d[1]) - h), attrs=attrs, snapshot=snap)
     if kind == "silo":
-        speed = np.hypot(np.asarray(fields.vx, float), np.asarray(fields.vz, float))
+        # below the floor (z = 0 on the geometry's axes) the beads fall freely to be re-injected: not
+        # part of the flow in the silo, so those rows are dropped (count 0, NaN) before any fit
+        out = _drop_rows(out, np.asarray(fields.z, float) < 0.0)
+        attrs["dropped"] = "the rows below the silo's floor (free fall to the re-injection)"
+        speed = np.hypot(np.asarray(out.vx, float), np.asarray(out.vz, float))
         with np.errstate(invalid="ignore"):
-            phase = np.where(np.asarray(fields.count) > 0, (speed > fields.threshold).astype(float), np.nan)
+            phase = np.where(np.asarray(out.count) > 0, (speed > fields.threshold).astype(float), np.nan)
         attrs["phase_rule"] = "flowing where the speed |v| exceeds the threshold (the silo flows down)"
         out = replace(out, phase=phase, attrs=attrs)
     return out
+
+
+def _drop_rows(fields, rows):
+    """The fields with the grid rows ``rows`` (a (nz,) mask) emptied: count 0, every field NaN."""
+    def empty(a):
+        a = np.array(a, dtype=float, copy=True)
+        a[rows, ...] = np.nan
+        return a
+
+    names = ("vx", "vz", "T", "nu", "q", "psi", "phase")
+    count = np.array(fields.count, dtype=float, copy=True)
+    count[rows, ...] = 0.0
+    stress = None if fields.stress is None else {k: empty(v) for k, v in fields.stress.items()}
+    variances = {k: empty(v) for k, v in fields.variances.items()}
+    return replace(fields, count=count, stress=stress, variances=variances,
+                   **{n: empty(getattr(fields, n)) for n in names})

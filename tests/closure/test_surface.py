@@ -10,12 +10,12 @@ from drumflow.closure.surface import free_surface_height, surface_frame
 from drumflow.types import DrumflowError, Fields
 
 
-def _layer(h, kind, vz=0.0, dip=None):
+def _layer(h, kind, vz=0.0, dip=None, z_min=0.0):
     """A layer of nu = 0.8 up to 2 d below z = h (d), falling linearly to 0 at 2 d above it (half
     the bulk value exactly at h, and linear between cell centres), on 40 columns, empty above;
     with ``dip``, the middle 4 columns' surface lies that much lower (a silo's crater)."""
     x = np.arange(-19.5, 20.0)
-    z = np.arange(0.5, 40.0)
+    z = np.arange(z_min + 0.5, 40.0)
     Z, X = np.meshgrid(z, x, indexing="ij")
     top = np.full(x.size, h, float)
     if dip is not None:
@@ -53,6 +53,14 @@ def test_a_silo_takes_the_heap_away_from_its_crater_and_its_flowing_phase_from_t
     filled = np.asarray(f.count) > 0
     assert np.all(g.phase[filled] == 1.0)
     assert np.any(f.phase[filled] == 0.0)
+
+
+def test_the_silo_drops_the_free_fall_below_its_floor():
+    f = _layer(25.0, "silo", vz=-0.5, z_min=-6.0)  # 6 rows below the floor z = 0, filled (falling beads)
+    g = surface_frame(f)
+    below = np.asarray(f.z) < 0
+    assert np.all(np.asarray(g.count)[below] == 0) and np.all(np.isnan(np.asarray(g.T)[below]))
+    assert np.all(np.asarray(g.count)[~below] == np.asarray(f.count)[~below])
 
 
 def test_a_drum_is_left_alone_and_an_empty_field_is_refused():
