@@ -294,6 +294,9 @@ def _add_import(sub) -> None:
     g.add_argument("--rpm", type=float, metavar="X", help="drum speed (rpm, + counter-clockwise), instead of --omega")
     g.add_argument("--gravity", type=float, metavar="G", help="|g| (m/s^2), along -z (default 9.81; LMGC90: its "
                                                               "BULK_BEHAV.DAT)")
+    g.add_argument("--geometry", type=Path, metavar="FILE",
+                   help="another flow than a drum: a TOML or JSON file of its walls in the drum plane (kind silo or "
+                        "incline, box, gravity, segments; docs/formats.md, section 7), instead of the drum options")
     g = p.add_argument_group("reading the source")
     g.add_argument("--timestep", type=float, metavar="S", help="lammps/liggghts: the LAMMPS timestep, in the dump's "
                    "time units; time = step x S for frames without ITEM: TIME (LAMMPS's default); vtk: time = S x "
@@ -601,8 +604,12 @@ def _import(args) -> int:
     from .io.importers.formats import find_format
 
     from_files = find_format(args.format).drum_from_files({"bodies": args.bodies})  # the run's own drum
-    drum = _import_drum(args.format, radius=args.drum_radius, center=args.drum_center, omega=args.omega,
-                        rpm=args.rpm, gravity=args.gravity, from_files=from_files)
+    geometry = None
+    if args.geometry is not None:
+        geometry, drum = _import_geometry(args)
+    else:
+        drum = _import_drum(args.format, radius=args.drum_radius, center=args.drum_center, omega=args.omega,
+                            rpm=args.rpm, gravity=args.gravity, from_files=from_files)
     options = _import_options(args.format, timestep=args.timestep, units=args.units, first_step=args.first_step,
                               from_time=args.from_time, plane=args.plane, columns=args.columns, group=args.group,
                               diameter=args.diameter, bodies=args.bodies, stress_compute=args.stress_compute,
@@ -611,6 +618,11 @@ def _import(args) -> int:
         run = import_trajectory(args.source, args.out, args.format, drum, force=args.force, **options)
     except OptionError as exc:  # the importers name their keywords, the command line its flags
         raise DrumflowError(exc.naming(_flag)) from None
+    if geometry is not None:
+        from .io import read_trajectory, set_geometry
+
+        set_geometry(args.out, geometry)
+        run = read_trajectory(args.out)
     said = _import_notes(run.config_json)
     print(json.dumps({"out": str(args.out), "beads": run.n_beads, "frames": run.n_frames,
                       "steps": [int(run.steps[0]), int(run.steps[-1])],
@@ -623,6 +635,29 @@ def _import(args) -> int:
             print(f"{kind[:-1]}: {line}", file=sys.stderr)
     print(f"wrote {args.out}: {run.n_frames} frames of {run.n_beads} beads", file=sys.stderr)
     return 0
+
+
+def _import_geometry(args):
+    """(geometry, stand-in drum) of ``import --geometry FILE``: the walls of the file, and the circle
+    around their box at rest, which the importers check the beads against (docs/formats.md, section 3)."""
+    given = [flag for flag, v in (("--drum-radius", args.drum_radius), ("--drum-center", args.drum_center),
+                                  ("--omega", args.omega), ("--rpm", args.rpm), ("--gravity", args.gravity))
+             if v is not None]
+    if given:
+        raise DrumflowError(f"--geometry replaces the drum options: drop {', '.join(given)} (gravity: the file's)")
+    import math
+
+    from .io import read_geometry_file
+    from .types import Drum
+
+    geometry = read_geometry_file(args.geometry)
+    if geometry.kind == "drum":
+        raise DrumflowError(f"{args.geometry}: kind = 'drum': give the drum options instead of --geometry")
+    x0, z0, x1, z1 = geometry.box
+    half = 0.5 * math.hypot(x1 - x0, z1 - z0)
+    # the beads may sit on the box's edge: 2 % of room, as the importers' own check allows the drum
+    drum = Drum(radius=1.02 * half, center=(0.5 * (x0 + x1), 0.5 * (z0 + z1)), omega=0.0, gravity=geometry.gravity)
+    return geometry, drum
 
 
 def _import_notes(config_json: str) -> dict:

@@ -16,6 +16,7 @@ the file (and line, column, dataset or attribute) at fault.
 
 from ..types import RunIdentity
 from .fields import GRID_VARIABLES, is_fields_file, read_fields, write_fields
+from .geometry_file import read_geometry_file
 from .h5md import (
     Checkpoint,
     H5MDRun,
@@ -25,6 +26,7 @@ from .h5md import (
     read_checkpoint,
     read_run_config,
     read_trajectory,
+    set_geometry,
 )
 from .importers import IMPORT_FORMATS, import_csv, import_h5md, import_lammps, import_trajectory
 from .importers._drum import DrumGiven
@@ -53,4 +55,6 @@ __all__ = [
     "is_fields_file",
     "GRID_VARIABLES",
     "export_vtk",
+    "read_geometry_file",
+    "set_geometry",
 ]

@@ -30,7 +30,7 @@ from __future__ import annotations
 from ._layout import _DRUM_KEYS, CHECKPOINT, DRUM_GROUP, H5MD_VERSION, PARTICLES, STEP_MEAN_VELOCITY, VELOCITIES  # noqa: F401
 from .checkpoint import Checkpoint, read_checkpoint, read_run_config  # noqa: F401
 from .reader import H5MDRun, is_h5md, read_trajectory  # noqa: F401
-from .writer import TrajectoryWriter, copy_trajectory  # noqa: F401
+from .writer import TrajectoryWriter, copy_trajectory, set_geometry  # noqa: F401
 
 __all__ = [
     "TrajectoryWriter",

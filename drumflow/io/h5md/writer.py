@@ -574,3 +574,17 @@ def copy_trajectory(run, out, *, force: bool = False, config_json: str | None = 
         if tmp.exists():
             tmp.unlink()
     return Path(out)
+
+
+def set_geometry(path, geometry) -> None:
+    """Record a silo's or incline's walls in an existing trajectory file (/parameters/geometry,
+    docs/formats.md section 3), e.g. after an import whose source files hold no drum: the file then
+    reads back with ``run.geometry``.  A drum geometry is refused (its file needs no such group)."""
+    if geometry is None or geometry.kind == "drum":
+        raise DrumflowError(f"{path}: set_geometry takes a silo's or incline's geometry, not a drum")
+    with h5py.File(path, "r+") as f:
+        if GEOMETRY_GROUP in f:
+            del f[GEOMETRY_GROUP]
+        grp = f.create_group(GEOMETRY_GROUP)
+        grp.attrs["kind"] = geometry.kind
+        grp.attrs["json"] = geometry.to_json()
