@@ -67,3 +67,42 @@ def test_reproduce_runs_a_silo_end_to_end_with_its_geometry_in_the_files(tmp_pat
     assert result.eos is not None and result.eos.K > 0
     figures = {p.stem for p in (out / "report").glob("*.png")}
     assert {"fields_rpm0", "eos_rpm0", "collapse"} <= figures
+
+
+SMALL_INCLINE = """
+[beads]
+count = 150
+[geometry]
+kind = "incline"
+length = 0.066
+height = 0.2
+angle_deg = 22.0
+transient_time = 0.5
+record_time = 0.3
+[protocol]
+settle_time = 0.3
+frames = 15
+[solver]
+threads = 1
+"""
+
+
+def test_reproduce_runs_an_incline_end_to_end_on_its_surface_axes(tmp_path):
+    import numpy as np
+
+    from drumflow.io import read_fields
+
+    cfg = write(tmp_path / "incline.toml", SMALL_INCLINE)
+    out = tmp_path / "rep"
+    ok(drumflow("reproduce", "--preset", "incline", "--config", cfg, "--out", out, "--formats", "png"))
+    (fields_path,) = json.loads((out / "sweep.json").read_text())["fields"]
+    fields, result = read_fields(fields_path)
+    assert fields.attrs["geometry_kind"] == "incline" and fields.theta_deg == 22.0
+    # periodic in x: every column of the layer is filled, the base about 7 d below the surface
+    h = fields.attrs["surface_shift_d"]
+    assert 4.0 < h < 10.0
+    z = np.asarray(fields.z)
+    inside = (z > -h + 1.5) & (z < -1.5)
+    assert inside.any() and np.all(np.asarray(fields.count)[inside] > 0)
+    assert result.eos is not None
+    assert {"fields_rpm0", "eos_rpm0"} <= {p.stem for p in (out / "report").glob("*.png")}
