@@ -141,7 +141,8 @@ def _reproduce_lines(result: dict, out: Path) -> str:
     lines = []
     for d in summary["speeds"]:
         u = d.get("uncertainty", {})
-        where = f"{d['omega_rpm']:g} rpm" + (f", {d['point']}" if d.get("point") else "")
+        kind = d.get("geometry_kind", "drum")
+        where = (f"{d['omega_rpm']:g} rpm" if kind == "drum" else kind) + (f", {d['point']}" if d.get("point") else "")
         lines.append(f"{where}: K = {pm(u, 'K_pile', 2)} (pile cells), {pm(u, 'K_flowing', 2)} (flowing); "
                      f"nu* = {pm(u, 'nu_star', 4)}; slope = {pm(u, 'slope_deg', 2)} deg")
     lines.append(f"open {result['report']}/report.html (numbers: summary.json there; what ran: {out}/sweep.json)")

@@ -129,6 +129,9 @@ def _interface(ax, fields, **kw):
 
 
 def _title(fields, what):
+    kind = fields.attrs.get("geometry_kind", "drum")
+    if kind != "drum":  # a silo or an incline does not turn
+        return f"{what} — {kind}" + (rf", $\theta = {fields.theta_deg:g}^\circ$" if kind == "incline" else "")
     return rf"{what} — $\Omega = {fields.omega_rpm:g}$ rpm"
 
 

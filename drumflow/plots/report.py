@@ -71,11 +71,12 @@ def summary_dict(items, uncertainties=None) -> dict:
     speeds = []
     for i, (f, r) in enumerate(items):
         d = {k: _clean(getattr(f, k)) for k in _FIELD_SCALARS}
+        d["geometry_kind"] = str(f.attrs.get("geometry_kind", "drum"))
         d.update(K=_clean(r.K), K_err=_clean(r.K_err), nu_star=_clean(r.nu_star), nu_star_err=_clean(r.nu_star_err),
                  R2_F=_clean(r.R2_F), R2_G=_clean(r.R2_G))
         for k, v in r.scalars.items():
             d.setdefault(k, _clean(v))
-        d["K_paper"] = paper.paper_K(f.omega_rpm)
+        d["K_paper"] = paper.paper_K(f.omega_rpm) if d["geometry_kind"] == "drum" else None
         if uncertainties is not None:
             d["uncertainty"] = _uncertainty_dict(uncertainties[i], d["K_paper"])
         speeds.append(d)
@@ -111,7 +112,8 @@ MAX_TAG = 60  # characters of a figure's per-point tag
 
 
 def _tag(f: Fields, used: set, keys=()) -> str:
-    t = speed_tag(f.omega_rpm)
+    kind = f.attrs.get("geometry_kind", "drum")
+    t = speed_tag(f.omega_rpm) if kind == "drum" else str(kind)  # a silo or incline does not turn
     cfg = f.attrs.get("sim_config") or {}
     for k in keys:
         if k != "drum.rpm" and k in cfg:

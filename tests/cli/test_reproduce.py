@@ -66,7 +66,8 @@ def test_reproduce_runs_a_silo_end_to_end_with_its_geometry_in_the_files(tmp_pat
     assert fields.attrs["geometry_kind"] == "silo" and fields.attrs["surface_shift_d"] > 5
     assert result.eos is not None and result.eos.K > 0
     figures = {p.stem for p in (out / "report").glob("*.png")}
-    assert {"fields_rpm0", "eos_rpm0", "collapse"} <= figures
+    assert {"fields_silo", "eos_silo", "collapse"} <= figures  # named after the geometry: it does not turn
+    assert p.stdout.startswith("silo: K = ")
 
 
 SMALL_INCLINE = """
@@ -94,7 +95,9 @@ def test_reproduce_runs_an_incline_end_to_end_on_its_surface_axes(tmp_path):
 
     cfg = write(tmp_path / "incline.toml", SMALL_INCLINE)
     out = tmp_path / "rep"
-    ok(drumflow("reproduce", "--preset", "incline", "--config", cfg, "--out", out, "--formats", "png"))
+    p = drumflow("reproduce", "--preset", "incline", "--config", cfg, "--out", out, "--formats", "png")
+    ok(p)
+    assert p.stdout.startswith("incline: K = ")
     (fields_path,) = json.loads((out / "sweep.json").read_text())["fields"]
     fields, result = read_fields(fields_path)
     assert fields.attrs["geometry_kind"] == "incline" and fields.theta_deg == 22.0
@@ -105,4 +108,4 @@ def test_reproduce_runs_an_incline_end_to_end_on_its_surface_axes(tmp_path):
     inside = (z > -h + 1.5) & (z < -1.5)
     assert inside.any() and np.all(np.asarray(fields.count)[inside] > 0)
     assert result.eos is not None
-    assert {"fields_rpm0", "eos_rpm0"} <= {p.stem for p in (out / "report").glob("*.png")}
+    assert {"fields_incline", "eos_incline"} <= {f.stem for f in (out / "report").glob("*.png")}
