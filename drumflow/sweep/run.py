@@ -63,14 +63,15 @@ def _config_keys() -> list[str]:
 
 
 def plan_sweep(speeds: Sequence[float], runs: int, out: Path, base_seed: int = 0,
-               axes: Sequence[Axis] = ()) -> list[Member]:
-    """The members of a sweep; packing k of every speed (and study point) uses seed base_seed + k."""
+               axes: Sequence[Axis] = (), flow: str = "drum") -> list[Member]:
+    """The members of a sweep; packing k of every speed (and study point) uses seed base_seed + k.
+    flow: the geometry's kind; a silo's or incline's folders are named after it (they do not turn)."""
     if runs < 1:
         raise DrumflowError(f"sweep: runs = {runs} is out of range: allowed [1, inf)")
     if not speeds:
         raise DrumflowError("sweep: no speed given")
     out = Path(out)
-    return [Member(float(rpm), k, base_seed + k, out / p.tag / speed_tag(rpm) / f"run{k:02d}.h5", p)
+    return [Member(float(rpm), k, base_seed + k, out / p.tag / _flow_tag(flow, rpm) / f"run{k:02d}.h5", p)
             for p in points(axes, _config_keys()) for rpm in speeds for k in range(runs)]
 
 
@@ -129,8 +130,14 @@ def _run_member(config, member: Member, force: bool, progress: bool) -> MemberRe
     return MemberResult(member.path, MemberStatus.SIMULATED, digest, summary)
 
 
-def _fields_path(out: Path, point: Point, rpm: float) -> Path:
-    return out / (f"fields_{point.tag}_{speed_tag(rpm)}.nc" if point.tag else f"fields_{speed_tag(rpm)}.nc")
+def _flow_tag(flow: str, rpm: float) -> str:
+    """A member folder's name: the drum's speed (types.speed_tag), or the geometry's kind."""
+    return speed_tag(rpm) if flow == "drum" else flow
+
+
+def _fields_path(out: Path, point: Point, rpm: float, flow: str = "drum") -> Path:
+    tag = _flow_tag(flow, rpm)
+    return out / (f"fields_{point.tag}_{tag}.nc" if point.tag else f"fields_{tag}.nc")
 
 
 def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int | None = None,
@@ -146,7 +153,7 @@ def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int |
     report's figure formats.
     """
     out = Path(out)
-    members = plan_sweep(speeds, runs, out, base_seed=config.seed, axes=axes)
+    members = plan_sweep(speeds, runs, out, base_seed=config.seed, axes=axes, flow=config.kind)
     check_points(config, list(dict.fromkeys(m.point for m in members)))
     out.mkdir(parents=True, exist_ok=True)
     restart = _check_members(config, members, force, lambda m: print(m, file=sys.stderr) if progress else None)
@@ -166,7 +173,7 @@ def run_sweep(config, speeds: Sequence[float], runs: int, out, *, workers: int |
         if analyze:
             groups: dict[Path, list[int]] = {}
             for k, m in enumerate(members):
-                groups.setdefault(_fields_path(out, m.point, m.rpm), []).append(k)
+                groups.setdefault(_fields_path(out, m.point, m.rpm, config.kind), []).append(k)
             for nc, idx in groups.items():
                 fresh = any(results[k].status is MemberStatus.SIMULATED for k in idx)
                 expected = pipeline.fields_config_hash(analysis.to_dict(), pipeline._closure_dict(None),
