@@ -1,6 +1,7 @@
 """The figures of docs/results.md, "Other flows", from the committed study data: the silo's Beverloo
 plot (docs/data/silo/beverloo.json, studies/silo_beverloo.py), the incline's Bagnold profiles and
-mu(I) (docs/data/incline/incline.json, studies/incline_study.py).
+mu(I) (docs/data/incline/incline.json, studies/incline_study.py), and the angles where its layers
+stop and start (docs/data/incline/hstop.json, studies/incline_hstop.py).
 
     python studies/other_flows_figures.py --out docs/figures/other_flows
 """
@@ -26,7 +27,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--data", type=Path, default=ROOT / "docs" / "data")
     a = ap.parse_args(argv)
-    from drumflow.plots.flow_laws import fig_bagnold_profiles, fig_beverloo, fig_mu_of_I
+    from drumflow.plots.flow_laws import fig_bagnold_profiles, fig_beverloo, fig_mu_of_I, fig_stop_start
     from drumflow.plots.style import style
     from drumflow.stats.flow_laws import fit_bagnold, fit_beverloo
 
@@ -62,6 +63,19 @@ def main(argv=None) -> int:
             if prof:
                 fig_bagnold_profiles(prof).savefig(a.out / "bagnold_profiles.png", dpi=150)
                 written.append("bagnold_profiles.png")
+            hs = a.data / "incline" / "hstop.json"
+            if hs.exists():
+                stop = [(b["thickness_d"], b["stops_at_deg"], b["flows_at_deg"])
+                        for b in json.loads(hs.read_text())["h_stop"]]
+                start = []
+                for count in sorted({r["count"] for r in data["runs"]}):
+                    rs = [r for r in data["runs"] if r["count"] == count]
+                    stays = [r["angle_deg"] for r in rs if r["state"] == "stopped"]
+                    goes = [r["angle_deg"] for r in rs if r["state"] != "stopped"]
+                    start.append((float(np.median([r["thickness_d"] for r in rs])), max(stays, default=None),
+                                  min(goes, default=None)))
+                fig_stop_start(stop, start).savefig(a.out / "stop_start.png", dpi=150)
+                written.append("stop_start.png")
             m = data.get("mu_of_I") or {}
             if m:
                 fig_mu_of_I(m["I"], m["mu"], (m["mu_1"], m["b"]), (DRUM_LAW, DA_CRUZ)).savefig(

@@ -9,7 +9,7 @@ import numpy as np
 
 from .style import FIT_COLOR, legends_off_data, new_figure
 
-__all__ = ["fig_beverloo", "fig_bagnold_profiles", "fig_mu_of_I"]
+__all__ = ["fig_beverloo", "fig_bagnold_profiles", "fig_mu_of_I", "fig_stop_start"]
 
 
 @legends_off_data
@@ -71,5 +71,27 @@ def fig_mu_of_I(inertial, mu, law, others=()):
         g = np.linspace(lo, hi, 50)
         ax.plot(g, m1 + b * g, ls="--", color=f"C{k + 1}", label=label)
     ax.set(xlabel="$I$", ylabel=r"$\mu$", title=r"$\mu(I)$ from the inclined plane")
+    ax.legend()
+    return fig
+
+
+@legends_off_data
+def fig_stop_start(stop, start=()):
+    """The angles that bracket h_stop (a flowing layer slowed down: it stops at the lower angle and
+    flows on at the upper) and h_start (a layer at rest: it stays at the lower, starts at the upper),
+    against the layer's thickness.  stop, start: sequences of (thickness (d), lower deg, upper deg)."""
+    fig = new_figure(5.2, 4.0)
+    ax = fig.subplots()
+    for rows, color, label, dz in ((stop, FIT_COLOR, r"$h_{stop}$: a flowing layer slowed down", 0.0),
+                                   (start, "k", r"$h_{start}$: a layer at rest tilted", 0.4)):
+        first = True
+        for h, lo, hi in rows:
+            if lo is None or hi is None:
+                continue
+            ax.plot([lo, hi], [h + dz, h + dz], "-", color=color, lw=3, solid_capstyle="butt",
+                    label=label if first else None)
+            first = False
+    ax.set(xlabel=r"slope $\theta$ (deg): stops or stays at the left end, flows at the right",
+           ylabel="layer thickness $h/d$", title="where a layer stops and where it starts")
     ax.legend()
     return fig

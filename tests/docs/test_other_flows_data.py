@@ -88,3 +88,20 @@ def test_the_flow_laws_hold_with_their_stated_tolerances():
     n = [r["bagnold"]["exponent"] for r in runs if r["state"] == "steady" and r["thickness_d"] >= 10]
     assert len(n) >= 6
     assert all(abs(v - 1.5) < 0.35 for v in n) and abs(float(np.median(n)) - 1.5) < 0.1
+
+
+def test_h_stop_brackets_are_consistent_and_fall_with_the_thickness():
+    # a flowing layer slowed to theta stops below h_stop(theta) (Pouliquen 1999): at each thickness
+    # every angle where it stopped lies below every angle where it flowed on, and thicker layers
+    # stop only at gentler slopes
+    data = json.loads((DATA / "incline" / "hstop.json").read_text())
+    brackets = sorted(data["h_stop"], key=lambda b: b["thickness_d"])
+    assert len(brackets) >= 3
+    for b in brackets:
+        runs = [r for r in data["runs"] if r["count"] == b["count"]]
+        stop = [r["angle_deg"] for r in runs if r["stopped"]]
+        flow = [r["angle_deg"] for r in runs if not r["stopped"]]
+        assert stop and flow and max(stop) < min(flow), b
+        assert (b["stops_at_deg"], b["flows_at_deg"]) == (max(stop), min(flow))
+    lows = [b["stops_at_deg"] for b in brackets]
+    assert lows == sorted(lows, reverse=True) and lows[0] > lows[-1]
