@@ -27,17 +27,17 @@ def test_reproduce_prints_a_few_lines_and_keeps_the_json_in_sweep_json(tmp_path)
 
 SMALL_SILO = """
 [beads]
-count = 200
+count = 150
 [geometry]
 kind = "silo"
 width = 0.05
-height = 0.08
+height = 0.07
 outlet = 0.02
-transient_time = 0.3
-record_time = 0.4
+transient_time = 0.2
+record_time = 0.2
 [protocol]
-settle_time = 0.3
-frames = 20
+settle_time = 0.2
+frames = 10
 [solver]
 threads = 1
 """
@@ -60,7 +60,7 @@ def test_reproduce_runs_a_silo_end_to_end_with_its_geometry_in_the_files(tmp_pat
         assert f["/parameters/geometry"].attrs["kind"] == "silo"
     summary = read_checkpoint(traj[0]).attrs["summary"]
     summary = json.loads(summary) if isinstance(summary, str) else summary
-    assert summary["outflow_beads"] > 0 and len(summary["outflow_series"]) == 20
+    assert summary["outflow_beads"] > 0 and len(summary["outflow_series"]) == 10
     fields, result = read_fields(fields_path)
     # the closure's axes: z = 0 on the heap's free surface, the floor below it
     assert fields.attrs["geometry_kind"] == "silo" and fields.attrs["surface_shift_d"] > 5
@@ -72,32 +72,31 @@ def test_reproduce_runs_a_silo_end_to_end_with_its_geometry_in_the_files(tmp_pat
 
 SMALL_INCLINE = """
 [beads]
-count = 150
+count = 120
 [geometry]
 kind = "incline"
 length = 0.066
 height = 0.2
 angle_deg = 22.0
-transient_time = 0.5
-record_time = 0.3
+transient_time = 0.3
+record_time = 0.2
 [protocol]
-settle_time = 0.3
-frames = 15
+settle_time = 0.2
+frames = 10
 [solver]
 threads = 1
 """
 
 
-def test_reproduce_runs_an_incline_end_to_end_on_its_surface_axes(tmp_path):
+def test_an_incline_sweeps_into_fields_on_its_surface_axes(tmp_path):
+    # the sweep of reproduce without its report (the silo test above draws one; 12 s of figures less)
     import numpy as np
 
     from drumflow.io import read_fields
 
     cfg = write(tmp_path / "incline.toml", SMALL_INCLINE)
     out = tmp_path / "rep"
-    p = drumflow("reproduce", "--preset", "incline", "--config", cfg, "--out", out, "--formats", "png")
-    ok(p)
-    assert p.stdout.startswith("incline: K = ")
+    ok(drumflow("sweep", "--preset", "incline", "--config", cfg, "--out", out))
     (fields_path,) = json.loads((out / "sweep.json").read_text())["fields"]
     fields, result = read_fields(fields_path)
     assert fields.attrs["geometry_kind"] == "incline" and fields.theta_deg == 22.0
@@ -108,4 +107,4 @@ def test_reproduce_runs_an_incline_end_to_end_on_its_surface_axes(tmp_path):
     inside = (z > -h + 1.5) & (z < -1.5)
     assert inside.any() and np.all(np.asarray(fields.count)[inside] > 0)
     assert result.eos is not None
-    assert {"fields_incline", "eos_incline"} <= {f.stem for f in (out / "report").glob("*.png")}
+    assert (out / "incline" / "run00.h5").is_file() and fields_path.endswith("fields_incline.nc")
