@@ -94,10 +94,9 @@ def test_report_one_speed(tmp_path):
     f = exp_layer_fields(sigma_T=0.001, sigma_nu=0.002, seed=1)
     r = fit_closure(f)
     out = tmp_path / "rep"
-    res = report([(f, r)], out, formats=("png", "pdf"))
+    res = report([(f, r)], out, formats=("png",))  # the other formats: test_every_format_is_written_atomically
     names = [f"{n}_rpm6" for n in PER_SPEED] + ALL_SPEEDS
-    page = _check_outputs(out, res, names, ("png", "pdf"))
-    assert Path(res["figures"]["eos_rpm6"]["pdf"]).read_bytes().startswith(b"%PDF")
+    page = _check_outputs(out, res, names, ("png",))
     assert Path(res["figures"]["eos_rpm6"]["png"]).read_bytes().startswith(b"\x89PNG")
     summ = json.loads(Path(res["summary"]).read_text())
     (s,) = summ["speeds"]
@@ -177,3 +176,25 @@ def test_figures_survive_a_result_read_from_a_bare_file():
             assert fig.axes
         for fn in (F.fig_F_all, F.fig_G_all, F.fig_K_table, F.fig_collapse):
             assert fn([(f, r)]).axes
+
+
+def test_every_format_is_written_atomically(tmp_path):
+    """Each figure is saved once per format asked, with that format's own bytes, and nothing else is left
+    in the folder (no temporary file of the atomic write). One small figure: the whole reports above
+    draw in png only, which is what most of their time goes to."""
+    import matplotlib.figure
+
+    R = __import__("importlib").import_module("drumflow.plots.report")
+
+    def make():
+        fig = matplotlib.figure.Figure(figsize=(2, 2))
+        fig.add_subplot().plot([0, 1], [1, 0])
+        return fig
+
+    written, captions = R._draw([("line", make, "a line", None)], tmp_path, ("png", "pdf", "svg"), False)
+    assert set(written["line"]) == {"png", "pdf", "svg"} and captions["line"] == ("a line", None)
+    magic = {"png": b"\x89PNG", "pdf": b"%PDF", "svg": b"<?xml"}
+    for fmt, path in written["line"].items():
+        assert Path(path) == tmp_path / f"line.{fmt}"
+        assert Path(path).read_bytes().startswith(magic[fmt]), fmt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["line.pdf", "line.png", "line.svg"]
