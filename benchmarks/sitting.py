@@ -10,8 +10,9 @@ a cell and its range.
     python benchmarks/sitting.py benchmarks/.cache/flow_7183_*.npz --trees /tmp/old . \
         --cells 1,1,1 1,2,1 2,2,1 2,2,4 --rounds 4 --out sitting.jsonl
 
-A cell is "threads,domains,interleave".  A tree without the interleave setting is timed with its
-own sweep for interleave 1 and skipped otherwise.
+A cell is "threads,domains,interleave" or "threads,domains,interleave,acceleration" (solver.acceleration,
+"none" when left out).  A tree without the interleave (acceleration) setting is timed with its
+own sweep for interleave 1 (acceleration "none") and skipped otherwise.
 """
 
 from __future__ import annotations
@@ -29,15 +30,17 @@ HERE = Path(__file__).resolve().parent
 
 
 def run_cell(tree: Path, state: str, threads: int, domains: int, interleave: int, steps: int,
-             repeat: int, warmup: int) -> dict | None:
+             repeat: int, warmup: int, acceleration: str = "none") -> dict | None:
     cmd = [sys.executable, str(HERE / "time_from_cache.py"), state, "--threads", str(threads),
            "--domains", str(domains), "--steps", str(steps), "--repeat", str(repeat), "--warmup", str(warmup)]
     if interleave != 1:
         cmd += ["--interleave", str(interleave)]
+    if acceleration != "none":
+        cmd += ["--acceleration", acceleration]
     env = dict(os.environ, PYTHONPATH=str(tree.resolve()))
     p = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if p.returncode != 0:
-        if "no interleave setting" in p.stderr:
+        if "no interleave setting" in p.stderr or "no acceleration setting" in p.stderr:
             return None
         raise SystemExit(f"{tree}: {' '.join(cmd)} failed:\n{p.stderr[-2000:]}")
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -48,37 +51,41 @@ def main(argv=None) -> int:
     ap.add_argument("state", help="a flowing state cached by bench_sim.py (.npz)")
     ap.add_argument("--trees", nargs="+", type=Path, required=True, help="source trees (PYTHONPATH) to compare")
     ap.add_argument("--cells", nargs="+", default=["1,1,1", "1,2,1", "2,2,1", "2,2,4"],
-                    help='"threads,domains,interleave" per cell')
+                    help='"threads,domains,interleave[,acceleration]" per cell')
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--repeat", type=int, default=2, help="timed runs per cell and round")
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--warmup", type=int, default=50)
     ap.add_argument("--out", type=Path, required=True, help="JSON lines, one per run of a cell")
     args = ap.parse_args(argv)
-    cells = [tuple(int(v) for v in c.split(",")) for c in args.cells]
+    cells = []
+    for c in args.cells:
+        parts = c.split(",")
+        cells.append((int(parts[0]), int(parts[1]), int(parts[2]), parts[3] if len(parts) > 3 else "none"))
     runs: dict = {}
     with args.out.open("a") as out:
         for r in range(args.rounds):
             for tree in args.trees:
-                for threads, domains, k in cells:
-                    row = run_cell(tree, args.state, threads, domains, k, args.steps, args.repeat, args.warmup)
+                for threads, domains, k, acc in cells:
+                    row = run_cell(tree, args.state, threads, domains, k, args.steps, args.repeat, args.warmup, acc)
                     if row is None:
                         continue
-                    row.update(tree=str(tree), round=r, cell=f"{threads},{domains},{k}")
+                    row.update(tree=str(tree), round=r, cell=f"{threads},{domains},{k},{acc}")
                     out.write(json.dumps(row) + "\n")
                     out.flush()
-                    runs.setdefault((str(tree), threads, domains, k), []).append(row)
-                    print(f"round {r} {tree} {threads},{domains},{k}: {row['ms_per_step_runs']} ms/step, "
+                    runs.setdefault((str(tree), threads, domains, k, acc), []).append(row)
+                    print(f"round {r} {tree} {threads},{domains},{k},{acc}: {row['ms_per_step_runs']} ms/step, "
                           f"{row['sweeps']:.1f} sweeps", file=sys.stderr, flush=True)
-    print("| tree | threads | domains | interleave | ms/step, median (range) | sweeps/step | ns per contact update |")
-    print("|---|---|---|---|---|---|---|")
-    for (tree, threads, domains, k), rows in runs.items():
+    print("| tree | threads | domains | interleave | acceleration | ms/step, median (range) | sweeps/step | "
+          "ns per contact update |")
+    print("|---|---|---|---|---|---|---|---|")
+    for (tree, threads, domains, k, acc), rows in runs.items():
         ms = np.concatenate([r["ms_per_step_runs"] for r in rows])
         sweeps = float(np.mean([r["sweeps"] for r in rows]))
         contacts = float(np.mean([r["contacts"] for r in rows]))
         med = float(np.median(ms))
-        print(f"| {tree} | {threads} | {domains} | {k} | {med:.2f} ({ms.min():.2f}-{ms.max():.2f}) | {sweeps:.1f} | "
-              f"{1e6 * med / (sweeps * contacts):.2f} |")
+        print(f"| {tree} | {threads} | {domains} | {k} | {acc} | {med:.2f} ({ms.min():.2f}-{ms.max():.2f}) | "
+              f"{sweeps:.1f} | {1e6 * med / (sweeps * contacts):.2f} |")
     return 0
 
 

@@ -37,6 +37,8 @@ def main(argv=None) -> int:
     ap.add_argument("--tolerance", type=float, default=None, help="NLGS tolerance (default: the cached one)")
     ap.add_argument("--interleave", type=int, default=None,
                     help="stretches each domain's sweep alternates between (default: the solver's)")
+    ap.add_argument("--acceleration", default=None,
+                    help='solver.acceleration, "none" or "anderson" (default: the cached one)')
     ap.add_argument("--profile", action="store_true", help="also report the solver's phase timers (ms per step)")
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin in mean diameters (default: the solver's)")
     args = ap.parse_args(argv)
@@ -61,6 +63,10 @@ def main(argv=None) -> int:
         if "interleave" not in known:
             raise SystemExit("--interleave: this source tree's solver has no interleave setting")
         cfg["solver"]["interleave"] = args.interleave
+    if args.acceleration is not None and args.acceleration != "none":
+        if "acceleration" not in known:
+            raise SystemExit("--acceleration: this source tree's solver has no acceleration setting")
+        cfg["solver"]["acceleration"] = args.acceleration
     attrs["config"] = json.dumps(cfg)
     numba.set_num_threads(args.threads)
     walls = []
@@ -97,7 +103,8 @@ def main(argv=None) -> int:
     print(json.dumps({
         "source": drumflow.__file__, "threads": args.threads, "domains": args.domains,
         "tolerance": sim.config.solver.tolerance,
-        "interleave": getattr(sim.config.solver, "interleave", 1), "skin_d": solver.skin / d,
+        "interleave": getattr(sim.config.solver, "interleave", 1),
+        "acceleration": getattr(sim.config.solver, "acceleration", "none"), "skin_d": solver.skin / d,
         "ms_per_step": 1e3 * wall / n, "ms_per_step_best": 1e3 * min(walls) / n,
         "ms_per_step_runs": [round(1e3 * w / n, 3) for w in walls],
         "sweeps": sweeps, "contacts": contacts,

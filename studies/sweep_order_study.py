@@ -26,6 +26,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from drumflow.sim import _nlgs
+    from drumflow.sim._accelerate import extrapolation_scratch
     from drumflow.sim.step_problem import one_step_problem
 
     ci, cj, C, V, rb, im, iI, d = one_step_problem(args.state)
@@ -33,13 +34,16 @@ def main(argv=None) -> int:
     v_ref = np.sqrt(9.81 * d)
     def rule(tol):
         return _nlgs.SweepRule(tol=tol, max_it=20000, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=1.0,
-                               symmetric=0)
+                               symmetric=0, accelerate=0, gamma_max=0.0)
+
+    NO_EXTRAPOLATION = extrapolation_scratch(0, 0)  # solver.acceleration = "none"
 
     def bodies(V):
         return _nlgs.Bodies(x=None, V=V, rb=rb, im=im, iI=iI)
 
     Vb = V.copy()
-    _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(ci.shape[0]), C.copy(), ci, cj), bodies(Vb), rule(1e-9))
+    _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(ci.shape[0]), C.copy(), ci, cj), bodies(Vb), rule(1e-9),
+                      NO_EXTRAPOLATION)
     # the internal numbering runs along x (serpentine strips), so domains by bead index are x-slabs
     x_index = np.zeros((n, 2))
     x_index[:, 0] = np.arange(n)
@@ -55,9 +59,9 @@ def main(argv=None) -> int:
             cip, cjp = ci[perm].copy(), cj[perm].copy()
             table = _nlgs.SweepTable(perm, Cq, cip, cjp)
             if domains == 1:
-                it, _ = _nlgs.nlgs_serial(table, bodies(Vq), rule(args.tolerance))
+                it, _ = _nlgs.nlgs_serial(table, bodies(Vq), rule(args.tolerance), NO_EXTRAPOLATION)
             else:
-                it, _ = _nlgs.nlgs_domains(starts, table, bodies(Vq), rule(args.tolerance))
+                it, _ = _nlgs.nlgs_domains(starts, table, bodies(Vq), rule(args.tolerance), NO_EXTRAPOLATION)
             err = Vq[:n, :2] - Vb[:n, :2]
             errors[domains, interleave] = err
             base = errors[1, 1]

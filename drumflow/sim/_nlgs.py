@@ -32,6 +32,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit, objmode, prange
 
+from ._accelerate import begin, coefficient, extrapolation_scratch, group_beads, step_beads, step_velocities
 from ._detect import (
     _ARC,
     _CHUNK,
@@ -121,6 +122,8 @@ SweepRule = namedtuple("SweepRule", [
     "criterion", "v_ref",  # CRIT_IMPULSE or CRIT_VELOCITY; the velocity scale (m/s) of the latter
     "relax",               # over-relaxation of the local solve (1 = plain Gauss-Seidel)
     "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
+    "accelerate",          # 1: a step between sweeps along the last change (:mod:`._accelerate`), 0: none
+    "gamma_max",           # ... of at most this many times that change
 ])
 #: The beads as the kernels see them: x (N, 2) m; V (N + W, 3) = (v_x, v_z, w), rows N.. the W walls;
 #: rb, im, iI (N + W,) radius (m), 1/m, 1/I; 1/m = 1/I = 0 for the walls, r = 0 but for glued beads.
@@ -322,23 +325,93 @@ def _criterion(num, den, dv, nc, criterion, v_ref):
     return np.sqrt(num / den) if den > 0.0 else 0.0
 
 
+@njit(cache=True, fastmath=True)
+def _sweep_extrapolated(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, velocity, gamma, fd):
+    """:func:`_sweep_velocity` (with ``velocity``; else without its sum) that starts each contact from
+    its impulse stepped by gamma along D (fd[:, 2:]), the change between the last two sweeps' results
+    (the velocities V must already have taken that step: :mod:`._accelerate`), and records the new f
+    (fd[:, :2], this sweep's change) and D.  Returns (num, den, dv) and the sums of gamma's coefficient,
+    (f - f_before) . f and |f - f_before|^2."""
+    num = 0.0
+    den = 0.0
+    dv = 0.0
+    sa = 0.0
+    sb = 0.0
+    step = -1 if backward else 1
+    first = hi - 1 if backward else lo
+    for a in range(hi - lo):
+        c = _U(first + step * a)
+        i = _U(ci[c])
+        j = _U(cj[c])
+        un, ut = _relative_velocity(C, c, i, j, V, rb)
+        gn = C[c, PN]  # the last sweep's result, before the step
+        gt = C[c, PT]
+        pn_old = gn - gamma * fd[c, 2]
+        pt_old = gt - gamma * fd[c, 3]
+        pn_new = pn_old - relax * (un - C[c, TARGET]) * C[c, WNN_INV]
+        if pn_new < 0.0:
+            pn_new = 0.0
+        pt_new = pt_old - relax * ut * C[c, WTT_INV]
+        lim = C[c, MU] * pn_new
+        pt_new = min(max(pt_new, -lim), lim)
+        dpn = pn_new - pn_old
+        dpt = pt_new - pt_old
+        _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
+        C[c, PN] = pn_new
+        C[c, PT] = pt_new
+        en = dpn - fd[c, 0]
+        et = dpt - fd[c, 1]
+        sa += en * dpn + et * dpt
+        sb += en * en + et * et
+        fd[c, 0] = dpn
+        fd[c, 1] = dpt
+        fd[c, 2] = pn_new - gn
+        fd[c, 3] = pt_new - gt
+        num += dpn * dpn + dpt * dpt
+        den += pn_new * pn_new + pt_new * pt_new
+        if velocity:
+            dun = dpn / C[c, WNN_INV]
+            dut = dpt / C[c, WTT_INV]
+            dv += dun * dun + dut * dut
+    return num, den, dv, sa, sb
+
+
+@njit(cache=True, inline="always")
+def _sweep_of_rule(lo, hi, backward, ci, cj, C, V, rb, im, iI, rule, gamma, ext):
+    """One sweep of contacts lo..hi-1 as the :data:`SweepRule` asks (extrapolated with
+    rule.accelerate): (num, den, dv, and the two sums of gamma, 0 without extrapolation)."""
+    velocity = rule.criterion == CRIT_VELOCITY
+    if rule.accelerate != 0:
+        return _sweep_extrapolated(lo, hi, backward, ci, cj, C, V, rb, im, iI, rule.relax, velocity, gamma, ext.fd)
+    num, den, dv = _sweep_any(lo, hi, backward, ci, cj, C, V, rb, im, iI, rule.relax, velocity)
+    return num, den, dv, 0.0, 0.0
+
+
 @njit(cache=True)
-def nlgs_serial(table, bodies, rule):
+def nlgs_serial(table, bodies, rule, ext):
     """NLGS over all contacts of the :data:`SweepTable` in its order, on one thread (one domain):
     the same sweeps as :func:`nlgs_domains` with a single domain and an empty interface, without
-    a parallel region per sweep.  bodies: :data:`Bodies`; rule: :data:`SweepRule`.
-    Returns (sweeps, final norm)."""
+    a parallel region per sweep.  bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: the
+    extrapolation's work arrays (:func:`._accelerate.extrapolation_scratch`, used only with
+    rule.accelerate).  Returns (sweeps, final norm)."""
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
-    tol, max_it, relax = rule.tol, rule.max_it, rule.relax
+    tol, max_it = rule.tol, rule.max_it
     symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
     nc = ci.shape[0]
-    velocity = criterion == CRIT_VELOCITY
+    accelerate = rule.accelerate != 0
+    if accelerate:
+        begin(nc, V, ext)
+    gamma = 0.0
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
-        num, den, dv = _sweep_any(0, nc, backward, ci, cj, C, V, rb, im, iI, relax, velocity)
+        if accelerate and it > 1:
+            step_velocities(V, ext, gamma)
+        num, den, dv, sa, sb = _sweep_of_rule(0, nc, backward, ci, cj, C, V, rb, im, iI, rule, gamma, ext)
+        if accelerate:
+            gamma = coefficient(sa, sb, rule.gamma_max) if it > 1 else 0.0
         err = _criterion(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
@@ -346,7 +419,7 @@ def nlgs_serial(table, bodies, rule):
 
 
 @njit(cache=True, parallel=True)
-def nlgs_domains(starts, table, bodies, rule):
+def nlgs_domains(starts, table, bodies, rule, ext):
     """NLGS with the contacts of the :data:`SweepTable` grouped by domain: contacts
     starts[k]..starts[k+1]-1 of domain k (k < D) share no bead with another domain and are
     swept in parallel; the interface group (k = D, last) is swept after them.
@@ -356,46 +429,64 @@ def nlgs_domains(starts, table, bodies, rule):
     depend on it.  With ``symmetric`` every second sweep runs that ordering
     backwards (interface first).  The impulses already in C (warm start) must
     already be in V.  Convergence: :func:`_criterion` < tol over a sweep.
-    bodies: :data:`Bodies`; rule: :data:`SweepRule`.  Returns (sweeps, final norm).
+    bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`.
+    Returns (sweeps, final norm).
     """
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
-    tol, max_it, relax = rule.tol, rule.max_it, rule.relax
+    tol, max_it = rule.tol, rule.max_it
     symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
     n_dom = starts.shape[0] - 2
     nc = starts[n_dom + 1]
-    velocity = criterion == CRIT_VELOCITY
-    part = np.zeros((n_dom + 1, 3))
+    accelerate = rule.accelerate != 0
+    part = np.zeros((n_dom + 1, 5))
+    if accelerate:
+        begin(nc, V, ext)
+    # the beads of each domain (ext.bead_starts): its thread steps their velocities before its sweep
+    # (the walls' never change); otherwise, and before a backward sweep (interface first), one pass
+    vg, beads, bead_starts = ext.vg, ext.beads, ext.bead_starts
+    grouped = bead_starts.shape[0] == n_dom + 1
+    gamma = 0.0
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
+        by_domain = accelerate and it > 1 and grouped and not backward
+        if accelerate and it > 1 and not by_domain:
+            step_velocities(V, ext, gamma)
         if backward:
-            num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax,
-                                      velocity)
+            num, den, dv, sa, sb = _sweep_of_rule(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI,
+                                                  rule, gamma, ext)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
             part[n_dom, 2] = dv
+            part[n_dom, 3] = sa
+            part[n_dom, 4] = sb
         for k in prange(n_dom):
-            num, den, dv = _sweep_any(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
-                                      velocity)
+            if by_domain:
+                step_beads(V, vg, beads[bead_starts[k]:bead_starts[k + 1]], gamma)
+            num, den, dv, sa, sb = _sweep_of_rule(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, rule,
+                                                  gamma, ext)
             part[k, 0] = num
             part[k, 1] = den
             part[k, 2] = dv
+            part[k, 3] = sa
+            part[k, 4] = sb
         if not backward:
-            num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax,
-                                      velocity)
+            num, den, dv, sa, sb = _sweep_of_rule(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI,
+                                                  rule, gamma, ext)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
             part[n_dom, 2] = dv
-        num = 0.0
-        den = 0.0
-        dv = 0.0
-        for k in range(n_dom + 1):
-            num += part[k, 0]
-            den += part[k, 1]
-            dv += part[k, 2]
-        err = _criterion(num, den, dv, nc, criterion, v_ref)
+            part[n_dom, 3] = sa
+            part[n_dom, 4] = sb
+        total = np.zeros(5)
+        for k in range(n_dom + 1):  # in a fixed order: the sums do not depend on the thread count
+            for q in range(5):
+                total[q] += part[k, q]
+        if accelerate:
+            gamma = coefficient(total[3], total[4], rule.gamma_max) if it > 1 else 0.0
+        err = _criterion(total[0], total[1], total[2], nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
@@ -659,6 +750,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
     spare = _contact_buffer(0)
     contact_cap = 0
     work = _step_scratch(0)
+    n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 and p.nlgs.accelerate != 0 else 0
+    ext = extrapolation_scratch(0, V.shape[0] if p.nlgs.accelerate != 0 else 0, n_domains)
     for k in range(n_steps):
         t = _clock(prof)
         predict(bodies, x_m, V0, p)
@@ -686,6 +779,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
         if nc > contact_cap:
             contact_cap = nc + nc // 4 + 1024
             work = _step_scratch(contact_cap)
+            if p.nlgs.accelerate != 0:
+                ext = extrapolation_scratch(contact_cap, V.shape[0], n_domains)
         C = work.C[:nc]
         hits = warm_start(now.i, now.j, prev.i, prev.j, prev.pn, prev.pt, now.pn, now.pt)
         t = _lap(timers, T_WARM, t, prof)
@@ -700,7 +795,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
             _identity(perm)
             table = SweepTable(perm=perm, C=C, i=now.i, j=now.j)
             t = _lap(timers, T_ORDER, t, prof)
-            it, err = nlgs_serial(table, bodies, p.nlgs)
+            it, err = nlgs_serial(table, bodies, p.nlgs, ext)
         else:
             starts = domain_order_into(now.i, now.j, x_m, splits, n, p.order, upx, upz, p.interleave,
                                        p.min_stretch, dom, work.group[:nc], perm)
@@ -709,9 +804,11 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
             gather(perm, C, now.i, now.j, table.C, table.i, table.j)
             t = _lap(timers, T_GATHER, t, prof)
             if splits.shape[0] == 0:  # one domain: the same sweeps without a parallel region each
-                it, err = nlgs_serial(table, bodies, p.nlgs)
+                it, err = nlgs_serial(table, bodies, p.nlgs, ext)
             else:
-                it, err = nlgs_domains(starts, table, bodies, p.nlgs)
+                if n_domains > 0:
+                    group_beads(dom, ext)
+                it, err = nlgs_domains(starts, table, bodies, p.nlgs, ext)
         t = _lap(timers, T_NLGS, t, prof)
         max_overlap, sum_overlap, n_overlap = finish(table, bodies, x_m, found.gap, p, now.pn, now.pt,
                                                      work.overlap[:nc])

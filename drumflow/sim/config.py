@@ -136,6 +136,9 @@ class SolverConfig:
                   fraction of d_min at the end of a step, or a bead leaves the drum by more; NaN
                   velocities or positions always stop it
     guard_capped_share : counted after the first 200 steps of a phase
+    acceleration : "anderson" takes a step between sweeps along the last change of the impulses
+                  (drumflow/sim/_accelerate.py); stored only when not "none" (the value of every
+                  file written before it existed), so that their config_hash is unchanged
     """
 
     dt: float = 1.0e-3
@@ -151,6 +154,7 @@ class SolverConfig:
     order: str = "list"
     symmetric: bool = False
     interleave: int = 1
+    acceleration: str = "none"
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
 
@@ -262,6 +266,9 @@ class SimConfig:
         geometry = out.pop("geometry")
         if geometry["kind"] != "drum":
             out["geometry"] = geometry
+        for (section, key), absent in _ABSENT_MEANS.items():
+            if out[section][key] == absent:
+                del out[section][key]
         return out
 
     def to_json(self) -> str:
@@ -278,6 +285,11 @@ class SimConfig:
             lines.append("")
         return "\n".join(lines)
 
+
+
+#: Keys added after files were written, and the value a stored configuration without them was run with:
+#: to_dict leaves them out at that value (a file's config_hash does not change with the key's arrival).
+_ABSENT_MEANS = {("solver", "acceleration"): "none"}
 
 
 def toml_value(value) -> str:

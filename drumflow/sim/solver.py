@@ -129,6 +129,9 @@ class Solver:
     # in a 120-bead pile, stretches of 75 contacts let the settled pile jitter more
     # (docs/method.md, "Interleaved sweep"), and small drums gain little
     MIN_STRETCH = 1024
+    # solver.acceleration = "anderson": a step between sweeps of at most this many times the last
+    # change of the impulses (drumflow/sim/_accelerate.py)
+    GAMMA_MAX = 2.0
 
     def __init__(self, config: SimConfig, state: BeadState, *, omega: float = 0.0,
                  gravity: tuple[float, float] | None = None, record_history: bool = False,
@@ -149,6 +152,7 @@ class Solver:
         self.order = _nlgs.ORDER_GRAVITY if s.order == "gravity" else _nlgs.ORDER_LIST
         self.symmetric = int(s.symmetric)
         self.interleave = int(s.interleave)
+        self.accelerate = int(s.acceleration == "anderson")
         # profile = True: self.timers accumulates the wall time (s) of each phase of a step
         # (a _nlgs.PhaseTimes); off by default (no clock is read)
         self.profile = False
@@ -297,7 +301,8 @@ class Solver:
         d_max = 2.0 * float(self.state.radius.max())
         f = float
         rule = _nlgs.SweepRule(tol=f(self.tol), max_it=int(self.max_it), criterion=int(self.criterion),
-                               v_ref=f(self.v_ref), relax=f(self.relax), symmetric=int(self.symmetric))
+                               v_ref=f(self.v_ref), relax=f(self.relax), symmetric=int(self.symmetric),
+                               accelerate=int(self.accelerate), gamma_max=f(self.GAMMA_MAX))
         geo = self.geometry
         period = f(geo.period)
         cell = d_max + alert

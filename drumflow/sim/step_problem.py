@@ -18,7 +18,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from . import _detect, _nlgs
+from . import _accelerate, _detect, _nlgs
 from .run import RunCheckpoint, Simulation
 
 __all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "one_step_problem", "serial_sweeps"]
@@ -96,9 +96,12 @@ def one_step_problem(state_file):
     return p.ci, p.cj, C, V, p.rb, p.im, p.iI, p.d
 
 
-def serial_sweeps(ci, cj, C, V, rb, im, iI, tol, max_it):
+def serial_sweeps(ci, cj, C, V, rb, im, iI, tol, max_it, accelerate=False, gamma_max=2.0):
     """(sweeps, final norm) of the solver's one-thread NLGS in list order on (C, V), updated in place:
-    plain Gauss-Seidel, the impulse stopping rule."""
-    rule = _nlgs.SweepRule(tol=tol, max_it=max_it, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=1.0, symmetric=0)
+    plain Gauss-Seidel, the impulse stopping rule; with ``accelerate`` the extrapolation between
+    sweeps of ``solver.acceleration = "anderson"`` (steps of at most gamma_max times the last change)."""
+    rule = _nlgs.SweepRule(tol=tol, max_it=max_it, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=1.0, symmetric=0,
+                           accelerate=int(accelerate), gamma_max=float(gamma_max))
+    ext = _accelerate.extrapolation_scratch(ci.shape[0] if accelerate else 0, V.shape[0] if accelerate else 0)
     return _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(ci.shape[0]), C, ci, cj),
-                             _nlgs.Bodies(x=None, V=V, rb=rb, im=im, iI=iI), rule)
+                             _nlgs.Bodies(x=None, V=V, rb=rb, im=im, iI=iI), rule, ext)
