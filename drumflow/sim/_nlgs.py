@@ -376,15 +376,31 @@ def _sweep_extrapolated(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, veloc
     return num, den, dv, sa, sb
 
 
-@njit(cache=True, inline="always")
-def _sweep_of_rule(lo, hi, backward, ci, cj, C, V, rb, im, iI, rule, gamma, ext):
-    """One sweep of contacts lo..hi-1 as the :data:`SweepRule` asks (extrapolated with
-    rule.accelerate): (num, den, dv, and the two sums of gamma, 0 without extrapolation)."""
-    velocity = rule.criterion == CRIT_VELOCITY
-    if rule.accelerate != 0:
-        return _sweep_extrapolated(lo, hi, backward, ci, cj, C, V, rb, im, iI, rule.relax, velocity, gamma, ext.fd)
-    num, den, dv = _sweep_any(lo, hi, backward, ci, cj, C, V, rb, im, iI, rule.relax, velocity)
-    return num, den, dv, 0.0, 0.0
+@njit(cache=True)
+def _nlgs_serial_extrapolated(table, bodies, rule, ext):
+    """:func:`nlgs_serial` with the extrapolation between sweeps (rule.accelerate, :mod:`._accelerate`)."""
+    ci, cj, C = table.i, table.j, table.C
+    V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
+    tol, max_it, relax, gamma_max = rule.tol, rule.max_it, rule.relax, rule.gamma_max
+    symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
+    nc = ci.shape[0]
+    velocity = criterion == CRIT_VELOCITY
+    fd = ext.fd
+    begin(nc, V, ext)
+    gamma = 0.0
+    err = 0.0
+    it = 0
+    for it in range(1, max_it + 1):
+        backward = symmetric != 0 and it % 2 == 0
+        if it > 1:
+            step_velocities(V, ext, gamma)
+        num, den, dv, sa, sb = _sweep_extrapolated(0, nc, backward, ci, cj, C, V, rb, im, iI, relax, velocity, gamma,
+                                                   fd)
+        gamma = coefficient(sa, sb, gamma_max) if it > 1 else 0.0
+        err = _criterion(num, den, dv, nc, criterion, v_ref)
+        if err < tol:
+            break
+    return it, err
 
 
 @njit(cache=True)
@@ -392,27 +408,71 @@ def nlgs_serial(table, bodies, rule, ext):
     """NLGS over all contacts of the :data:`SweepTable` in its order, on one thread (one domain):
     the same sweeps as :func:`nlgs_domains` with a single domain and an empty interface, without
     a parallel region per sweep.  bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: the
-    extrapolation's work arrays (:func:`._accelerate.extrapolation_scratch`, used only with
-    rule.accelerate).  Returns (sweeps, final norm)."""
+    extrapolation's work arrays (:func:`._accelerate.extrapolation_scratch`), used only with
+    rule.accelerate (:func:`_nlgs_serial_extrapolated`).  Returns (sweeps, final norm)."""
+    if rule.accelerate != 0:
+        return _nlgs_serial_extrapolated(table, bodies, rule, ext)
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
-    tol, max_it = rule.tol, rule.max_it
+    tol, max_it, relax = rule.tol, rule.max_it, rule.relax
     symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
     nc = ci.shape[0]
-    accelerate = rule.accelerate != 0
-    if accelerate:
-        begin(nc, V, ext)
+    velocity = criterion == CRIT_VELOCITY
+    err = 0.0
+    it = 0
+    for it in range(1, max_it + 1):
+        backward = symmetric != 0 and it % 2 == 0
+        num, den, dv = _sweep_any(0, nc, backward, ci, cj, C, V, rb, im, iI, relax, velocity)
+        err = _criterion(num, den, dv, nc, criterion, v_ref)
+        if err < tol:
+            break
+    return it, err
+
+
+@njit(cache=True, parallel=True)
+def _nlgs_domains_extrapolated(starts, table, bodies, rule, ext):
+    """:func:`nlgs_domains` with the extrapolation between sweeps (rule.accelerate, :mod:`._accelerate`).
+
+    With the beads grouped by domain (ext.bead_starts) each domain's thread steps its own beads'
+    velocities before its sweep (the walls' never change); otherwise, and before a backward sweep
+    (interface first), one pass over the bodies does."""
+    ci, cj, C = table.i, table.j, table.C
+    V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
+    tol, max_it, relax, gamma_max = rule.tol, rule.max_it, rule.relax, rule.gamma_max
+    symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
+    n_dom = starts.shape[0] - 2
+    nc = starts[n_dom + 1]
+    velocity = criterion == CRIT_VELOCITY
+    fd, vg, beads, bead_starts = ext.fd, ext.vg, ext.beads, ext.bead_starts
+    grouped = bead_starts.shape[0] == n_dom + 1
+    part = np.zeros((n_dom + 1, 5))
+    total = np.zeros(5)
+    begin(nc, V, ext)
     gamma = 0.0
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
-        if accelerate and it > 1:
+        by_domain = it > 1 and grouped and not backward
+        if it > 1 and not by_domain:
             step_velocities(V, ext, gamma)
-        num, den, dv, sa, sb = _sweep_of_rule(0, nc, backward, ci, cj, C, V, rb, im, iI, rule, gamma, ext)
-        if accelerate:
-            gamma = coefficient(sa, sb, rule.gamma_max) if it > 1 else 0.0
-        err = _criterion(num, den, dv, nc, criterion, v_ref)
+        if backward:
+            part[n_dom, :] = _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI,
+                                                 relax, velocity, gamma, fd)
+        for k in prange(n_dom):
+            if by_domain:
+                step_beads(V, vg, beads[bead_starts[k]:bead_starts[k + 1]], gamma)
+            part[k, :] = _sweep_extrapolated(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+                                             velocity, gamma, fd)
+        if not backward:
+            part[n_dom, :] = _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI,
+                                                 relax, velocity, gamma, fd)
+        total[:] = 0.0
+        for k in range(n_dom + 1):  # in a fixed order: the sums do not depend on the thread count
+            for q in range(5):
+                total[q] += part[k, q]
+        gamma = coefficient(total[3], total[4], gamma_max) if it > 1 else 0.0
+        err = _criterion(total[0], total[1], total[2], nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
@@ -429,64 +489,49 @@ def nlgs_domains(starts, table, bodies, rule, ext):
     depend on it.  With ``symmetric`` every second sweep runs that ordering
     backwards (interface first).  The impulses already in C (warm start) must
     already be in V.  Convergence: :func:`_criterion` < tol over a sweep.
-    bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`.
-    Returns (sweeps, final norm).
+    bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`
+    (:func:`_nlgs_domains_extrapolated`).  Returns (sweeps, final norm).
     """
+    if rule.accelerate != 0:
+        return _nlgs_domains_extrapolated(starts, table, bodies, rule, ext)
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
-    tol, max_it = rule.tol, rule.max_it
+    tol, max_it, relax = rule.tol, rule.max_it, rule.relax
     symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
     n_dom = starts.shape[0] - 2
     nc = starts[n_dom + 1]
-    accelerate = rule.accelerate != 0
-    part = np.zeros((n_dom + 1, 5))
-    if accelerate:
-        begin(nc, V, ext)
-    # the beads of each domain (ext.bead_starts): its thread steps their velocities before its sweep
-    # (the walls' never change); otherwise, and before a backward sweep (interface first), one pass
-    vg, beads, bead_starts = ext.vg, ext.beads, ext.bead_starts
-    grouped = bead_starts.shape[0] == n_dom + 1
-    gamma = 0.0
+    velocity = criterion == CRIT_VELOCITY
+    part = np.zeros((n_dom + 1, 3))
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
-        by_domain = accelerate and it > 1 and grouped and not backward
-        if accelerate and it > 1 and not by_domain:
-            step_velocities(V, ext, gamma)
         if backward:
-            num, den, dv, sa, sb = _sweep_of_rule(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI,
-                                                  rule, gamma, ext)
+            num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax,
+                                      velocity)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
             part[n_dom, 2] = dv
-            part[n_dom, 3] = sa
-            part[n_dom, 4] = sb
         for k in prange(n_dom):
-            if by_domain:
-                step_beads(V, vg, beads[bead_starts[k]:bead_starts[k + 1]], gamma)
-            num, den, dv, sa, sb = _sweep_of_rule(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, rule,
-                                                  gamma, ext)
+            num, den, dv = _sweep_any(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+                                      velocity)
             part[k, 0] = num
             part[k, 1] = den
             part[k, 2] = dv
-            part[k, 3] = sa
-            part[k, 4] = sb
         if not backward:
-            num, den, dv, sa, sb = _sweep_of_rule(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI,
-                                                  rule, gamma, ext)
+            num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax,
+                                      velocity)
             part[n_dom, 0] = num
             part[n_dom, 1] = den
             part[n_dom, 2] = dv
-            part[n_dom, 3] = sa
-            part[n_dom, 4] = sb
-        total = np.zeros(5)
-        for k in range(n_dom + 1):  # in a fixed order: the sums do not depend on the thread count
-            for q in range(5):
-                total[q] += part[k, q]
-        if accelerate:
-            gamma = coefficient(total[3], total[4], rule.gamma_max) if it > 1 else 0.0
-        err = _criterion(total[0], total[1], total[2], nc, criterion, v_ref)
+        num = 0.0
+        den = 0.0
+        dv = 0.0
+        for k in range(n_dom + 1):
+            num += part[k, 0]
+            den += part[k, 1]
+            dv += part[k, 2]
+        err = _criterion(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
