@@ -138,229 +138,7 @@ def _wrap(a):
     return a
 
 
-@njit(cache=True)
-def voronoi_kernel(x, z, vx, vz, cx, cz, radius, cap, h, wall_dphi,
-                   area, circulation, interior):
-    """Bounded Voronoi cell of every bead.
-
-    x, z       : (N,) bead centres
-    vx, vz     : (N,) velocities used for the circulation
-    cx, cz     : drum centre; radius : drum radius
-    cap        : cap radius about each bead (free-surface / dilute cap)
-    h          : cell-list bin size
-    wall_dphi  : angular step of the tangent lines approximating the wall
-    area       : out (N,) area of cell ∩ drum ∩ disk(bead, cap); NaN for a
-                 bead whose centre is outside the drum
-    circulation: out (N,) clockwise circulation sum_j c_j . s_j around the
-                 cell dilated by 2 (NaN unless interior)
-    interior   : out (N,) True where every edge is a bisector with a real
-                 neighbour and the cell lies within ``cap`` of its bead
-    """
-    n_beads = x.shape[0]
-    xmin = x[0]
-    xmax = x[0]
-    zmin = z[0]
-    zmax = z[0]
-    for i in range(n_beads):
-        if x[i] < xmin:
-            xmin = x[i]
-        if x[i] > xmax:
-            xmax = x[i]
-        if z[i] < zmin:
-            zmin = z[i]
-        if z[i] > zmax:
-            zmax = z[i]
-    nbx = int((xmax - xmin) / h) + 1
-    nbz = int((zmax - zmin) / h) + 1
-    nbins = nbx * nbz
-    bin_of = np.empty(n_beads, np.int64)
-    start = np.zeros(nbins + 1, np.int64)
-    for i in range(n_beads):
-        bi = int((x[i] - xmin) / h)
-        bj = int((z[i] - zmin) / h)
-        if bi >= nbx:
-            bi = nbx - 1
-        if bj >= nbz:
-            bj = nbz - 1
-        b = bj * nbx + bi
-        bin_of[i] = b
-        start[b + 1] += 1
-    for b in range(nbins):
-        start[b + 1] += start[b]
-    fill = start[:-1].copy()
-    items = np.empty(n_beads, np.int64)
-    for i in range(n_beads):
-        b = bin_of[i]
-        items[fill[b]] = i
-        fill[b] += 1
-
-    # a polygon has at most 4 cap corners, one edge per neighbour and one per wall tangent line
-    # (2 pi / wall_dphi of them around the whole drum), each clip adding at most one vertex
-    maxv = max(MAXV, int(2.0 * np.pi / wall_dphi) + 2 * n_beads + 16)
-    px = np.empty(maxv)
-    pz = np.empty(maxv)
-    pl = np.empty(maxv, np.int64)
-    qx = np.empty(maxv)
-    qz = np.empty(maxv)
-    ql = np.empty(maxv, np.int64)
-    f = np.empty(maxv)
-    cand = np.empty(n_beads, np.int64)
-    cand_d2 = np.empty(n_beads)
-    r2cap = cap * cap
-    big = max(nbx, nbz) + 1
-
-    for i in range(n_beads):
-        xi = x[i]
-        zi = z[i]
-        dxc = xi - cx
-        dzc = zi - cz
-        rc2 = dxc * dxc + dzc * dzc
-        if not rc2 < radius * radius:
-            area[i] = np.nan
-            circulation[i] = np.nan
-            interior[i] = False
-            continue
-        px[0] = -cap
-        pz[0] = -cap
-        px[1] = cap
-        pz[1] = -cap
-        px[2] = cap
-        pz[2] = cap
-        px[3] = -cap
-        pz[3] = cap
-        for k in range(4):
-            pl[k] = CAP
-        n = 4
-        r2max = 2.0 * r2cap
-        b = bin_of[i]
-        bi = b % nbx
-        bj = b // nbx
-
-        # nearest shell (3x3 bins), sorted by distance
-        nc = 0
-        for jj in range(max(bj - 1, 0), min(bj + 2, nbz)):
-            for ii in range(max(bi - 1, 0), min(bi + 2, nbx)):
-                bb = jj * nbx + ii
-                for s in range(start[bb], start[bb + 1]):
-                    j = items[s]
-                    if j == i:
-                        continue
-                    dx = x[j] - xi
-                    dz = z[j] - zi
-                    d2 = dx * dx + dz * dz
-                    if d2 == 0.0:
-                        continue
-                    k = nc
-                    while k > 0 and cand_d2[k - 1] > d2:
-                        cand_d2[k] = cand_d2[k - 1]
-                        cand[k] = cand[k - 1]
-                        k -= 1
-                    cand_d2[k] = d2
-                    cand[k] = j
-                    nc += 1
-        for s in range(nc):
-            d2 = cand_d2[s]
-            if d2 >= 4.0 * r2max:
-                break
-            j = cand[s]
-            n = _apply(px, pz, pl, n, x[j] - xi, z[j] - zi, 0.5 * d2, j, qx, qz, ql, f)
-            r2max = _r2max(px, pz, n)
-
-        # outer shells until no untested bead can cut the cell
-        ring = 1
-        while 4.0 * r2max > (ring * h) * (ring * h):
-            ring += 1
-            j0 = bj - ring
-            j1 = bj + ring
-            i0 = bi - ring
-            i1 = bi + ring
-            if ring > big or (i0 < 0 and j0 < 0 and i1 >= nbx and j1 >= nbz):
-                break
-            for jj in range(max(j0, 0), min(j1 + 1, nbz)):
-                edge_row = jj == j0 or jj == j1
-                ii = max(i0, 0)
-                while ii < min(i1 + 1, nbx):
-                    if not edge_row and ii != i0 and ii != i1:
-                        # interior of the ring's row: jump to the right edge
-                        ii = i1
-                        continue
-                    bb = jj * nbx + ii
-                    for s in range(start[bb], start[bb + 1]):
-                        j = items[s]
-                        dx = x[j] - xi
-                        dz = z[j] - zi
-                        d2 = dx * dx + dz * dz
-                        if d2 == 0.0 or d2 >= 4.0 * r2max:
-                            continue
-                        n = _apply(px, pz, pl, n, dx, dz, 0.5 * d2, j, qx, qz, ql, f)
-                        r2max = _r2max(px, pz, n)
-                    ii += 1
-
-        # drum wall: tangent half-planes over the cell's angular extent
-        outside = False
-        for k in range(n):
-            ux = xi + px[k] - cx
-            uz = zi + pz[k] - cz
-            if ux * ux + uz * uz > radius * radius:
-                outside = True
-                break
-        if outside:
-            phib = np.arctan2(dzc, dxc)
-            if rc2 > 4.0 * r2max:
-                dmin = np.inf
-                dmax = -np.inf
-                for k in range(n):
-                    a = _wrap(np.arctan2(zi + pz[k] - cz, xi + px[k] - cx) - phib)
-                    if a < dmin:
-                        dmin = a
-                    if a > dmax:
-                        dmax = a
-            else:
-                dmin = -np.pi
-                dmax = np.pi
-            nl = int(np.ceil((dmax - dmin) / wall_dphi))
-            if nl < 1:
-                nl = 1
-            for m in range(nl + 1):
-                phi = phib + dmin + (dmax - dmin) * m / nl
-                nx_ = np.cos(phi)
-                nz_ = np.sin(phi)
-                c = radius - (dxc * nx_ + dzc * nz_)
-                n = _apply(px, pz, pl, n, nx_, nz_, c, WALL, qx, qz, ql, f)
-            r2max = _r2max(px, pz, n)
-
-        inner = r2max <= r2cap
-        if inner:
-            for k in range(n):
-                if pl[k] < 0:
-                    inner = False
-                    break
-        interior[i] = inner
-        if inner:
-            a2 = 0.0
-            gam = 0.0
-            for k in range(n):
-                k1 = k + 1
-                if k1 == n:
-                    k1 = 0
-                a2 += px[k] * pz[k1] - pz[k] * px[k1]
-                j = pl[k]
-                gam += vx[j] * (px[k1] - px[k]) + vz[j] * (pz[k1] - pz[k])
-            area[i] = 0.5 * a2
-            # dilated edges are 2x; clockwise sense is minus the CCW sum
-            circulation[i] = -2.0 * gam
-        else:
-            a = 0.0
-            for k in range(n):
-                k1 = k + 1
-                if k1 == n:
-                    k1 = 0
-                a += _segment_disk_area(px[k], pz[k], px[k1], pz[k1], cap)
-            area[i] = a
-            circulation[i] = np.nan
-
-
-# -- walls of other geometries: segment half-planes, periodic images and glued beads as seeds -------
+# -- the seeds' cell list and their bisectors: shared by the drum's kernel and the other walls' --------
 
 @njit(cache=True)
 def _seed_bins(x, z, h):
@@ -466,6 +244,133 @@ def _clip_by_seeds(i, x, z, h, nbx, nbz, bin_of, start, items, px, pz, pl, n, qx
                 ii += 1
     return n
 
+
+@njit(cache=True)
+def voronoi_kernel(x, z, vx, vz, cx, cz, radius, cap, h, wall_dphi,
+                   area, circulation, interior):
+    """Bounded Voronoi cell of every bead.
+
+    x, z       : (N,) bead centres
+    vx, vz     : (N,) velocities used for the circulation
+    cx, cz     : drum centre; radius : drum radius
+    cap        : cap radius about each bead (free-surface / dilute cap)
+    h          : cell-list bin size
+    wall_dphi  : angular step of the tangent lines approximating the wall
+    area       : out (N,) area of cell ∩ drum ∩ disk(bead, cap); NaN for a
+                 bead whose centre is outside the drum
+    circulation: out (N,) clockwise circulation sum_j c_j . s_j around the
+                 cell dilated by 2 (NaN unless interior)
+    interior   : out (N,) True where every edge is a bisector with a real
+                 neighbour and the cell lies within ``cap`` of its bead
+    """
+    n_beads = x.shape[0]
+    nbx, nbz, bin_of, start, items = _seed_bins(x, z, h)
+
+    # a polygon has at most 4 cap corners, one edge per neighbour and one per wall tangent line
+    # (2 pi / wall_dphi of them around the whole drum), each clip adding at most one vertex
+    maxv = max(MAXV, int(2.0 * np.pi / wall_dphi) + 2 * n_beads + 16)
+    px = np.empty(maxv)
+    pz = np.empty(maxv)
+    pl = np.empty(maxv, np.int64)
+    qx = np.empty(maxv)
+    qz = np.empty(maxv)
+    ql = np.empty(maxv, np.int64)
+    f = np.empty(maxv)
+    cand = np.empty(n_beads, np.int64)
+    cand_d2 = np.empty(n_beads)
+    r2cap = cap * cap
+
+    for i in range(n_beads):
+        xi = x[i]
+        zi = z[i]
+        dxc = xi - cx
+        dzc = zi - cz
+        rc2 = dxc * dxc + dzc * dzc
+        if not rc2 < radius * radius:
+            area[i] = np.nan
+            circulation[i] = np.nan
+            interior[i] = False
+            continue
+        px[0] = -cap
+        pz[0] = -cap
+        px[1] = cap
+        pz[1] = -cap
+        px[2] = cap
+        pz[2] = cap
+        px[3] = -cap
+        pz[3] = cap
+        for k in range(4):
+            pl[k] = CAP
+        n = 4
+        # the neighbours' bisectors, nearest first, until none left can cut the cell
+        n = _clip_by_seeds(i, x, z, h, nbx, nbz, bin_of, start, items, px, pz, pl, n, qx, qz, ql, f, cand, cand_d2)
+        r2max = _r2max(px, pz, n)
+
+        # drum wall: tangent half-planes over the cell's angular extent
+        outside = False
+        for k in range(n):
+            ux = xi + px[k] - cx
+            uz = zi + pz[k] - cz
+            if ux * ux + uz * uz > radius * radius:
+                outside = True
+                break
+        if outside:
+            phib = np.arctan2(dzc, dxc)
+            if rc2 > 4.0 * r2max:
+                dmin = np.inf
+                dmax = -np.inf
+                for k in range(n):
+                    a = _wrap(np.arctan2(zi + pz[k] - cz, xi + px[k] - cx) - phib)
+                    if a < dmin:
+                        dmin = a
+                    if a > dmax:
+                        dmax = a
+            else:
+                dmin = -np.pi
+                dmax = np.pi
+            nl = int(np.ceil((dmax - dmin) / wall_dphi))
+            if nl < 1:
+                nl = 1
+            for m in range(nl + 1):
+                phi = phib + dmin + (dmax - dmin) * m / nl
+                nx_ = np.cos(phi)
+                nz_ = np.sin(phi)
+                c = radius - (dxc * nx_ + dzc * nz_)
+                n = _apply(px, pz, pl, n, nx_, nz_, c, WALL, qx, qz, ql, f)
+            r2max = _r2max(px, pz, n)
+
+        inner = r2max <= r2cap
+        if inner:
+            for k in range(n):
+                if pl[k] < 0:
+                    inner = False
+                    break
+        interior[i] = inner
+        if inner:
+            a2 = 0.0
+            gam = 0.0
+            for k in range(n):
+                k1 = k + 1
+                if k1 == n:
+                    k1 = 0
+                a2 += px[k] * pz[k1] - pz[k] * px[k1]
+                j = pl[k]
+                gam += vx[j] * (px[k1] - px[k]) + vz[j] * (pz[k1] - pz[k])
+            area[i] = 0.5 * a2
+            # dilated edges are 2x; clockwise sense is minus the CCW sum
+            circulation[i] = -2.0 * gam
+        else:
+            a = 0.0
+            for k in range(n):
+                k1 = k + 1
+                if k1 == n:
+                    k1 = 0
+                a += _segment_disk_area(px[k], pz[k], px[k1], pz[k1], cap)
+            area[i] = a
+            circulation[i] = np.nan
+
+
+# -- walls of other geometries: segment half-planes, periodic images and glued beads as seeds -------
 
 @njit(cache=True)
 def walls_voronoi_kernel(x, z, vx, vz, n_cells, seg, cap, h, area, circulation, interior):
