@@ -75,26 +75,31 @@ def voronoi_cells(x, z, vx, vz, diameter, *, drum_center=None, drum_radius=None,
     if segments is not None or period is not None or fixed is not None:
         raise DrumflowError("voronoi_cells: give either the drum (drum_center, drum_radius) or segments, "
                             "period and fixed seeds, not both")
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    z = np.ascontiguousarray(z, dtype=np.float64)
-    vx = np.ascontiguousarray(vx, dtype=np.float64)
-    vz = np.ascontiguousarray(vz, dtype=np.float64)
-    diameter = np.ascontiguousarray(diameter, dtype=np.float64)
-    n = x.shape[0]
-    area = np.empty(n)
-    circ = np.empty(n)
-    interior = np.empty(n, dtype=np.bool_)
-    if n == 0:
-        return VoronoiCells(area, area.copy(), circ, interior)
+    x, z, vx, vz, diameter, cap, h, out = _prepare(x, z, vx, vz, diameter, cap, bin_size)
+    if x.shape[0] == 0:
+        return _cells(diameter, *out)
     d_mean = float(diameter.mean())
-    cap = d_mean if cap is None else float(cap)
     tol = 1e-4 * d_mean if wall_tolerance is None else float(wall_tolerance)
-    h = 0.7 * d_mean if bin_size is None else float(bin_size)
     radius = float(drum_radius)
     # tangent lines at angular step dphi leave an outward sagitta radius*dphi^2/8
     dphi = float(np.sqrt(8.0 * tol / radius))
-    voronoi_kernel(x, z, vx, vz, float(drum_center[0]), float(drum_center[1]), radius,
-                   cap, h, dphi, area, circ, interior)
+    voronoi_kernel(x, z, vx, vz, float(drum_center[0]), float(drum_center[1]), radius, cap, h, dphi, *out)
+    return _cells(diameter, *out)
+
+
+def _prepare(x, z, vx, vz, diameter, cap, bin_size):
+    """The beads as the kernels take them (contiguous float64), the cap and bin size (defaults one and
+    0.7 mean diameters), and the kernels' outputs (area, circulation, interior) to fill."""
+    x, z, vx, vz, diameter = (np.ascontiguousarray(a, dtype=np.float64) for a in (x, z, vx, vz, diameter))
+    n = x.shape[0]
+    d_mean = float(diameter.mean()) if n else 1.0
+    cap = d_mean if cap is None else float(cap)
+    h = 0.7 * d_mean if bin_size is None else float(bin_size)
+    return x, z, vx, vz, diameter, cap, h, (np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_))
+
+
+def _cells(diameter, area, circ, interior) -> VoronoiCells:
+    """nu = bead area / cell area and q = circulation / (4 cell area), per bead."""
     with np.errstate(divide="ignore", invalid="ignore"):
         nu = np.pi * diameter**2 / (4.0 * area)
         q = circ / (4.0 * area)
@@ -106,20 +111,10 @@ def _walls_cells(x, z, vx, vz, diameter, cap, bin_size, segments, period, fixed)
     if segments is None and period is None and fixed is None:
         raise DrumflowError("voronoi_cells: no wall: give drum_center and drum_radius, or segments, period "
                             "or fixed seeds")
-    x = np.array(x, dtype=np.float64)
-    z = np.ascontiguousarray(z, dtype=np.float64)
-    vx = np.ascontiguousarray(vx, dtype=np.float64)
-    vz = np.ascontiguousarray(vz, dtype=np.float64)
-    diameter = np.ascontiguousarray(diameter, dtype=np.float64)
+    x, z, vx, vz, diameter, cap, h, out = _prepare(x, z, vx, vz, diameter, cap, bin_size)
     n = x.shape[0]
-    area = np.empty(n)
-    circ = np.empty(n)
-    interior = np.empty(n, dtype=np.bool_)
     if n == 0:
-        return VoronoiCells(area, area.copy(), circ, interior)
-    d_mean = float(diameter.mean())
-    cap = d_mean if cap is None else float(cap)
-    h = 0.7 * d_mean if bin_size is None else float(bin_size)
+        return _cells(diameter, *out)
     seg = np.zeros((0, 4)) if segments is None else np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 4)
     fx = np.zeros((0, 2)) if fixed is None else np.asarray(fixed, dtype=np.float64).reshape(-1, 2)
     sx = np.concatenate((x, fx[:, 0]))
@@ -139,11 +134,8 @@ def _walls_cells(x, z, vx, vz, diameter, cap, bin_size, segments, period, fixed)
         sx = np.concatenate((sx, sx[lo] + length, sx[hi] - length))
         sz, svx, svz = sz[src], svx[src], svz[src]
     walls_voronoi_kernel(np.ascontiguousarray(sx), np.ascontiguousarray(sz), np.ascontiguousarray(svx),
-                         np.ascontiguousarray(svz), n, seg, cap, h, area, circ, interior)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        nu = np.pi * diameter**2 / (4.0 * area)
-        q = circ / (4.0 * area)
-    return VoronoiCells(area, nu, q, interior)
+                         np.ascontiguousarray(svz), n, seg, cap, h, *out)
+    return _cells(diameter, *out)
 
 
 def geometry_walls(geometry, length_m: float) -> dict:
