@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..geometry import DISK, Geometry
+from ..geometry import ARC, DISK, Geometry
 from ..types import DrumflowError
 from . import _nlgs
 from ._detect import grid_of
@@ -283,7 +283,7 @@ class Solver:
         perm = self._ordering()
         inv = np.empty(n, np.int64)
         inv[perm] = np.arange(n)
-        table = self.geometry.wall_table()
+        table = self._walls()
         n_walls = table.shape[0]
         V = np.zeros((n + n_walls, 3))
         V[:n, :2] = st.velocity[perm]
@@ -294,6 +294,19 @@ class Solver:
                               rb=np.append(st.radius[perm], r_wall), im=np.append(self.inv_m[perm], zero),
                               iI=np.append(self.inv_I[perm], zero))
         return perm, inv, bodies
+
+    def _walls(self, omega: float | None = None) -> np.ndarray:
+        """The geometry's wall table (:meth:`Geometry.wall_table`), built once per geometry (an incline's
+        base has hundreds of glued beads); with omega, a copy whose arcs turn at omega (rad/s)."""
+        cached = getattr(self, "_wall_cache", None)
+        if cached is None or cached[0] is not self.geometry:
+            cached = self._wall_cache = (self.geometry, self.geometry.wall_table())
+        table = cached[1]
+        if omega is None:
+            return table
+        table = table.copy()
+        table[table[:, 0] == ARC, 6] = omega
+        return table
 
     def _step_params(self, alert: float):
         """The scalars of a step (a :data:`_nlgs.StepParams`) for the alert distance (m) given."""
@@ -309,7 +322,7 @@ class Solver:
         x0, z0, ncx, ncz, width = grid_of(geo.box, cell + self.skin, period)
         tcx, tcz = geo.torque_center
         return _nlgs.StepParams(
-            gx=f(self.gravity[0]), gz=f(self.gravity[1]), walls=geo.wall_table(omega=f(self.omega)),
+            gx=f(self.gravity[0]), gz=f(self.gravity[1]), walls=self._walls(omega=f(self.omega)),
             period=period, grid=(f(x0), f(z0), int(ncx), int(ncz), f(width)), tcx=f(tcx), tcz=f(tcz),
             h=f(self.h), theta=f(self.theta),
             e_bead=f(m.restitution_bead), e_wall=f(m.restitution_wall),
