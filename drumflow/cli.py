@@ -202,7 +202,7 @@ def _resume_config(args):
         raise DrumflowError(f"{args.out}: holds no configuration to resume with (not written by drumflow simulate); "
                             "use --force to start a new run")
     data = json.loads(stored)  # read_run_config refused a stored config that does not parse
-    return with_overrides(config_from_dict(data), **{"solver.threads": args.threads})
+    return with_overrides(config_from_dict(data, stored=True), **{"solver.threads": args.threads})
 
 
 _SIM_OPTIONS = ("preset", "config", "rpm", "seed", "dt", "tolerance", "rotations", "record_turns", "frames")

@@ -374,11 +374,20 @@ def preset(name: str) -> SimConfig:
         ) from None
 
 
-def config_from_dict(data: dict, base: SimConfig | None = None) -> SimConfig:
-    """Build a config from nested dicts (TOML layout), on top of ``base``."""
+def config_from_dict(data: dict, base: SimConfig | None = None, *, stored: bool = False) -> SimConfig:
+    """Build a config from nested dicts (TOML layout), on top of ``base``.
+
+    stored: the configuration a file holds (its run's), where a key added after the file was
+    written takes the value the run had (_ABSENT_MEANS), not today's default."""
     base = base or SimConfig()
     if not isinstance(data, dict):
         raise DrumflowError("config: the top level must be a table")
+    if stored:
+        data = dict(data)
+        for (section, key), absent in _ABSENT_MEANS.items():
+            part = data.get(section, {})
+            if isinstance(part, dict) and key not in part:
+                data[section] = {**part, key: absent}
     top = {}
     sections = {}
     fill = None

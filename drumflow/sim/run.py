@@ -102,7 +102,7 @@ class RunCheckpoint:
             fill = _json(attrs.get("fill", "null"))
             summary = attrs.get("summary")
             return cls(
-                config=config_from_dict(_json(attrs["config"])), step=int(attrs["step"]),
+                config=config_from_dict(_json(attrs["config"]), stored=True), step=int(attrs["step"]),
                 time=float(attrs["time"]), phase=str(attrs["phase"]), frames_done=int(attrs["frames_done"]),
                 transient_done=int(attrs.get("transient_done", 0)),
                 rotation_start=float(attrs["rotation_start"]), settle_time=float(attrs["settle_time"]),

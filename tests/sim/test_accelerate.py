@@ -138,3 +138,18 @@ def test_group_beads_is_the_stable_sort_by_domain(seed, n, n_dom):
     group_beads(dom, s)
     np.testing.assert_array_equal(s.beads, np.argsort(dom, kind="stable"))
     np.testing.assert_array_equal(s.bead_starts, np.concatenate([[0], np.cumsum(np.bincount(dom, minlength=n_dom))]))
+
+
+def test_a_stored_configuration_without_the_key_reads_as_run_without_it():
+    """A file written before the key existed was run without the extrapolation: read back (stored=True)
+    it says "none" even where today's default is another, while a user's table without the key
+    takes the default."""
+    from dataclasses import replace
+
+    import drumflow.sim.config as C
+
+    data = json.loads(preset("quick").to_json())
+    assert "acceleration" not in data["solver"]
+    default = replace(C.SimConfig(), solver=replace(C.SolverConfig(), acceleration="anderson"))  # a later default
+    assert config_from_dict(data, default, stored=True).solver.acceleration == "none"
+    assert config_from_dict(data, default).solver.acceleration == "anderson"

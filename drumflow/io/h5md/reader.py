@@ -220,7 +220,7 @@ def _read_geometry(f, path, config_json):
         return None
     from ...sim.config import config_from_dict
 
-    return config_from_dict(cfg).make_geometry()
+    return config_from_dict(cfg, stored=True).make_geometry()
 
 
 def _read_drum(f, path, drum: Drum | None) -> Drum:
