@@ -1,6 +1,7 @@
 """Pool the runs of several convergence studies (studies/convergence_study.py) by setting.
 
-Groups the rows of the given study.json files by (criterion, dt, tolerance, domains, interleave)
+Groups the rows of the given study.json files by (criterion, dt, tolerance, domains, interleave, and
+the acceleration when not "none")
 and prints, per group, the mean and standard deviation over packings of the slope, flowing-layer
 thickness, surface speed and flowing T.  Settings named by --same (e.g. every sweep order at the
 default tolerance) are then tested for a common mean (one-way ANOVA, scipy.stats.f_oneway) and
@@ -28,8 +29,11 @@ KEYS = ("theta_deg", "flowing_thickness_d", "max_surface_speed", "mean_T_flowing
 
 
 def _group(row) -> str:
-    return ",".join(str(x) for x in (row.get("criterion", "impulse"), row["dt"], row["tolerance"],
-                                      row.get("domains", 1), row.get("interleave", 1)))
+    """'criterion,dt,tolerance,domains,interleave', and ',ACCELERATION' when the run used one."""
+    key = ",".join(str(x) for x in (row.get("criterion", "impulse"), row["dt"], row["tolerance"],
+                                     row.get("domains", 1), row.get("interleave", 1)))
+    acceleration = row.get("acceleration", "none")  # rows written before the field ran none
+    return key if acceleration == "none" else f"{key},{acceleration}"
 
 
 def main(argv=None) -> int:
