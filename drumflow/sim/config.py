@@ -136,9 +136,10 @@ class SolverConfig:
                   fraction of d_min at the end of a step, or a bead leaves the drum by more; NaN
                   velocities or positions always stop it
     guard_capped_share : counted after the first 200 steps of a phase
-    acceleration : "anderson" takes a step between sweeps along the last change of the impulses
-                  (drumflow/sim/_accelerate.py); stored only when not "none" (the value of every
-                  file written before it existed), so that their config_hash is unchanged
+    acceleration : "anderson" (the default) takes a step between sweeps along the last change of the
+                  impulses (drumflow/sim/_accelerate.py), "none" the plain sweeps; stored only when
+                  not "none" (the value of every file written before it existed), so that their
+                  config_hash is unchanged and a stored configuration without it reads as "none"
     """
 
     dt: float = 1.0e-3
@@ -154,7 +155,7 @@ class SolverConfig:
     order: str = "list"
     symmetric: bool = False
     interleave: int = 1
-    acceleration: str = "none"
+    acceleration: str = "anderson"
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
 

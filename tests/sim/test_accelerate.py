@@ -110,13 +110,15 @@ def test_extrapolated_sweeps_are_thread_independent_and_change_the_trajectory():
 def test_the_key_is_stored_only_when_not_none():
     """Files written before the key existed were run without the extrapolation: a configuration at
     "none" keeps their layout and config_hash; "anderson" is stored and changes the hash."""
-    base = preset("quick")
+    base = with_overrides(preset("quick"), **{"solver.acceleration": "none"})
     assert "acceleration" not in base.to_dict()["solver"]
     fast = with_overrides(base, **{"solver.acceleration": "anderson"})
+    assert preset("quick").solver.acceleration == "anderson"  # the default
     assert fast.to_dict()["solver"]["acceleration"] == "anderson"
     assert sim_config_hash(fast) != sim_config_hash(base)
-    assert config_from_dict(json.loads(base.to_json())) == base
-    assert config_from_dict(json.loads(fast.to_json())) == fast
+    # read back as a file's configuration (stored=True), each is what it was
+    assert config_from_dict(json.loads(base.to_json()), stored=True) == base
+    assert config_from_dict(json.loads(fast.to_json()), stored=True) == fast
     with pytest.raises(DrumflowError, match="solver.acceleration"):
         with_overrides(base, **{"solver.acceleration": "aitken"})
 
@@ -148,7 +150,7 @@ def test_a_stored_configuration_without_the_key_reads_as_run_without_it():
 
     import drumflow.sim.config as C
 
-    data = json.loads(preset("quick").to_json())
+    data = json.loads(with_overrides(preset("quick"), **{"solver.acceleration": "none"}).to_json())
     assert "acceleration" not in data["solver"]
     default = replace(C.SimConfig(), solver=replace(C.SolverConfig(), acceleration="anderson"))  # a later default
     assert config_from_dict(data, default, stored=True).solver.acceleration == "none"
