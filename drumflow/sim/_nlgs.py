@@ -250,11 +250,16 @@ def _local_solve(c, ci, cj, C, V, rb, im, iI, relax):
     [-mu Pn, mu Pn] (steps times ``relax``; 1 = plain Gauss-Seidel); both bodies'
     velocities are updated at once.  Returns (dPn, dPt, Pn, Pt) of the contact.
     """
+    return _local_solve_from(c, C[c, PN], C[c, PT], ci, cj, C, V, rb, im, iI, relax)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _local_solve_from(c, pn_old, pt_old, ci, cj, C, V, rb, im, iI, relax):
+    """:func:`_local_solve` from the impulses (pn_old, pt_old) instead of those in C (the velocities
+    V must be those of these impulses); the result goes to C."""
     i = _U(ci[c])
     j = _U(cj[c])
     un, ut = _relative_velocity(C, c, i, j, V, rb)
-    pn_old = C[c, PN]
-    pt_old = C[c, PT]
     pn_new = pn_old - relax * (un - C[c, TARGET]) * C[c, WNN_INV]
     if pn_new < 0.0:
         pn_new = 0.0
@@ -341,24 +346,10 @@ def _sweep_extrapolated(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, veloc
     first = hi - 1 if backward else lo
     for a in range(hi - lo):
         c = _U(first + step * a)
-        i = _U(ci[c])
-        j = _U(cj[c])
-        un, ut = _relative_velocity(C, c, i, j, V, rb)
         gn = C[c, PN]  # the last sweep's result, before the step
         gt = C[c, PT]
-        pn_old = gn - gamma * fd[c, 2]
-        pt_old = gt - gamma * fd[c, 3]
-        pn_new = pn_old - relax * (un - C[c, TARGET]) * C[c, WNN_INV]
-        if pn_new < 0.0:
-            pn_new = 0.0
-        pt_new = pt_old - relax * ut * C[c, WTT_INV]
-        lim = C[c, MU] * pn_new
-        pt_new = min(max(pt_new, -lim), lim)
-        dpn = pn_new - pn_old
-        dpt = pt_new - pt_old
-        _apply(C, c, i, j, dpn, dpt, V, rb, im, iI)
-        C[c, PN] = pn_new
-        C[c, PT] = pt_new
+        dpn, dpt, pn_new, pt_new = _local_solve_from(c, gn - gamma * fd[c, 2], gt - gamma * fd[c, 3], ci, cj, C,
+                                                     V, rb, im, iI, relax)
         en = dpn - fd[c, 0]
         et = dpt - fd[c, 1]
         sa += en * dpn + et * dpt
