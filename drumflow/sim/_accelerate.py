@@ -66,11 +66,7 @@ def group_beads(dom, s):
 def step_beads(V, vg, beads, gamma):
     """:func:`step_velocities` for the bodies ``beads`` only, on the calling thread."""
     for a in range(beads.shape[0]):
-        i = beads[a]
-        for q in range(3):
-            v = V[i, q]
-            V[i, q] = v - gamma * (v - vg[i, q])
-            vg[i, q] = v
+        _step_body(V, vg, beads[a], gamma)
 
 
 # (numba 0.68 drops the writes of a prange loop into an array reached through a namedtuple: each
@@ -89,6 +85,15 @@ def begin(nc, V, s):
             vg[i, q] = V[i, q]
 
 
+@njit(cache=True, inline="always")
+def _step_body(V, vg, i, gamma):
+    """Body i's velocity stepped by gamma along its change since vg[i], which then takes the new one."""
+    for q in range(3):
+        v = V[i, q]
+        V[i, q] = v - gamma * (v - vg[i, q])
+        vg[i, q] = v
+
+
 @njit(cache=True)
 def step_velocities(V, s, gamma):
     """Between two sweeps: the velocities V(g_k) now less those remembered, E_k, times gamma taken
@@ -96,10 +101,7 @@ def step_velocities(V, s, gamma):
     than it saves at 10^4 bodies; the domains' threads step their own beads: :func:`step_beads`)."""
     vg = s.vg
     for i in range(V.shape[0]):
-        for q in range(3):
-            v = V[i, q]
-            V[i, q] = v - gamma * (v - vg[i, q])
-            vg[i, q] = v
+        _step_body(V, vg, i, gamma)
 
 
 @njit(cache=True, inline="always")
