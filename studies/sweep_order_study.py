@@ -26,7 +26,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from drumflow.sim import _nlgs
-    from drumflow.sim._accelerate import extrapolation_scratch
     from drumflow.sim.step_problem import one_step_problem
 
     ci, cj, C, V, rb, im, iI, d = one_step_problem(args.state)
@@ -34,9 +33,9 @@ def main(argv=None) -> int:
     v_ref = np.sqrt(9.81 * d)
     def rule(tol):
         return _nlgs.SweepRule(tol=tol, max_it=20000, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=1.0,
-                               symmetric=0, accelerate=0, gamma_max=0.0)
+                               symmetric=0, gamma_max=0.0)
 
-    NO_EXTRAPOLATION = extrapolation_scratch(0, 0)  # solver.acceleration = "none"
+    NO_EXTRAPOLATION = None  # solver.acceleration = "none"
 
     def bodies(V):
         return _nlgs.Bodies(x=None, V=V, rb=rb, im=im, iI=iI)

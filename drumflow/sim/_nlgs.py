@@ -122,8 +122,7 @@ SweepRule = namedtuple("SweepRule", [
     "criterion", "v_ref",  # CRIT_IMPULSE or CRIT_VELOCITY; the velocity scale (m/s) of the latter
     "relax",               # over-relaxation of the local solve (1 = plain Gauss-Seidel)
     "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
-    "accelerate",          # 1: a step between sweeps along the last change (:mod:`._accelerate`), 0: none
-    "gamma_max",           # ... of at most this many times that change
+    "gamma_max",           # the extrapolation's step (when there is one): at most this many times the last change
 ])
 #: The beads as the kernels see them: x (N, 2) m; V (N + W, 3) = (v_x, v_z, w), rows N.. the W walls;
 #: rb, im, iI (N + W,) radius (m), 1/m, 1/I; 1/m = 1/I = 0 for the walls, r = 0 but for glued beads.
@@ -369,7 +368,7 @@ def _sweep_extrapolated(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, veloc
 
 @njit(cache=True)
 def _nlgs_serial_extrapolated(table, bodies, rule, ext):
-    """:func:`nlgs_serial` with the extrapolation between sweeps (rule.accelerate, :mod:`._accelerate`)."""
+    """:func:`nlgs_serial` with the extrapolation between sweeps (:mod:`._accelerate`)."""
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
     tol, max_it, relax, gamma_max = rule.tol, rule.max_it, rule.relax, rule.gamma_max
@@ -398,10 +397,11 @@ def _nlgs_serial_extrapolated(table, bodies, rule, ext):
 def nlgs_serial(table, bodies, rule, ext):
     """NLGS over all contacts of the :data:`SweepTable` in its order, on one thread (one domain):
     the same sweeps as :func:`nlgs_domains` with a single domain and an empty interface, without
-    a parallel region per sweep.  bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: the
-    extrapolation's work arrays (:func:`._accelerate.extrapolation_scratch`), used only with
-    rule.accelerate (:func:`_nlgs_serial_extrapolated`).  Returns (sweeps, final norm)."""
-    if rule.accelerate != 0:
+    a parallel region per sweep.  bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: None (plain
+    sweeps) or the extrapolation's work arrays (:func:`._accelerate.extrapolation_scratch`;
+    :func:`_nlgs_serial_extrapolated`).  numba compiles the branch of ext's type only, so that the
+    plain sweeps never compile the extrapolated ones.  Returns (sweeps, final norm)."""
+    if ext is not None:
         return _nlgs_serial_extrapolated(table, bodies, rule, ext)
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
@@ -422,7 +422,7 @@ def nlgs_serial(table, bodies, rule, ext):
 
 @njit(cache=True, parallel=True)
 def _nlgs_domains_extrapolated(starts, table, bodies, rule, ext):
-    """:func:`nlgs_domains` with the extrapolation between sweeps (rule.accelerate, :mod:`._accelerate`).
+    """:func:`nlgs_domains` with the extrapolation between sweeps (:mod:`._accelerate`).
 
     With the beads grouped by domain (ext.bead_starts) each domain's thread steps its own beads'
     velocities before its sweep (the walls' never change); otherwise, and before a backward sweep
@@ -483,7 +483,7 @@ def nlgs_domains(starts, table, bodies, rule, ext):
     bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`
     (:func:`_nlgs_domains_extrapolated`).  Returns (sweeps, final norm).
     """
-    if rule.accelerate != 0:
+    if ext is not None:
         return _nlgs_domains_extrapolated(starts, table, bodies, rule, ext)
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
@@ -751,8 +751,24 @@ def _lap(timers, phase, since, profile):
     return now
 
 
+@njit(cache=True)
+def _extrapolation(accelerate, cap, nb, n_domains):
+    """The extrapolation's work arrays for cap contacts, nb bodies and n_domains domains, or None
+    when accelerate is None (the branch not taken is not compiled)."""
+    if accelerate is None:
+        return None
+    return extrapolation_scratch(cap, nb, n_domains)
+
+
+@njit(cache=True)
+def _group_beads(dom, ext):
+    """:func:`._accelerate.group_beads` when there is an extrapolation (ext not None)."""
+    if ext is not None:
+        group_beads(dom, ext)
+
+
 @njit(cache=True, parallel=True)
-def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
+def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, accelerate):
     """Advance positions and velocities (``bodies``, a :data:`Bodies`) in place by n_steps steps.
 
     p: :data:`StepParams`.  prev: :data:`ContactList` of the step before, for the warm start.
@@ -763,8 +779,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
     than skin / 2 since; state[1] counts the rebuilds.  Row k of stats (n_steps, N_STATS)
     receives the columns S_* of step k.  With p.profile, timers (N_PHASES,) accumulates the
     wall time (s) of each phase T_* (:class:`PhaseTimes`).  Each step's contact forces are added
-    to ``load`` (a :data:`Load`; empty arrays: not measured).  Returns (the last step's
-    ContactList, the Verlet list).
+    to ``load`` (a :data:`Load`; empty arrays: not measured).  accelerate: None (plain sweeps) or
+    True (the extrapolation between sweeps, :mod:`._accelerate`; each is its own compiled kernel).
+    Returns (the last step's ContactList, the Verlet list).
     """
     x, V, rb = bodies.x, bodies.V, bodies.rb
     n = x.shape[0]
@@ -786,8 +803,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
     spare = _contact_buffer(0)
     contact_cap = 0
     work = _step_scratch(0)
-    n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 and p.nlgs.accelerate != 0 else 0
-    ext = extrapolation_scratch(0, V.shape[0] if p.nlgs.accelerate != 0 else 0, n_domains)
+    n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 else 0
+    ext = _extrapolation(accelerate, 0, V.shape[0], n_domains)
     for k in range(n_steps):
         t = _clock(prof)
         predict(bodies, x_m, V0, p)
@@ -815,8 +832,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
         if nc > contact_cap:
             contact_cap = nc + nc // 4 + 1024
             work = _step_scratch(contact_cap)
-            if p.nlgs.accelerate != 0:
-                ext = extrapolation_scratch(contact_cap, V.shape[0], n_domains)
+            ext = _extrapolation(accelerate, contact_cap, V.shape[0], n_domains)
         C = work.C[:nc]
         hits = warm_start(now.i, now.j, prev.i, prev.j, prev.pn, prev.pt, now.pn, now.pt)
         t = _lap(timers, T_WARM, t, prof)
@@ -842,8 +858,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load):
             if splits.shape[0] == 0:  # one domain: the same sweeps without a parallel region each
                 it, err = nlgs_serial(table, bodies, p.nlgs, ext)
             else:
-                if n_domains > 0:
-                    group_beads(dom, ext)
+                _group_beads(dom, ext)
                 it, err = nlgs_domains(starts, table, bodies, p.nlgs, ext)
         t = _lap(timers, T_NLGS, t, prof)
         max_overlap, sum_overlap, n_overlap = finish(table, bodies, x_m, found.gap, p, now.pn, now.pt,

@@ -152,7 +152,7 @@ class Solver:
         self.order = _nlgs.ORDER_GRAVITY if s.order == "gravity" else _nlgs.ORDER_LIST
         self.symmetric = int(s.symmetric)
         self.interleave = int(s.interleave)
-        self.accelerate = int(s.acceleration == "anderson")
+        self.accelerate = s.acceleration == "anderson"
         # profile = True: self.timers accumulates the wall time (s) of each phase of a step
         # (a _nlgs.PhaseTimes); off by default (no clock is read)
         self.profile = False
@@ -315,7 +315,7 @@ class Solver:
         f = float
         rule = _nlgs.SweepRule(tol=f(self.tol), max_it=int(self.max_it), criterion=int(self.criterion),
                                v_ref=f(self.v_ref), relax=f(self.relax), symmetric=int(self.symmetric),
-                               accelerate=int(self.accelerate), gamma_max=f(self.GAMMA_MAX))
+                               gamma_max=f(self.GAMMA_MAX))
         geo = self.geometry
         period = f(geo.period)
         cell = d_max + alert
@@ -353,7 +353,8 @@ class Solver:
                                   state=self._cand_state)
             load = _nlgs.Load(stress=np.zeros((n if self.measure_load else 0, 4)), wall=np.zeros(3))
             last, verlet = _nlgs.run_steps(k, bodies, self._step_params(alert), splits,
-                                           _nlgs.ContactList(pi, pj, ppn, ppt), rows, verlet, seconds, load)
+                                           _nlgs.ContactList(pi, pj, ppn, ppt), rows, verlet, seconds, load,
+                                           True if self.accelerate else None)
             if self.measure_load:
                 self._stress_sum[perm] += load.stress
                 self._wall_sum += load.wall

@@ -101,7 +101,7 @@ def serial_sweeps(ci, cj, C, V, rb, im, iI, tol, max_it, accelerate=False, gamma
     plain Gauss-Seidel, the impulse stopping rule; with ``accelerate`` the extrapolation between
     sweeps of ``solver.acceleration = "anderson"`` (steps of at most gamma_max times the last change)."""
     rule = _nlgs.SweepRule(tol=tol, max_it=max_it, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=1.0, symmetric=0,
-                           accelerate=int(accelerate), gamma_max=float(gamma_max))
-    ext = _accelerate.extrapolation_scratch(ci.shape[0] if accelerate else 0, V.shape[0] if accelerate else 0)
+                           gamma_max=float(gamma_max))
+    ext = _accelerate.extrapolation_scratch(ci.shape[0], V.shape[0]) if accelerate else None
     return _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(ci.shape[0]), C, ci, cj),
                              _nlgs.Bodies(x=None, V=V, rb=rb, im=im, iI=iI), rule, ext)
