@@ -117,9 +117,9 @@ CONFIG_KEYS: dict[str, Key] = {
     "solver.interleave": Key(int, "each domain's sweep takes its contacts from this many stretches of the order in "
                                   "turn (1 = straight through; 4 takes about 23 % less wall time per step on the "
                                   "paper drum, docs/results.md 3a)", lo=1, hi=64),
-    "solver.acceleration": Key(str, 'between NLGS sweeps: "none" (default), the plain sweeps, or "anderson", a step '
-                                    "along the last change of the impulses (Anderson acceleration with a history of "
-                                    "one; about half the sweeps, docs/results.md 3d)", choices=("none", "anderson")),
+    "solver.acceleration": Key(str, 'between NLGS sweeps: "anderson" (default), a step along the last change of the '
+                                    "impulses (Anderson acceleration with a history of one; about half the sweeps, "
+                                    'docs/results.md 3d), or "none", the plain sweeps', choices=("none", "anderson")),
     "solver.guard_overlap": Key(float, "the run stops when an overlap or a bead's exit through the wall exceeds "
                                        "this fraction of d_min", **_FRACTION),
     "solver.guard_capped_share": Key(float, "the run stops when more than this share of the steps hit "

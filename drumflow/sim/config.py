@@ -136,8 +136,8 @@ class SolverConfig:
                   fraction of d_min at the end of a step, or a bead leaves the drum by more; NaN
                   velocities or positions always stop it
     guard_capped_share : counted after the first 200 steps of a phase
-    acceleration : "anderson" takes a step between sweeps along the last change of the impulses
-                  (drumflow/sim/_accelerate.py), "none" (the default) the plain sweeps; stored only when
+    acceleration : "anderson" (the default) takes a step between sweeps along the last change of the
+                  impulses (drumflow/sim/_accelerate.py), "none" the plain sweeps; stored only when
                   not "none" (the value of every file written before it existed), so that their
                   config_hash is unchanged and a stored configuration without it reads as "none"
     """
@@ -155,7 +155,7 @@ class SolverConfig:
     order: str = "list"
     symmetric: bool = False
     interleave: int = 1
-    acceleration: str = "none"
+    acceleration: str = "anderson"
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
 

@@ -113,6 +113,7 @@ def test_the_key_is_stored_only_when_not_none():
     base = with_overrides(preset("quick"), **{"solver.acceleration": "none"})
     assert "acceleration" not in base.to_dict()["solver"]
     fast = with_overrides(base, **{"solver.acceleration": "anderson"})
+    assert preset("quick").solver.acceleration == "anderson"  # the default
     assert fast.to_dict()["solver"]["acceleration"] == "anderson"
     assert sim_config_hash(fast) != sim_config_hash(base)
     # read back as a file's configuration (stored=True), each is what it was
