@@ -63,9 +63,9 @@ def group_beads(dom, s):
 
 
 @njit(cache=True, inline="always")
-def step_beads(V, vg, beads, gamma):
-    """:func:`step_velocities` for the bodies ``beads`` only, on the calling thread."""
-    for a in range(beads.shape[0]):
+def step_beads(V, vg, beads, lo, hi, gamma):
+    """:func:`step_velocities` for the bodies beads[lo:hi] only, on the calling thread."""
+    for a in range(lo, hi):
         _step_body(V, vg, beads[a], gamma)
 
 

@@ -30,7 +30,8 @@ from collections import namedtuple
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import njit, objmode, prange
+from numba import njit, objmode, prange, types
+from numba.extending import overload
 
 from ._accelerate import begin, coefficient, extrapolation_scratch, group_beads, step_beads, step_velocities
 from ._detect import (
@@ -393,16 +394,44 @@ def _nlgs_serial_extrapolated(table, bodies, rule, ext):
     return it, err
 
 
+def _serial_of(table, bodies, rule, ext):
+    """The sweeps of :func:`nlgs_serial` for ext's type (in compiled code only)."""
+
+
+@overload(_serial_of)
+def _serial_of_type(table, bodies, rule, ext):
+    # chosen by the type of ext as numba compiles the caller: a run compiles the sweeps it uses
+    # only (``if ext is None`` prunes the branch not taken when ext is None, not when it is not)
+    if isinstance(ext, types.NoneType):
+        return lambda table, bodies, rule, ext: _nlgs_serial_plain(table, bodies, rule)
+    return lambda table, bodies, rule, ext: _nlgs_serial_extrapolated(table, bodies, rule, ext)
+
+
+def _domains_of(starts, table, bodies, rule, ext):
+    """The sweeps of :func:`nlgs_domains` for ext's type (in compiled code only)."""
+
+
+@overload(_domains_of)
+def _domains_of_type(starts, table, bodies, rule, ext):
+    if isinstance(ext, types.NoneType):
+        return lambda starts, table, bodies, rule, ext: _nlgs_domains_plain(starts, table, bodies, rule)
+    return lambda starts, table, bodies, rule, ext: _nlgs_domains_extrapolated(starts, table, bodies, rule, ext)
+
+
 @njit(cache=True)
 def nlgs_serial(table, bodies, rule, ext):
     """NLGS over all contacts of the :data:`SweepTable` in its order, on one thread (one domain):
     the same sweeps as :func:`nlgs_domains` with a single domain and an empty interface, without
     a parallel region per sweep.  bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: None (plain
     sweeps) or the extrapolation's work arrays (:func:`._accelerate.extrapolation_scratch`;
-    :func:`_nlgs_serial_extrapolated`).  numba compiles the branch of ext's type only, so that the
-    plain sweeps never compile the extrapolated ones.  Returns (sweeps, final norm)."""
-    if ext is not None:
-        return _nlgs_serial_extrapolated(table, bodies, rule, ext)
+    :func:`_nlgs_serial_extrapolated`), chosen by its type when numba compiles (:func:`_serial_of`).
+    Returns (sweeps, final norm)."""
+    return _serial_of(table, bodies, rule, ext)
+
+
+@njit(cache=True)
+def _nlgs_serial_plain(table, bodies, rule):
+    """:func:`nlgs_serial` with the plain sweeps."""
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
     tol, max_it, relax = rule.tol, rule.max_it, rule.relax
@@ -418,6 +447,17 @@ def nlgs_serial(table, bodies, rule, ext):
         if err < tol:
             break
     return it, err
+
+
+@njit(cache=True, inline="always")
+def _put(part, k, sums):
+    """Row k of part takes the five sums of :func:`_sweep_extrapolated` (a tuple's store into a row
+    slice costs numba seconds of compile in a parallel kernel)."""
+    part[k, 0] = sums[0]
+    part[k, 1] = sums[1]
+    part[k, 2] = sums[2]
+    part[k, 3] = sums[3]
+    part[k, 4] = sums[4]
 
 
 @njit(cache=True, parallel=True)
@@ -448,16 +488,16 @@ def _nlgs_domains_extrapolated(starts, table, bodies, rule, ext):
         if it > 1 and not by_domain:
             step_velocities(V, ext, gamma)
         if backward:
-            part[n_dom, :] = _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI,
-                                                 relax, velocity, gamma, fd)
+            _put(part, n_dom, _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI,
+                                                 relax, velocity, gamma, fd))
         for k in prange(n_dom):
             if by_domain:
-                step_beads(V, vg, beads[bead_starts[k]:bead_starts[k + 1]], gamma)
-            part[k, :] = _sweep_extrapolated(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
-                                             velocity, gamma, fd)
+                step_beads(V, vg, beads, bead_starts[k], bead_starts[k + 1], gamma)
+            _put(part, k, _sweep_extrapolated(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+                                             velocity, gamma, fd))
         if not backward:
-            part[n_dom, :] = _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI,
-                                                 relax, velocity, gamma, fd)
+            _put(part, n_dom, _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI,
+                                                 relax, velocity, gamma, fd))
         total[:] = 0.0
         for k in range(n_dom + 1):  # in a fixed order: the sums do not depend on the thread count
             for q in range(5):
@@ -469,7 +509,7 @@ def _nlgs_domains_extrapolated(starts, table, bodies, rule, ext):
     return it, err
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def nlgs_domains(starts, table, bodies, rule, ext):
     """NLGS with the contacts of the :data:`SweepTable` grouped by domain: contacts
     starts[k]..starts[k+1]-1 of domain k (k < D) share no bead with another domain and are
@@ -483,8 +523,12 @@ def nlgs_domains(starts, table, bodies, rule, ext):
     bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`
     (:func:`_nlgs_domains_extrapolated`).  Returns (sweeps, final norm).
     """
-    if ext is not None:
-        return _nlgs_domains_extrapolated(starts, table, bodies, rule, ext)
+    return _domains_of(starts, table, bodies, rule, ext)
+
+
+@njit(cache=True, parallel=True)
+def _nlgs_domains_plain(starts, table, bodies, rule):
+    """:func:`nlgs_domains` with the plain sweeps."""
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
     tol, max_it, relax = rule.tol, rule.max_it, rule.relax
