@@ -17,14 +17,17 @@ $(STAMP): $(PY) pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/drumflow reproduce --preset quick --out demo_out --force
 
+# pytest-xdist workers of make test and make test-fast (CI has 2 cores; tests/conftest.py)
+WORKERS ?= 2
+
 test: $(STAMP)  # CI's full run: the unit tests and the integration tier (CONTRIBUTING.md)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(WORKERS)
 
 test-site: $(STAMP)  # the docs site built with its tutorial and gallery executed (sphinx -W), about 70 s; CI runs it
 	$(PY) -m pytest -q -m site tests/docs/test_site.py
 
 test-fast: $(STAMP)  # the unit tests only, for the edit-test loop (tests/conftest.py lists the integration tier)
-	$(PY) -m pytest -q -m 'not slow and not integration'
+	$(PY) -m pytest -q -n $(WORKERS) -m 'not slow and not integration'
 
 slow: $(STAMP)
 	$(PY) -m pytest -q -m slow

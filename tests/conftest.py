@@ -11,7 +11,15 @@ the collection of the whole suite, so that a renamed test cannot silently move t
 
 from __future__ import annotations
 
-import pytest
+import os
+
+# ``make test`` runs the suite on two pytest-xdist workers, each with numba kernels on two OpenMP
+# threads: threads that spin while they wait would take the cores from the other worker's (a
+# settling 10-20 times slower), so the tests' threads sleep while they wait.  Set before any
+# OpenMP runtime loads; a value of the caller's is kept.  Benchmarks are not run from here.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import pytest  # noqa: E402
 
 INTEGRATION = (
     # the stages together, the CLI and the sweep end to end (tiny simulations in subprocesses)
