@@ -78,7 +78,7 @@ def test_settled_pile_default_tolerance_jitters_but_does_not_creep(acceleration)
     either acceleration), the beads' RMS displacement stays below 0.01 d and grows between 1000 and 2000
     steps by less than the sqrt(2) of a pile that diffuses (a pile that creeps at a steady rate would
     double): the jitter is bounded.  Measured on packings 0-2: RMS 0.0036 / 0.0038 d at 2000 steps,
-    growth 1.09 / 1.16 (none / anderson)."""
+    growth 1.10 / 1.16 (none / anderson)."""
     at_1000, at_2000 = [], []
     for seed in range(3):
         sim = _settled(preset("quick").solver.tolerance, acceleration, seed)
