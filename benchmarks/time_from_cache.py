@@ -63,10 +63,11 @@ def main(argv=None) -> int:
         if "interleave" not in known:
             raise SystemExit("--interleave: this source tree's solver has no interleave setting")
         cfg["solver"]["interleave"] = args.interleave
-    if args.acceleration is not None and args.acceleration != "none":
-        if "acceleration" not in known:
+    if args.acceleration is not None:
+        if "acceleration" in known:
+            cfg["solver"]["acceleration"] = args.acceleration
+        elif args.acceleration != "none":  # a tree from before the setting runs the plain sweeps
             raise SystemExit("--acceleration: this source tree's solver has no acceleration setting")
-        cfg["solver"]["acceleration"] = args.acceleration
     attrs["config"] = json.dumps(cfg)
     numba.set_num_threads(args.threads)
     walls = []

@@ -795,20 +795,29 @@ def _lap(timers, phase, since, profile):
     return now
 
 
-@njit(cache=True)
 def _extrapolation(accelerate, cap, nb, n_domains):
     """The extrapolation's work arrays for cap contacts, nb bodies and n_domains domains, or None
-    when accelerate is None (the branch not taken is not compiled)."""
-    if accelerate is None:
-        return None
-    return extrapolation_scratch(cap, nb, n_domains)
+    when accelerate is None (in compiled code only)."""
 
 
-@njit(cache=True)
+@overload(_extrapolation)
+def _extrapolation_of_type(accelerate, cap, nb, n_domains):
+    # by type, as :func:`_serial_of`: with ``if accelerate is None`` a boolean accelerate would make
+    # the result "None or work arrays" (an optional type) in every kernel it reaches
+    if isinstance(accelerate, types.NoneType):
+        return lambda accelerate, cap, nb, n_domains: None
+    return lambda accelerate, cap, nb, n_domains: extrapolation_scratch(cap, nb, n_domains)
+
+
 def _group_beads(dom, ext):
-    """:func:`._accelerate.group_beads` when there is an extrapolation (ext not None)."""
-    if ext is not None:
-        group_beads(dom, ext)
+    """:func:`._accelerate.group_beads` when there is an extrapolation (ext not None; compiled code only)."""
+
+
+@overload(_group_beads)
+def _group_beads_of_type(dom, ext):
+    if isinstance(ext, types.NoneType):
+        return lambda dom, ext: None
+    return lambda dom, ext: group_beads(dom, ext)
 
 
 @njit(cache=True, parallel=True)
@@ -823,8 +832,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     than skin / 2 since; state[1] counts the rebuilds.  Row k of stats (n_steps, N_STATS)
     receives the columns S_* of step k.  With p.profile, timers (N_PHASES,) accumulates the
     wall time (s) of each phase T_* (:class:`PhaseTimes`).  Each step's contact forces are added
-    to ``load`` (a :data:`Load`; empty arrays: not measured).  accelerate: None (plain sweeps) or
-    True (the extrapolation between sweeps, :mod:`._accelerate`; each is its own compiled kernel).
+    to ``load`` (a :data:`Load`; empty arrays: not measured).  accelerate: None, the plain sweeps, or
+    any other value (the solver passes True), the extrapolation between sweeps (:mod:`._accelerate`):
+    each is its own compiled kernel, chosen by the type of accelerate.
     Returns (the last step's ContactList, the Verlet list).
     """
     x, V, rb = bodies.x, bodies.V, bodies.rb
