@@ -32,7 +32,9 @@ from ._util import REPO
 SCRIPT = REPO / "tools" / "update_reference.py"
 REFERENCE = REPO / "tests" / "data" / "reference" / "quick_drum.json"
 # Relative tolerance of K, nu* and the slope against the reference (made on another CPU).
-# Measured: the same trajectory analysed on one AMD EPYC with OpenBLAS's kernels forced to
+# Measured on the reference of the plain sweeps (before solver.acceleration = "anderson" became
+# the default and the reference was regenerated; its numbers differ, the argument does not):
+# the same trajectory analysed on one AMD EPYC with OpenBLAS's kernels forced to
 # Prescott, Nehalem, Sandybridge, Haswell/Zen (OPENBLAS_CORETYPE) gives K = 2.30726302366037 ...
 # 2.30726302366048 (2-domain run; reference, another CPU: 2.307263023660417), a spread of 5e-14
 # relative, about 250 ulps; nu* moves by 1e-15, the slope not at all; 1 or 2 BLAS threads change

@@ -46,11 +46,12 @@ def _energy_gain(sim, steps=1000, every=100):
 def test_settled_pile_stays_at_rest_when_converged(acceleration):
     """No forcing (drum at rest), NLGS converged tightly: no drift, speeds decay, and the energy the
     solver feeds in is an error of the solve, which vanishes with the tolerance: 100 times tighter,
-    at least 10 times less (measured: 7.6e-8 / 7.8e-10 m g d for none, 1.02e-7 / 1.5e-9 for anderson at
-    1e-7 / 1e-9; the overlap correction of the settled pile, max 1.6e-3 d, would feed the same energy at
-    any tolerance; the gain of the old single-tolerance check, 1e-9 m g d from the settled state, was
-    met by the plain sweeps only because the pile first sank 4.7e-7 d, and they gain 7.6e-8 after it).
-    would feed the same energy at any tolerance)."""
+    at least 10 times less.  Measured at 1e-7 / 1e-9: 7.6e-8 / 7.8e-10 m g d for none, 1.02e-7 / 1.5e-9
+    for anderson.  The overlap correction of the settled pile (max 1.6e-3 d) would feed the same
+    energy at any tolerance.  The bound at 1e-7, 1e-6 m g d, is ten times the larger measured gain:
+    it catches a gain that shrinks with the tolerance but is large.  (The old single-tolerance check,
+    1e-9 m g d above the settled state, was met by the plain sweeps only because their pile first
+    sank 4.7e-7 d; they gain 7.6e-8 after that.)"""
     gains = {}
     for tol in (1e-7, 1e-9):
         sim = _settled(tol, acceleration)
@@ -61,7 +62,8 @@ def test_settled_pile_stays_at_rest_when_converged(acceleration):
         assert np.abs(st.position - x0).max() / d < 1e-4
         assert speeds[-1] < speeds[0]
         assert sim.solver.stats.max_overlap / d < 0.05
-    assert gains[1e-9] < 0.1 * gains[1e-7]
+    assert gains[1e-7] < 1e-6
+    assert gains[1e-9] <= 0.1 * gains[1e-7]  # (both 0, no energy fed in at all, passes)
 
 
 def _rms_displacement(sim, x0):
@@ -76,8 +78,8 @@ def test_settled_pile_default_tolerance_jitters_but_does_not_creep(acceleration)
     two warm-started sweeps while a velocity error of ~1e-4 m/s remains).  Averaged over three
     packings (one bead's rearrangement moves the largest displacement of a single packing by 0.01-0.04 d,
     either acceleration), the beads' RMS displacement stays below 0.01 d and grows between 1000 and 2000
-    steps by less than the sqrt(2) of a pile that diffuses (a pile that creeps at a steady rate would
-    double): the jitter is bounded.  Measured on packings 0-2: RMS 0.0036 / 0.0038 d at 2000 steps,
+    steps by less than 1.3: a pile that diffuses would grow by sqrt(2) = 1.41, one that creeps at a
+    steady rate by 2, bounded jitter by 1.  Measured on packings 0-2: RMS 0.0036 / 0.0038 d at 2000 steps,
     growth 1.10 / 1.16 (none / anderson)."""
     at_1000, at_2000 = [], []
     for seed in range(3):
@@ -88,7 +90,7 @@ def test_settled_pile_default_tolerance_jitters_but_does_not_creep(acceleration)
         sim.solver.advance(1000)
         at_2000.append(_rms_displacement(sim, x0))
     assert np.mean(at_2000) < 0.01
-    assert np.mean(at_2000) < np.sqrt(2.0) * np.mean(at_1000)
+    assert np.mean(at_2000) < 1.3 * np.mean(at_1000)
 
 
 def test_same_seed_same_run_other_seed_other_run():
