@@ -80,14 +80,20 @@ def test_settled_pile_default_tolerance_jitters_but_does_not_creep(acceleration)
     either acceleration), the beads' RMS displacement stays below 0.01 d and grows between 1000 and 2000
     steps by less than 1.3: a pile that diffuses would grow by sqrt(2) = 1.41, one that creeps at a
     steady rate by 2, bounded jitter by 1.  Measured on packings 0-2: RMS 0.0036 / 0.0038 d at 2000 steps,
-    growth 1.10 / 1.16 (none / anderson)."""
+    growth 1.10 / 1.16 (none / anderson).  The energy the jitter feeds in stays below 1e-3 m g d per
+    bead at every 100 steps (measured: it saturates at ~6e-4)."""
     at_1000, at_2000 = [], []
     for seed in range(3):
         sim = _settled(preset("quick").solver.tolerance, acceleration, seed)
-        x0 = sim.state.position.copy()
-        sim.solver.advance(1000)
-        at_1000.append(_rms_displacement(sim, x0))
-        sim.solver.advance(1000)
+        st = sim.state
+        x0 = st.position.copy()
+        e0 = _energy(st)
+        scale = float(st.mass.sum()) * 9.81 * float(sim.diameter.mean())
+        for block in range(20):
+            sim.solver.advance(100)
+            assert _energy(st) - e0 < 1e-3 * scale
+            if block == 9:
+                at_1000.append(_rms_displacement(sim, x0))
         at_2000.append(_rms_displacement(sim, x0))
     assert np.mean(at_2000) < 0.01
     assert np.mean(at_2000) < 1.3 * np.mean(at_1000)
