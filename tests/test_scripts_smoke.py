@@ -147,7 +147,36 @@ def test_cached_step_studies(state, tmp_path, capsys):
                                                           "--json", str(out)]) == 0
     (study,) = json.loads(out.read_text())
     assert [r["acceleration"] for r in study["rows"]] == ["none", "anderson"]
+    assert _script("studies", "apgd_study").main([state, "--iterations", "20", "--every", "10",
+                                                  "--reference-sweeps", "50", "--json", str(out)]) == 0
+    study = json.loads(out.read_text())
+    assert [s["scheme"] for s in study["schemes"]][:3] == ["Gauss-Seidel, plain", "Gauss-Seidel, extrapolated",
+                                                           "projected Jacobi"]
     capsys.readouterr()
+
+
+def test_contact_problem_is_the_sweeps_problem(state):
+    """step_problem.ContactProblem (the vectorised Delassus halves the Jacobi-type studies use) against the
+    solver's sweeps on the same step: the velocities of the sweeps' converged impulses are the sweeps'
+    velocities (the impulses' action on the bodies is linear: to rounding), and those impulses are a fixed
+    point of its projected step (the same contact law: to the sweeps' convergence)."""
+    import numpy as np
+
+    from drumflow.sim import _nlgs
+    from drumflow.sim.step_problem import ContactProblem, one_step_problem, serial_sweeps
+
+    ci, cj, C0, V0, rb, im, iI, _ = one_step_problem(state)
+    prob = ContactProblem(ci, cj, C0, V0, rb, im, iI)
+    C, V = C0.copy(), V0.copy()
+    _, norm = serial_sweeps(ci, cj, C, V, rb, im, iI, 1e-11, 200_000)
+    assert norm <= 1e-11
+    P = np.stack([C[:, _nlgs.PN], C[:, _nlgs.PT]], axis=1)
+    assert np.abs(prob.velocities(P) - V).max() <= 1e-12 * np.abs(V).max()
+    step = prob.projected_step(P, 1.0)
+    assert np.abs(step - P).max() <= 1e-9 * np.abs(P).max()
+    wrong = P.copy()
+    wrong[:, 1] *= -1.0  # the tangential impulses reversed: no longer a fixed point
+    assert np.abs(prob.projected_step(wrong, 1.0) - wrong).max() > 1e-3 * np.abs(P).max()
 
 
 def test_cached_step_benchmarks(state, capsys, numba_threads):
@@ -157,6 +186,10 @@ def test_cached_step_benchmarks(state, capsys, numba_threads):
     assert _script("benchmarks", "sweep_kernel").main([state, "--sweeps", "2", "--repeat", "1"]) == 0
     kernel = _json_lines(capsys.readouterr().out)
     assert [k["interleave"] for k in kernel] == [1, 4] and kernel[0]["ns_per_update_median"] > 0
+    assert _script("benchmarks", "jacobi_kernel").main([state, "--iterations", "2", "--threads", "1",
+                                                        "--repeat", "1"]) == 0
+    jacobi = _json_lines(capsys.readouterr().out)
+    assert [k["kernel"] for k in jacobi] == ["apgd", "gauss-seidel plain", "gauss-seidel extrapolated"]
     assert _script("benchmarks", "time_from_cache").main(
         [state, "--steps", "3", "--warmup", "1", "--domains", "2", "--interleave", "4", "--profile"]) == 0
     (timed,) = _json_lines(capsys.readouterr().out)

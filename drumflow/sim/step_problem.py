@@ -21,7 +21,8 @@ import numpy as np
 from . import _accelerate, _detect, _nlgs
 from .run import RunCheckpoint, Simulation
 
-__all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "one_step_problem", "serial_sweeps"]
+__all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "one_step_problem", "serial_sweeps",
+           "ContactProblem"]
 
 
 def load_state(state_file):
@@ -105,3 +106,65 @@ def serial_sweeps(ci, cj, C, V, rb, im, iI, tol, max_it, accelerate=False, gamma
     ext = _accelerate.extrapolation_scratch(ci.shape[0], V.shape[0]) if accelerate else None
     return _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(ci.shape[0]), C, ci, cj),
                              _nlgs.Bodies(x=None, V=V, rb=rb, im=im, iI=iI), rule, ext)
+
+
+class ContactProblem:
+    """One step's contact problem (the kernels' arrays of :func:`one_step_problem`) as numpy
+    operations over all contacts at once: the two halves of a Delassus product (the bodies'
+    velocities of given impulses, the contacts' relative velocities of given velocities) and the
+    projected Jacobi step built on them.  For studying solvers other than the sweeps
+    (studies/apgd_study.py, benchmarks/jacobi_kernel.py); the contact law is the sweeps' own
+    (:func:`drumflow.sim._nlgs._local_solve`)."""
+
+    def __init__(self, ci, cj, C, V, rb, im, iI):
+        self.ci, self.cj = ci.astype(np.int64), cj.astype(np.int64)
+        self.nx, self.nz = C[:, _nlgs.NX].copy(), C[:, _nlgs.NZ].copy()
+        self.wnn_inv, self.wtt_inv = C[:, _nlgs.WNN_INV].copy(), C[:, _nlgs.WTT_INV].copy()
+        self.mu, self.target, self.wut = C[:, _nlgs.MU].copy(), C[:, _nlgs.TARGET].copy(), C[:, _nlgs.WUT].copy()
+        self.P0 = np.stack([C[:, _nlgs.PN], C[:, _nlgs.PT]], axis=1)
+        self.V0 = V.copy()
+        self.rb, self.im, self.iI = rb, im, iI
+        self.nb = V.shape[0]
+
+    def velocities(self, P):
+        """The bodies' velocities (N + W, 3) with the impulses P (nc, 2) instead of the warm start's."""
+        dP = P - self.P0
+        px = dP[:, 0] * self.nx - dP[:, 1] * self.nz
+        pz = dP[:, 0] * self.nz + dP[:, 1] * self.nx
+        V = self.V0.copy()
+        nb, ci, cj = self.nb, self.ci, self.cj
+        V[:, 0] += self.im * (np.bincount(ci, px, nb) - np.bincount(cj, px, nb))
+        V[:, 1] += self.im * (np.bincount(ci, pz, nb) - np.bincount(cj, pz, nb))
+        V[:, 2] -= self.rb * self.iI * (np.bincount(ci, dP[:, 1], nb) + np.bincount(cj, dP[:, 1], nb))
+        return V
+
+    def relative(self, V):
+        """(u_n, u_t) of every contact with the bodies' velocities V."""
+        ci, cj = self.ci, self.cj
+        dvx = V[ci, 0] - V[cj, 0]
+        dvz = V[ci, 1] - V[cj, 1]
+        un = dvx * self.nx + dvz * self.nz
+        ut = -dvx * self.nz + dvz * self.nx - self.rb[ci] * V[ci, 2] - self.rb[cj] * V[cj, 2] - self.wut
+        return un, ut
+
+    def projected_step(self, Y, rho):
+        """proj(Y - rho D^-1 (u(Y) - target)): every contact's projected step at once."""
+        un, ut = self.relative(self.velocities(Y))
+        pn = np.maximum(Y[:, 0] - rho * (un - self.target) * self.wnn_inv, 0.0)
+        lim = self.mu * pn
+        pt = np.clip(Y[:, 1] - rho * ut * self.wtt_inv, -lim, lim)
+        return np.stack([pn, pt], axis=1)
+
+    def lambda_max(self, iterations=200, seed=0):
+        """The largest eigenvalue of D^-1 W (power iteration on the linear part of the map)."""
+        x = np.random.default_rng(seed).standard_normal(self.P0.shape)
+        zero = np.zeros_like(self.P0)
+        lam = 0.0
+        for _ in range(iterations):
+            # D^-1 W x: the velocity change of impulses x, seen by the contacts, scaled by D^-1
+            un0, ut0 = self.relative(self.velocities(zero + self.P0))
+            un1, ut1 = self.relative(self.velocities(x + self.P0))
+            y = np.stack([(un1 - un0) * self.wnn_inv, (ut1 - ut0) * self.wtt_inv], axis=1)
+            lam = float(np.sqrt((y * y).sum() / (x * x).sum()))
+            x = y / np.sqrt((y * y).sum())
+        return lam
