@@ -142,7 +142,7 @@ def test_cached_step_studies(state, tmp_path, capsys):
     rows = json.loads(out.read_text())["rows"]
     assert [(r["domains"], r["interleave"]) for r in rows] == [(1, 1), (1, 4), (2, 1), (2, 4), (4, 1), (4, 4)]
     assert _script("studies", "warm_start_study").main([state, "--json", str(out)]) == 0
-    assert [r["alpha"] for r in json.loads(out.read_text())["rows"]] == [0.0, 0.5, 1.0]
+    assert [r["alpha"] for r in json.loads(out.read_text())["rows"]] == [0.0, 0.5, 1.0, None]
     assert _script("studies", "acceleration_study").main([state, "--tolerances", "1e-3", "--reference-sweeps", "50",
                                                           "--json", str(out)]) == 0
     (study,) = json.loads(out.read_text())

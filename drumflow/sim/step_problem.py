@@ -32,10 +32,11 @@ def load_state(state_file):
     return Simulation.from_checkpoint(RunCheckpoint.from_store(arrays, json.loads(str(data["attrs"]))))
 
 
-def rebuild_step(state_file, steps_before=50):
+def rebuild_step(state_file, steps_before=50, last_tolerance=None):
     """One step's contact problem after a cached state, with the solver's own kernels.
 
-    Runs ``steps_before`` solver steps from the state (contacts with impulses), then rebuilds the
+    Runs ``steps_before`` solver steps from the state (contacts with impulses), the last of them
+    at the impulse tolerance ``last_tolerance`` if given (else the solver's), then rebuilds the
     next step up to the sweeps: prediction, contact search, assembly.  Returns a namespace with
     the solver, the internal numbering (perm, inv), the kernels' arrays (ci, cj, C without
     impulses, V after gravity, rb, im, iI), the mean diameter d (m), and the caller-numbered contact
@@ -48,7 +49,13 @@ def rebuild_step(state_file, steps_before=50):
     s.omega = sim.config.drum.omega
     s.advance(steps_before - 1)
     older = s.contacts()
-    s.advance(1)
+    if last_tolerance is None:
+        s.advance(1)
+    else:
+        rule = (s.criterion, s.tol, s.max_it)
+        s.criterion, s.tol, s.max_it = _nlgs.CRIT_IMPULSE, float(last_tolerance), 1_000_000
+        s.advance(1)
+        s.criterion, s.tol, s.max_it = rule
     last = s.contacts()
     st = s.state
     n = st.position.shape[0]
