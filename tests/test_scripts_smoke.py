@@ -196,6 +196,12 @@ def test_cached_step_benchmarks(state, capsys, numba_threads):
     assert timed["interleave"] == 4 and "nlgs" in timed["profile_ms_per_step_last_run"]
 
 
+def test_thread_probe(capsys, numba_threads):
+    assert _script("benchmarks", "thread_probe").main(["--scale", "1e-3", "--repeat", "1"]) == 0
+    rows = _json_lines(capsys.readouterr().out)
+    assert len(rows) == 3 and all(r["s_1_thread"] > 0 and r["s_2_threads"] > 0 for r in rows)
+
+
 def test_convergence_run_of_a_tiny_drum(tmp_path):
     """The row of studies/convergence_study.py and settle_straight_rotate_interleaved.py, simulated,
     then read back from the finished file: the reference regression's drum (200 beads, 0.3 s of
