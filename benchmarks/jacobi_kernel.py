@@ -29,6 +29,59 @@ import numpy as np
 from numba import njit, prange
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _contact_update(c, ci, cj, C, P, Y, Vy, P0, rb, rho, beta, imp):
+    """Contact c's projected step from the velocities Vy of the impulses Y, its momentum, and its
+    impulse change as a vector (imp); returns |P' - Y|^2."""
+    i = ci[c]
+    j = cj[c]
+    nx = C[c, 0]
+    nz = C[c, 1]
+    dvx = Vy[i, 0] - Vy[j, 0]
+    dvz = Vy[i, 1] - Vy[j, 1]
+    un = dvx * nx + dvz * nz
+    ut = -dvx * nz + dvz * nx - rb[i] * Vy[i, 2] - rb[j] * Vy[j, 2] - C[c, 6]
+    yn = Y[c, 0]
+    yt = Y[c, 1]
+    pn = yn - rho * (un - C[c, 5]) * C[c, 2]
+    if pn < 0.0:
+        pn = 0.0
+    lim = C[c, 4] * pn
+    pt = min(max(yt - rho * ut * C[c, 3], -lim), lim)
+    qn = pn + beta * (pn - P[c, 0])
+    qt = pt + beta * (pt - P[c, 1])
+    P[c, 0] = pn
+    P[c, 1] = pt
+    Y[c, 0] = qn
+    Y[c, 1] = qt
+    dn = qn - P0[c, 0]
+    dt = qt - P0[c, 1]
+    imp[c, 0] = dn * nx - dt * nz
+    imp[c, 1] = dn * nz + dt * nx
+    imp[c, 2] = dt
+    return (pn - yn) * (pn - yn) + (pt - yt) * (pt - yt)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _bead_velocity(b, Vy, V0, rb, im, iI, istart, jstart, jorder, imp):
+    """Bead b's velocity from the impulse changes of its contacts (as i, then as j)."""
+    sx = 0.0
+    sz = 0.0
+    st = 0.0
+    for c in range(istart[b], istart[b + 1]):
+        sx += imp[c, 0]
+        sz += imp[c, 1]
+        st += imp[c, 2]
+    for a in range(jstart[b], jstart[b + 1]):
+        c = jorder[a]
+        sx -= imp[c, 0]
+        sz -= imp[c, 1]
+        st += imp[c, 2]
+    Vy[b, 0] = V0[b, 0] + im[b] * sx
+    Vy[b, 1] = V0[b, 1] + im[b] * sz
+    Vy[b, 2] = V0[b, 2] - rb[b] * iI[b] * st
+
+
 @njit(cache=True, parallel=True, fastmath=True)
 def _apgd_iterations(n_it, ci, cj, C, P, Y, Vy, V0, P0, rb, im, iI, istart, jstart, jorder, rho, imp, t):
     """n_it iterations of the accelerated projected Jacobi from (P, Y, Vy = V(Y)), in place; returns
@@ -41,51 +94,29 @@ def _apgd_iterations(n_it, ci, cj, C, P, Y, Vy, V0, P0, rb, im, iI, istart, jsta
         beta = (t - 1.0) / t_new
         res = 0.0
         for c in prange(nc):
-            i = ci[c]
-            j = cj[c]
-            nx = C[c, 0]
-            nz = C[c, 1]
-            dvx = Vy[i, 0] - Vy[j, 0]
-            dvz = Vy[i, 1] - Vy[j, 1]
-            un = dvx * nx + dvz * nz
-            ut = -dvx * nz + dvz * nx - rb[i] * Vy[i, 2] - rb[j] * Vy[j, 2] - C[c, 6]
-            yn = Y[c, 0]
-            yt = Y[c, 1]
-            pn = yn - rho * (un - C[c, 5]) * C[c, 2]
-            if pn < 0.0:
-                pn = 0.0
-            lim = C[c, 4] * pn
-            pt = min(max(yt - rho * ut * C[c, 3], -lim), lim)
-            res += (pn - yn) * (pn - yn) + (pt - yt) * (pt - yt)
-            qn = pn + beta * (pn - P[c, 0])
-            qt = pt + beta * (pt - P[c, 1])
-            P[c, 0] = pn
-            P[c, 1] = pt
-            Y[c, 0] = qn
-            Y[c, 1] = qt
-            dn = qn - P0[c, 0]
-            dt = qt - P0[c, 1]
-            imp[c, 0] = dn * nx - dt * nz
-            imp[c, 1] = dn * nz + dt * nx
-            imp[c, 2] = dt
+            res += _contact_update(c, ci, cj, C, P, Y, Vy, P0, rb, rho, beta, imp)
         for b in prange(n):
-            sx = 0.0
-            sz = 0.0
-            st = 0.0
-            for c in range(istart[b], istart[b + 1]):
-                sx += imp[c, 0]
-                sz += imp[c, 1]
-                st += imp[c, 2]
-            for a in range(jstart[b], jstart[b + 1]):
-                c = jorder[a]
-                sx -= imp[c, 0]
-                sz -= imp[c, 1]
-                st += imp[c, 2]
-            Vy[b, 0] = V0[b, 0] + im[b] * sx
-            Vy[b, 1] = V0[b, 1] + im[b] * sz
-            Vy[b, 2] = V0[b, 2] - rb[b] * iI[b] * st
+            _bead_velocity(b, Vy, V0, rb, im, iI, istart, jstart, jorder, imp)
         t = t_new
     return t, res
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def _contact_passes(n_it, ci, cj, C, P, Y, Vy, P0, rb, rho, imp):
+    """The contact pass alone, n_it times (to time it)."""
+    res = 0.0
+    for _ in range(n_it):
+        for c in prange(ci.shape[0]):
+            res += _contact_update(c, ci, cj, C, P, Y, Vy, P0, rb, rho, 0.5, imp)
+    return res
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def _bead_passes(n_it, Vy, V0, rb, im, iI, istart, jstart, jorder, imp):
+    """The bead pass alone, n_it times (to time it)."""
+    for _ in range(n_it):
+        for b in prange(istart.shape[0] - 1):
+            _bead_velocity(b, Vy, V0, rb, im, iI, istart, jstart, jorder, imp)
 
 
 def _numpy_apgd(prob, rho, n_it):
@@ -152,12 +183,26 @@ def main(argv=None) -> int:
             )
             if r:
                 t.append(time.perf_counter() - t0)
+        passes = {}
+        for name in ("contacts", "beads"):
+            tp = []
+            for r in range(args.repeat + 1):
+                P, Y, Vy, imp = fresh()
+                t0 = time.perf_counter()
+                if name == "contacts":
+                    _contact_passes(args.iterations, ci64, cj64, C0, P, Y, Vy, P0, rb, rho, imp)
+                else:
+                    _bead_passes(args.iterations, Vy, V0, rb, im, iI, istart, jstart, jorder, imp)
+                if r:
+                    tp.append(time.perf_counter() - t0)
+            passes[name] = round(1e9 * float(np.median(tp)) / (args.iterations * nc), 3)
         per = args.iterations * nc
         print(
             json.dumps(
                 {
                     "machine": machine,
                     "kernel": "apgd",
+                    "ns_per_contact_of_each_pass_alone": passes,
                     "threads": threads,
                     "contacts": nc,
                     "iterations": args.iterations,
