@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(fastmath=True, inline="always")
 def _contact_update(c, ci, cj, C, P, Y, Vy, P0, rb, rho, beta, imp):
     """Contact c's projected step from the velocities Vy of the impulses Y, its momentum, and its
     impulse change as a vector (imp); returns |P' - Y|^2."""
@@ -62,7 +62,7 @@ def _contact_update(c, ci, cj, C, P, Y, Vy, P0, rb, rho, beta, imp):
     return (pn - yn) * (pn - yn) + (pt - yt) * (pt - yt)
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(fastmath=True, inline="always")
 def _bead_velocity(b, Vy, V0, rb, im, iI, istart, jstart, jorder, imp):
     """Bead b's velocity from the impulse changes of its contacts (as i, then as j)."""
     sx = 0.0
@@ -82,7 +82,7 @@ def _bead_velocity(b, Vy, V0, rb, im, iI, istart, jstart, jorder, imp):
     Vy[b, 2] = V0[b, 2] - rb[b] * iI[b] * st
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(parallel=True, fastmath=True)
 def _apgd_iterations(n_it, ci, cj, C, P, Y, Vy, V0, P0, rb, im, iI, istart, jstart, jorder, rho, imp, t):
     """n_it iterations of the accelerated projected Jacobi from (P, Y, Vy = V(Y)), in place; returns
     Nesterov's t after them and the last iteration's sum |P' - Y|^2 (the residual)."""
@@ -101,7 +101,7 @@ def _apgd_iterations(n_it, ci, cj, C, P, Y, Vy, V0, P0, rb, im, iI, istart, jsta
     return t, res
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(parallel=True, fastmath=True)
 def _contact_passes(n_it, ci, cj, C, P, Y, Vy, P0, rb, rho, imp):
     """The contact pass alone, n_it times (to time it)."""
     res = 0.0
@@ -111,7 +111,7 @@ def _contact_passes(n_it, ci, cj, C, P, Y, Vy, P0, rb, rho, imp):
     return res
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(parallel=True, fastmath=True)
 def _bead_passes(n_it, Vy, V0, rb, im, iI, istart, jstart, jorder, imp):
     """The bead pass alone, n_it times (to time it)."""
     for _ in range(n_it):

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit, prange
 
 
-@njit(cache=True, parallel=True, fastmath=False)
+@njit(parallel=True, fastmath=False)
 def _registers(n_chains, n_ops):
     """n_chains independent chains of n_ops multiply-adds each, in registers (no memory traffic)."""
     out = np.empty(n_chains)
@@ -45,7 +45,7 @@ def _registers(n_chains, n_ops):
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True)
 def _gathers(table, index, rounds):
     """Random reads of rows of ``table`` (cache-resident), summed per chunk."""
     n_chunks = 64
@@ -61,7 +61,7 @@ def _gathers(table, index, rounds):
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True)
 def _triad(a, b, c, rounds):
     """a = b + 3 c over arrays much larger than the cache."""
     for _ in range(rounds):

@@ -41,6 +41,8 @@ def main(argv=None) -> int:
                     help='solver.acceleration, "none" or "anderson" (default: the cached one)')
     ap.add_argument("--profile", action="store_true", help="also report the solver's phase timers (ms per step)")
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin in mean diameters (default: the solver's)")
+    ap.add_argument("--no-load", action="store_true",
+                    help="do not sum the contact load (stress, wall force): the settle and transient phases of a run")
     args = ap.parse_args(argv)
 
     import numba
@@ -80,6 +82,8 @@ def main(argv=None) -> int:
         d = 2.0 * float(sim.state.radius.mean())
         if args.skin is not None:
             solver.skin = args.skin * d
+        if args.no_load:
+            solver.measure_load = False
         solver.advance(args.warmup)
         solver.profile = args.profile  # the timers are still zero: the warm-up was not profiled
         rebuilds0 = getattr(solver, "list_rebuilds", -1)
@@ -106,6 +110,7 @@ def main(argv=None) -> int:
         "tolerance": sim.config.solver.tolerance,
         "interleave": getattr(sim.config.solver, "interleave", 1),
         "acceleration": getattr(sim.config.solver, "acceleration", "none"), "skin_d": solver.skin / d,
+        "contact_load": getattr(solver, "measure_load", False),
         "ms_per_step": 1e3 * wall / n, "ms_per_step_best": 1e3 * min(walls) / n,
         "ms_per_step_runs": [round(1e3 * w / n, 3) for w in walls],
         "sweeps": sweeps, "contacts": contacts,

@@ -214,7 +214,7 @@ def test_convergence_run_of_a_tiny_drum(tmp_path):
     row = run_one(cfg, tmp_path / "run.h5")
     assert row["n_frames"] == 30 and row["dt"] == 0.002 and row["mean_sweeps"] > 0
     assert 0 < row["theta_deg"] < 60 and {"flowing_thickness_d", "max_surface_speed", "mean_T_flowing"} <= set(row)
-    assert math.isfinite(row["wall_s_per_simulated_s"]) and row["interleave"] == 1
+    assert math.isfinite(row["wall_s_per_simulated_s"]) and row["interleave"] == 4  # the default
     again = run_one(cfg, tmp_path / "run.h5")
     same = [k for k in row if k != "this_call_wall_s" and not (row[k] != row[k] and again[k] != again[k])]  # NaN
     assert {k: again[k] for k in same} == {k: row[k] for k in same}

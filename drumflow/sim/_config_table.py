@@ -115,8 +115,8 @@ CONFIG_KEYS: dict[str, Key] = {
                              "the pile down)", choices=("list", "gravity")),
     "solver.symmetric": Key(bool, "every second NLGS sweep runs backwards (symmetric Gauss-Seidel)"),
     "solver.interleave": Key(int, "each domain's sweep takes its contacts from this many stretches of the order in "
-                                  "turn (1 = straight through; 4 takes about 23 % less wall time per step on the "
-                                  "paper drum, docs/results.md 3a)", lo=1, hi=64),
+                                  "turn (4, the default: about 16 % less wall time per step on the paper drum than 1, "
+                                  "straight through, at the same flow; docs/results.md 3a)", lo=1, hi=64),
     "solver.acceleration": Key(str, 'between NLGS sweeps: "anderson" (default), a step along the last change of the '
                                     "impulses (Anderson acceleration with a history of one; about half the sweeps, "
                                     'docs/results.md 3d), or "none", the plain sweeps', choices=("none", "anderson")),

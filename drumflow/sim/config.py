@@ -130,8 +130,10 @@ class SolverConfig:
 
     domains     : results depend on this number, never on the number of threads
     interleave  : each domain's sweep takes its contacts from this many stretches of the order in
-                  turn (1: straight through); stretches keep at least Solver.MIN_STRETCH contacts,
-                  so small drums are swept straight through whatever the setting
+                  turn (1: straight through; 4, the default since issue 30, passed the paired-packing
+                  test with the extrapolation); stretches keep at least Solver.MIN_STRETCH contacts,
+                  so small drums are swept straight through whatever the setting; a stored
+                  configuration without the key (written before it existed) reads as 1
     guard_overlap : the run stops (frames so far kept) when a contact overlaps by more than this
                   fraction of d_min at the end of a step, or a bead leaves the drum by more; NaN
                   velocities or positions always stop it
@@ -154,7 +156,7 @@ class SolverConfig:
     threads: int = 0
     order: str = "list"
     symmetric: bool = False
-    interleave: int = 1
+    interleave: int = 4
     acceleration: str = "anderson"
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
@@ -291,6 +293,10 @@ class SimConfig:
 #: Keys added after files were written, and the value a stored configuration without them was run with:
 #: to_dict leaves them out at that value (a file's config_hash does not change with the key's arrival).
 _ABSENT_MEANS = {("solver", "acceleration"): "none"}
+#: Keys whose default changed after files that lack them were written: a stored configuration without
+#: the key was run with this value.  Unlike _ABSENT_MEANS, to_dict keeps them (every configuration
+#: written since the key's arrival holds it, and its config_hash with it).
+_ABSENT_IN_OLD_FILES = {("solver", "interleave"): 1}
 
 
 def toml_value(value) -> str:
@@ -385,7 +391,7 @@ def config_from_dict(data: dict, base: SimConfig | None = None, *, stored: bool 
         raise DrumflowError("config: the top level must be a table")
     if stored:
         data = dict(data)
-        for (section, key), absent in _ABSENT_MEANS.items():
+        for (section, key), absent in (_ABSENT_MEANS | _ABSENT_IN_OLD_FILES).items():
             part = data.get(section, {})
             if isinstance(part, dict) and key not in part:
                 data[section] = {**part, key: absent}

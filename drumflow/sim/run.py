@@ -204,6 +204,7 @@ class Simulation:
         solver = self.solver
         solver.omega = 0.0
         solver.restore = self.SETTLE_RESTORE
+        measured, solver.measure_load = solver.measure_load, False  # no frame is recorded while settling
         max_steps = int(round(p.settle_time / self.config.solver.dt))
         done = 0
         bar = _bar(self.progress, max_steps, "settle")
@@ -217,6 +218,7 @@ class Simulation:
                 break
         _close(bar)
         solver.restore = 0.0
+        solver.measure_load = measured
         self.state.velocity[:] = 0.0
         self.state.spin[:] = 0.0
         solver.set_contacts(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0), np.empty(0))
@@ -241,6 +243,7 @@ class Simulation:
         solver = self.solver
         solver.omega = self.config.drum.omega
         if self.phase == "transient":
+            solver.measure_load = False  # no frame is recorded: the contact load would be thrown away
             if self.transient_done == 0:
                 self.rotation_start = self.state.time
             n = self._transient_steps()
@@ -259,6 +262,7 @@ class Simulation:
         spf = self.steps_per_frame
         bar = _bar(self.progress, (frames - self.frames_done) * spf, "record")
         st = self.state
+        solver.measure_load = True
         while self.frames_done < frames:
             solver.reset_load()  # the contact load of this frame: the mean over its steps
             # the last step alone, so that its displacement gives the step-averaged velocity

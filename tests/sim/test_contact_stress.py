@@ -31,6 +31,35 @@ def _flowing(**over):
     return sim
 
 
+def test_the_load_is_summed_only_over_recorded_steps(monkeypatch):
+    """Settling and the transient record no frame, so their steps add nothing to the contact load (it
+    would be thrown away when the first frame resets it): the record phase starts from an empty sum,
+    and each frame's load is the mean over that frame's steps."""
+    cfg = with_overrides(preset("quick"), **{"drum.diameter": 0.06, "beads.count": 120, "drum.rpm": 30.0,
+                                            "solver.threads": 1, "protocol.settle_time": 0.2,
+                                            "protocol.transient_turns": 0.02, "protocol.frames": 2,
+                                            "protocol.record_turns": 0.01})
+    sim = simulate(cfg)
+    solver = sim.solver
+    sim.settle()
+    assert solver.measure_load and solver._load_steps == 0  # on again for a caller who steps the solver
+    summed_before_reset = []
+    reset = solver.reset_load
+
+    def spy():
+        summed_before_reset.append(solver._load_steps)
+        reset()
+
+    monkeypatch.setattr(solver, "reset_load", spy)
+    frames = list(sim)
+    assert solver.measure_load
+    spf = sim.steps_per_frame
+    # each frame: its reset (the transient summed nothing before the first), then take_load's after spf steps
+    assert summed_before_reset == [0, spf, 0, spf]
+    for frame in frames:
+        assert np.isfinite(frame.contact_stress).all() and np.abs(frame.contact_stress).max() > 0.0
+
+
 def test_momentum_balance_gives_the_wall_force_in_a_flowing_drum():
     sim = _flowing()
     st, s = sim.state, sim.solver

@@ -108,3 +108,21 @@ def test_domain_grouping_is_a_stable_partition(seed, n_dom, nc):
     group = np.where(di == dj, di, n_dom)
     np.testing.assert_array_equal(perm, np.argsort(group, kind="stable"))
     np.testing.assert_array_equal(starts, np.concatenate([[0], np.cumsum(np.bincount(group, minlength=n_dom + 1))]))
+
+
+def test_a_stored_configuration_without_the_key_reads_as_straight():
+    """Files written before solver.interleave existed were swept straight through: read back as a file's
+    configuration (stored=True) one without the key says 1, while a user's table without it takes
+    today's default (4); every configuration written since holds the key (its config_hash with it)."""
+    import json
+
+    from drumflow.sim.config import config_from_dict
+
+    cfg = preset("paper")
+    assert cfg.solver.interleave == 4
+    data = json.loads(cfg.to_json())
+    assert data["solver"]["interleave"] == 4
+    assert json.loads(with_overrides(cfg, **{"solver.interleave": 1}).to_json())["solver"]["interleave"] == 1
+    del data["solver"]["interleave"]
+    assert config_from_dict(data, stored=True).solver.interleave == 1
+    assert config_from_dict(data).solver.interleave == 4
