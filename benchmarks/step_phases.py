@@ -80,7 +80,6 @@ def main(argv=None) -> int:
     overlap = np.empty(nc)
     table = _nlgs.SweepTable(perm=perm, C=Cp, i=cip, j=cjp)
     x_out = x.copy()
-    by_bead = _nlgs.bead_index(n, ci.shape[0])
     kernels = {
         "predict": lambda: _nlgs.predict(bodies._replace(x=x.copy(), V=V.copy()), x_m.copy(), V0, prm),
         "max_displacement": lambda: _detect.max_displacement(x_m, x),
@@ -89,10 +88,8 @@ def main(argv=None) -> int:
         "filter_candidates": lambda: _detect.filter_candidates(x_m, rb, 0.0, 0.0, s.R, alert, cand_i, cand_j),
         "warm_start (match)": lambda: _detect.warm_start(ci, cj, *prev, pn, pt),
         "assemble": assemble,
-        "index_by_bead": lambda: _nlgs.index_by_bead(ci, cj, n, by_bead),
         "apply_warm_start": lambda: _nlgs.apply_warm_start(C, _nlgs.ContactList(ci, cj, pn, pt),
-                                                           bodies._replace(V=V.copy()),
-                                                           _nlgs.index_by_bead(ci, cj, n, by_bead)),
+                                                           bodies._replace(V=V.copy())),
         "domain_order": lambda: _nlgs.domain_order(ci, cj, x_m, splits, n, _nlgs.ORDER_LIST, 0.0, 1.0,
                                                    args.interleave, s.MIN_STRETCH),
         "gather": lambda: _nlgs.gather(perm, C, ci, cj, Cp, cip, cjp),

@@ -231,40 +231,6 @@ def detect_contacts(x, r, cx, cz, R, alert, cell):
 _CHUNK = 4096  # list entries per task of the chunked parallel loops (the result does not depend on it)
 
 
-@njit(cache=True)
-def contacts_by_bead(ci, cj, n, i_start, j_start, j_order):
-    """Index the step's contact list (sorted by (i, j), i < j, walls j >= n) by bead, into the arrays
-    given: bead b's contacts as i are i_start[b]..i_start[b+1]-1, those where it is j are
-    j_order[j_start[b]:j_start[b+1]], in list order.  The latter all come before the former in the
-    list (their i is smaller than b), so a loop over the j-contacts, then the i-contacts, adds to
-    bead b in list order: per bead the same sums, in the same order, as one serial loop over the
-    list, which lets such loops run in parallel over the beads with bit-identical results."""
-    nc = ci.shape[0]
-    i_start[:] = 0
-    j_start[:] = 0
-    for c in range(nc):
-        i_start[_U(ci[c]) + 1] += 1
-        j = cj[c]
-        if j < n:
-            j_start[_U(j) + 1] += 1
-    for b in range(n):
-        i_start[b + 1] += i_start[b]
-        j_start[b + 1] += j_start[b]
-    total = j_start[n]
-    # j_start[b + 1] is now the end of bead b's bucket: fill each bucket from its end, the list
-    # backwards, so that it ends in list order and j_start[b + 1] at the bucket's start
-    for a in range(nc):
-        c = nc - 1 - a
-        j = cj[c]
-        if j < n:
-            q = j_start[_U(j) + 1] - 1
-            j_order[q] = c
-            j_start[_U(j) + 1] = q
-    for b in range(n):
-        j_start[b] = j_start[b + 1]
-    j_start[n] = total
-
-
 @njit(cache=True, inline="always")
 def _before(i, j, i2, j2):
     """(i, j) < (i2, j2) in the lists' order."""

@@ -41,7 +41,6 @@ from ._detect import (
     _PER_BEAD,
     _U,
     candidate_pairs_into,
-    contacts_by_bead,
     filter_into,
     max_displacement,
     warm_start,
@@ -139,9 +138,6 @@ Contacts = namedtuple("Contacts", ["i", "j", "nx", "nz", "gap"])
 #: The contact load summed over the steps (:mod:`._stress`): stress (N, 4) the beads' shares of f (x) l
 #: (N, rows xx, xz, zx, zz), wall (3,) the force (N/m) and torque (N) the beads exert on the wall.
 Load = namedtuple("Load", ["stress", "wall"])
-#: A step's contact list by bead (_detect.contacts_by_bead): bead b's contacts as i are
-#: i_start[b]..i_start[b+1]-1, those where it is j j_order[j_start[b]:j_start[b+1]], in list order.
-BeadIndex = namedtuple("BeadIndex", ["i_start", "j_start", "j_order"])
 #: The contact table in sweep order: row a of C, i, j is contact perm[a] of the list.
 SweepTable = namedtuple("SweepTable", ["perm", "C", "i", "j"])
 #: Work arrays of the contact filter for up to cap candidate pairs: its scratch (gap_all, nx_all,
@@ -163,18 +159,13 @@ def _relative_velocity(C, c, i, j, V, rb):
     return un, ut
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _impulse_vector(C, c, dpn, dpt):
-    """The impulse (dpn, dpt) of contact c in x, z."""
-    nx = C[c, NX]
-    nz = C[c, NZ]
-    return dpn * nx - dpt * nz, dpn * nz + dpt * nx
-
-
 @njit(cache=True, fastmath=True)
 def _apply(C, c, i, j, dpn, dpt, V, rb, im, iI):
     """Add the impulse change (dpn, dpt) to bodies i and j (opposite signs)."""
-    px, pz = _impulse_vector(C, c, dpn, dpt)
+    nx = C[c, NX]
+    nz = C[c, NZ]
+    px = dpn * nx - dpt * nz
+    pz = dpn * nz + dpt * nx
     V[i, 0] += im[i] * px
     V[i, 1] += im[i] * pz
     V[i, 2] -= rb[i] * iI[i] * dpt
@@ -700,50 +691,19 @@ def predict(bodies, x_m, V0, p):
         V[i, 1] += h * gz
 
 
-@njit(cache=True, parallel=True)
-def apply_warm_start(C, warm, bodies, by_bead):
+@njit(cache=True)
+def apply_warm_start(C, warm, bodies):
     """Put the warm-start impulses of the :data:`ContactList` warm (its pn, pt) in the table C
-    and into the velocities of the beads of the :data:`Bodies` (the walls' never change), each
-    bead's in list order, in parallel over the beads (by_bead: a :data:`BeadIndex` of the list,
-    :func:`_detect.contacts_by_bead`): the same sums in the same order as one loop over the list,
-    whatever the thread count."""
-    ci, pn, pt = warm.i, warm.pn, warm.pt
+    and into the velocities of the :data:`Bodies`, in list order (so that the sums do not
+    depend on the thread count)."""
+    ci, cj, pn, pt = warm.i, warm.j, warm.pn, warm.pt
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
-    i_start, j_start, j_order = by_bead.i_start, by_bead.j_start, by_bead.j_order
-    for a in prange(ci.shape[0]):
-        C[a, PN] = pn[a]
-        C[a, PT] = pt[a]
-    for b in prange(i_start.shape[0] - 1):
-        for a in range(j_start[b], j_start[b + 1]):  # b is j: these come first in the list
-            c = _U(j_order[a])
-            if pn[c] != 0.0 or pt[c] != 0.0:
-                px, pz = _impulse_vector(C, c, pn[c], pt[c])
-                V[b, 0] -= im[b] * px
-                V[b, 1] -= im[b] * pz
-                V[b, 2] -= rb[b] * iI[b] * pt[c]
-        for a in range(i_start[b], i_start[b + 1]):  # b is i
-            c = _U(a)
-            if pn[c] != 0.0 or pt[c] != 0.0:
-                px, pz = _impulse_vector(C, c, pn[c], pt[c])
-                V[b, 0] += im[b] * px
-                V[b, 1] += im[b] * pz
-                V[b, 2] -= rb[b] * iI[b] * pt[c]
-
-
-@njit(cache=True)
-def bead_index(cap_beads, cap_contacts):
-    """A :data:`BeadIndex` with room for cap_beads beads and cap_contacts contacts."""
-    return BeadIndex(i_start=np.empty(cap_beads + 1, np.int64), j_start=np.empty(cap_beads + 1, np.int64),
-                     j_order=np.empty(cap_contacts, np.int64))
-
-
-@njit(cache=True)
-def index_by_bead(ci, cj, n, by_bead):
-    """Fill the :data:`BeadIndex` by_bead for the contact list (ci, cj) of n beads; returns the one of
-    exactly n beads (views)."""
-    i_start, j_start = by_bead.i_start[:n + 1], by_bead.j_start[:n + 1]
-    contacts_by_bead(ci, cj, n, i_start, j_start, by_bead.j_order)
-    return BeadIndex(i_start=i_start, j_start=j_start, j_order=by_bead.j_order)
+    for a in range(ci.shape[0]):
+        c = _U(a)
+        C[c, PN] = pn[c]
+        C[c, PT] = pt[c]
+        if pn[c] != 0.0 or pt[c] != 0.0:
+            _apply(C, c, _U(ci[c]), _U(cj[c]), pn[c], pt[c], V, rb, im, iI)
 
 
 @njit(cache=True, parallel=True)
@@ -897,7 +857,6 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     spare = _contact_buffer(0)
     contact_cap = 0
     work = _step_scratch(0)
-    by_bead = bead_index(n, 0)
     n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 else 0
     ext = _extrapolation(accelerate, 0, V.shape[0], n_domains)
     for k in range(n_steps):
@@ -927,15 +886,13 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         if nc > contact_cap:
             contact_cap = nc + nc // 4 + 1024
             work = _step_scratch(contact_cap)
-            by_bead = bead_index(n, contact_cap)
             ext = _extrapolation(accelerate, contact_cap, V.shape[0], n_domains)
         C = work.C[:nc]
         hits = warm_start(now.i, now.j, prev.i, prev.j, prev.pn, prev.pt, now.pn, now.pt)
         t = _lap(timers, T_WARM, t, prof)
         n_closed = assemble(found, x_m, V0, bodies, p, C)
         t = _lap(timers, T_ASSEMBLE, t, prof)
-        beads_of = index_by_bead(now.i, now.j, n, by_bead)
-        apply_warm_start(C, now, bodies, beads_of)
+        apply_warm_start(C, now, bodies)
         t = _lap(timers, T_APPLY, t, prof)
         perm = work.perm[:nc]
         straight = _stretches(nc, p.interleave, p.min_stretch) == 1
@@ -962,7 +919,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
                                                      work.overlap[:nc])
         if load.stress.shape[0] == n:
             add_contact_load(found.i, found.j, found.nx, found.nz, found.gap, now.pn, now.pt, x_m, rb, p.h, p.tcx,
-                             p.tcz, load.stress, load.wall, beads_of.i_start, beads_of.j_start, beads_of.j_order)
+                             p.tcz, load.stress, load.wall)
         _lap(timers, T_FINISH, t, prof)
         stats[k, S_SWEEPS] = it
         stats[k, S_RESIDUAL] = err

@@ -17,7 +17,7 @@ both are sums over the steps, divided by the number of steps when a frame is rec
 
 from __future__ import annotations
 
-from numba import njit, prange
+from numba import njit
 
 from ._detect import _U
 
@@ -25,63 +25,41 @@ XX, XZ, ZX, ZZ = range(4)
 WALL_FX, WALL_FZ, WALL_TORQUE = range(3)
 
 
-@njit(cache=True, inline="always")
-def _force_and_branch(c, i, j, nx, nz, gap, pn, pt, rb, inv_h):
-    """Contact c's force (fx, fz) (N/m) and branch vector (lx, lz) (m)."""
-    fn = pn[c] * inv_h
-    ft = pt[c] * inv_h
-    ex = nx[c]
-    ez = nz[c]
-    fx = fn * ex - ft * ez
-    fz = fn * ez + ft * ex
-    length = rb[i] + rb[j] + gap[c]
-    return fx, fz, length * ex, length * ez
-
-
-@njit(cache=True, parallel=True)
-def add_contact_load(ci, cj, nx, nz, gap, pn, pt, x_m, rb, h, cx, cz, stress, wall, i_start, j_start, j_order):
-    """Add one step's contacts to ``stress`` and ``wall``.  ci, cj, nx, nz, gap: the step's contacts
-    (j >= N a wall); pn, pt their impulses (N s/m); x_m (N, 2) the intermediate positions (m); rb
-    (N + W,) radii (m, 0 for the walls but glued beads); (cx, cz) the point the torque is taken about
-    (m); (i_start, j_start, j_order) the list by bead (_detect.contacts_by_bead).  Each bead's sums
-    run over its contacts in list order, in parallel over the beads, and the walls' over the list:
-    the sums do not depend on the thread count (the same, bit for bit, as one loop over the list)."""
+@njit(cache=True)
+def add_contact_load(ci, cj, nx, nz, gap, pn, pt, x_m, rb, h, cx, cz, stress, wall):
+    """Add one step's contacts (list order: the sums do not depend on the thread count) to ``stress``
+    and ``wall``.  ci, cj, nx, nz, gap: the step's contacts (j >= N a wall); pn, pt their impulses
+    (N s/m); x_m (N, 2) the intermediate positions (m); rb (N + W,) radii (m, 0 for the walls but
+    glued beads); (cx, cz) the point the torque is taken about (m)."""
     n = x_m.shape[0]
     inv_h = 1.0 / h
-    for b in prange(n):
-        for a in range(j_start[b], j_start[b + 1]):  # b is j of a bead pair: these come first
-            c = _U(j_order[a])
-            if pn[c] == 0.0 and pt[c] == 0.0:
-                continue
-            fx, fz, lx, lz = _force_and_branch(c, _U(ci[c]), _U(b), nx, nz, gap, pn, pt, rb, inv_h)
-            stress[b, XX] += 0.5 * fx * lx
-            stress[b, XZ] += 0.5 * fx * lz
-            stress[b, ZX] += 0.5 * fz * lx
-            stress[b, ZZ] += 0.5 * fz * lz
-        for a in range(i_start[b], i_start[b + 1]):
-            c = _U(a)
-            if pn[c] == 0.0 and pt[c] == 0.0:
-                continue
-            j = _U(cj[c])
-            fx, fz, lx, lz = _force_and_branch(c, _U(b), j, nx, nz, gap, pn, pt, rb, inv_h)
-            if j >= _U(n):
-                stress[b, XX] += fx * lx
-                stress[b, XZ] += fx * lz
-                stress[b, ZX] += fz * lx
-                stress[b, ZZ] += fz * lz
-            else:
+    for c in range(ci.shape[0]):
+        fn = pn[c] * inv_h
+        ft = pt[c] * inv_h
+        if fn == 0.0 and ft == 0.0:
+            continue
+        i = _U(ci[c])
+        j = _U(cj[c])
+        ex = nx[c]
+        ez = nz[c]
+        fx = fn * ex - ft * ez
+        fz = fn * ez + ft * ex
+        length = rb[i] + rb[j] + gap[c]
+        lx = length * ex
+        lz = length * ez
+        if j >= _U(n):
+            stress[i, XX] += fx * lx
+            stress[i, XZ] += fx * lz
+            stress[i, ZX] += fz * lx
+            stress[i, ZZ] += fz * lz
+            wall[WALL_FX] -= fx
+            wall[WALL_FZ] -= fz
+            px = x_m[i, 0] - lx - cx  # the contact point, from the drum centre
+            pz = x_m[i, 1] - lz - cz
+            wall[WALL_TORQUE] += px * (-fz) - pz * (-fx)
+        else:
+            for b in (i, j):
                 stress[b, XX] += 0.5 * fx * lx
                 stress[b, XZ] += 0.5 * fx * lz
                 stress[b, ZX] += 0.5 * fz * lx
                 stress[b, ZZ] += 0.5 * fz * lz
-    for c in range(ci.shape[0]):  # the walls' load, in list order
-        j = _U(cj[c])
-        if j < _U(n) or (pn[c] == 0.0 and pt[c] == 0.0):
-            continue
-        i = _U(ci[c])
-        fx, fz, lx, lz = _force_and_branch(c, i, j, nx, nz, gap, pn, pt, rb, inv_h)
-        wall[WALL_FX] -= fx
-        wall[WALL_FZ] -= fz
-        px = x_m[i, 0] - lx - cx  # the contact point, from the drum centre
-        pz = x_m[i, 1] - lz - cz
-        wall[WALL_TORQUE] += px * (-fz) - pz * (-fx)

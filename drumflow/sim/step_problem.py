@@ -92,8 +92,7 @@ def with_warm_start(p, pn, pt):
     """(C, V) of problem p with the impulses (pn, pt) in the table and applied to the bodies."""
     C = p.C.copy()
     V = p.V.copy()
-    by_bead = _nlgs.index_by_bead(p.ci, p.cj, p.n, _nlgs.bead_index(p.n, p.ci.shape[0]))
-    _nlgs.apply_warm_start(C, _nlgs.ContactList(p.ci, p.cj, pn, pt), _nlgs.Bodies(p.x, V, p.rb, p.im, p.iI), by_bead)
+    _nlgs.apply_warm_start(C, _nlgs.ContactList(p.ci, p.cj, pn, pt), _nlgs.Bodies(p.x, V, p.rb, p.im, p.iI))
     return C, V
 
 
