@@ -160,21 +160,17 @@ def candidate_pairs(x, r, cx, cz, R, alert, cell):
     """
     walls = wall_table_of_drum(cx, cz, R)
     x0, z0, ncx, ncz, width = grid_of((cx - R, cz - R, cx + R, cz + R), cell, 0.0)
-    ci, cj, _ = candidate_pairs_into(x, r, walls, 0.0, x0, z0, ncx, ncz, width, alert, cell,
-                                     np.empty((x.shape[0], _PER_BEAD + 1), np.int64), np.empty((2, 0), np.int64))
-    return ci, cj
+    return candidate_pairs_into(x, r, walls, 0.0, x0, z0, ncx, ncz, width, alert, cell,
+                                np.empty((x.shape[0], _PER_BEAD + 1), np.int64))
 
 
 @njit(cache=True, parallel=True)
-def candidate_pairs_into(x, r, walls, period, x0, z0, ncx, ncz, width, alert, cell, part, pairs):
+def candidate_pairs_into(x, r, walls, period, x0, z0, ncx, ncz, width, alert, cell, part):
     """Bead-bead and bead-wall pairs whose gap is below ``alert`` (m), sorted by (i, j), wall w of
     the table ``walls`` (:func:`wall_gap`) as j = N + w; the grid (x0, z0, ncx, ncz, width) from
     :func:`grid_of`; period (m) of periodic x, 0 for none.  part (N, _PER_BEAD + 1) is scratch
     (reused from one search to the next).  Each bead's partners are searched in parallel (the
-    list does not depend on the thread count).  Returns (ci, cj, pairs): the pairs are written
-    into the rows of ``pairs`` (2, capacity) and ci, cj are views of them; when they do not fit, a
-    new pairs array with room to spare is returned instead (a fresh array of that size costs a page
-    fault per 4 kB at every search)."""
+    list does not depend on the thread count)."""
     n = x.shape[0]
     n_walls = walls.shape[0]
     cell_of, counts, order = _bin_beads(x, x0, z0, ncx, ncz, width, cell, period)
@@ -200,10 +196,8 @@ def candidate_pairs_into(x, r, walls, period, x0, z0, ncx, ncz, width, alert, ce
     for i in range(n):
         start[i + 1] = start[i] + k_of[i] + n_wall[i]
     m = start[n]
-    if m > pairs.shape[1]:
-        pairs = np.empty((2, m + m // 4 + 1024), np.int64)
-    ci = pairs[0, :m]
-    cj = pairs[1, :m]
+    ci = np.empty(m, np.int64)
+    cj = np.empty(m, np.int64)
     for i in prange(n):
         o = start[i]
         for a in range(k_of[i]):
@@ -217,7 +211,7 @@ def candidate_pairs_into(x, r, walls, period, x0, z0, ncx, ncz, width, alert, ce
                     ci[o] = i
                     cj[o] = n + w
                     o += 1
-    return ci, cj, pairs
+    return ci, cj
 
 
 def detect_contacts(x, r, cx, cz, R, alert, cell):

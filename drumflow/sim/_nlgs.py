@@ -846,7 +846,6 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     V0 = np.empty_like(V)
     dom = np.empty(n, np.int64)
     part = np.empty((n, _PER_BEAD + 1), np.int64)  # scratch of the candidate search
-    pairs = np.empty((2, 0), np.int64)  # the candidate pairs' rows, reused from one search to the next
     cand_i, cand_j, x_build, cand_state = verlet.cand_i, verlet.cand_j, verlet.x_build, verlet.state
     prof = p.profile != 0
     # the per-contact arrays of a step live in scratch arrays reused from step to step (fresh
@@ -868,8 +867,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         # while every bead has moved less than skin / 2 from x_build
         if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * p.skin:
             gx0, gz0, ncx, ncz, width = p.grid
-            cand_i, cand_j, pairs = candidate_pairs_into(x_m, rb, p.walls, p.period, gx0, gz0, ncx, ncz, width,
-                                                         p.alert + p.skin, p.cell + p.skin, part, pairs)
+            cand_i, cand_j = candidate_pairs_into(x_m, rb, p.walls, p.period, gx0, gz0, ncx, ncz, width,
+                                                  p.alert + p.skin, p.cell + p.skin, part)
             x_build[:, :] = x_m
             cand_state[0] = 0
             cand_state[1] += 1

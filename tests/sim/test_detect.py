@@ -136,34 +136,3 @@ def test_filter_keeps_the_candidates_order_across_chunks():
     np.testing.assert_array_equal(cj, cand_j[keep])
     np.testing.assert_allclose(gap, d[keep], rtol=0, atol=1e-15)
     np.testing.assert_allclose(np.hypot(nx, nz), 1.0, atol=1e-12)
-
-
-@settings(max_examples=30, deadline=None)
-@given(n=st.integers(1, 80), seed=st.integers(0, 2**31 - 1), cap=st.integers(0, 400))
-def test_candidate_search_reuses_its_pair_buffer_only_when_it_fits(n, seed, cap):
-    """The pairs go into the rows of the buffer given when they fit (the same array comes back, its
-    rows hold the lists), into a new one with room to spare when not; the lists are the same."""
-    from drumflow.sim._detect import _PER_BEAD, candidate_pairs, candidate_pairs_into, grid_of, wall_table_of_drum
-
-    rng = np.random.default_rng(seed)
-    R = 0.03
-    r = rng.uniform(1.5e-3, 1.8e-3, n)
-    rad = np.sqrt(rng.uniform(0, 1, n)) * (R - r)
-    ang = rng.uniform(0, 2 * np.pi, n)
-    x = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
-    alert, cell = 1e-3, 2 * r.max() + 1e-3
-    ci0, cj0 = candidate_pairs(x, r, 0.0, 0.0, R, alert, cell)
-    x0, z0, ncx, ncz, width = grid_of((-R, -R, R, R), cell, 0.0)
-    buf = np.full((2, cap), -7, np.int64)
-    ci, cj, out = candidate_pairs_into(x, r, wall_table_of_drum(0.0, 0.0, R), 0.0, x0, z0, ncx, ncz, width, alert,
-                                       cell, np.empty((n, _PER_BEAD + 1), np.int64), buf)
-    np.testing.assert_array_equal(ci, ci0)
-    np.testing.assert_array_equal(cj, cj0)
-    m = ci0.size
-    if m <= cap:  # (numba hands back arrays as new objects: compare the memory, not the identity)
-        assert out.shape == buf.shape and (cap == 0 or np.shares_memory(out, buf))
-        assert m == 0 or (np.shares_memory(ci, buf) and np.shares_memory(cj, buf))
-        np.testing.assert_array_equal(buf[:, :m], [ci0, cj0])
-        assert (buf[:, m:] == -7).all()  # nothing written past the pairs
-    else:
-        assert out.shape[1] > m and not np.shares_memory(out, buf) and (buf == -7).all()

@@ -121,8 +121,8 @@ def test_wall_contacts_are_bodies_after_the_beads_sorted_after_their_partners():
     r = np.full(2, R_BEAD)
     walls = geo.wall_table()
     x0, z0, ncx, ncz, width = grid_of(geo.box, 5 * R_BEAD, 0.0)
-    ci, cj, _ = candidate_pairs_into(x, r, walls, 0.0, x0, z0, ncx, ncz, width, 1e-4, 5 * R_BEAD,
-                                     np.empty((2, 25), np.int64), np.empty((2, 0), np.int64))
+    ci, cj = candidate_pairs_into(x, r, walls, 0.0, x0, z0, ncx, ncz, width, 1e-4, 5 * R_BEAD,
+                                  np.empty((2, 25), np.int64))
     # bead 0: bead 1, the left wall (body 2 + 0), the left floor (2 + 1); bead 1: the left floor
     assert list(zip(ci, cj)) == [(0, 1), (0, 2), (0, 3), (1, 3)]
     ci, cj, nx, nz, gap = filter_candidates(x, r, 0, 0, 0, 1e-4, ci, cj, walls=walls)
