@@ -41,6 +41,8 @@ def main(argv=None) -> int:
                     help='solver.acceleration, "none" or "anderson" (default: the cached one)')
     ap.add_argument("--profile", action="store_true", help="also report the solver's phase timers (ms per step)")
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin in mean diameters (default: the solver's)")
+    ap.add_argument("--chunk", type=int, default=None,
+                    help="steps per numba call (Solver.CHUNK; default: the solver's); changes the trajectories")
     ap.add_argument("--no-load", action="store_true",
                     help="do not sum the contact load (stress, wall force): the settle and transient phases of a run")
     args = ap.parse_args(argv)
@@ -84,6 +86,8 @@ def main(argv=None) -> int:
             solver.skin = args.skin * d
         if args.no_load:
             solver.measure_load = False
+        if args.chunk is not None:
+            solver.CHUNK = args.chunk
         solver.advance(args.warmup)
         solver.profile = args.profile  # the timers are still zero: the warm-up was not profiled
         rebuilds0 = getattr(solver, "list_rebuilds", -1)
@@ -110,7 +114,7 @@ def main(argv=None) -> int:
         "tolerance": sim.config.solver.tolerance,
         "interleave": getattr(sim.config.solver, "interleave", 1),
         "acceleration": getattr(sim.config.solver, "acceleration", "none"), "skin_d": solver.skin / d,
-        "contact_load": getattr(solver, "measure_load", False),
+        "contact_load": getattr(solver, "measure_load", False), "chunk": solver.CHUNK,
         "ms_per_step": 1e3 * wall / n, "ms_per_step_best": 1e3 * min(walls) / n,
         "ms_per_step_runs": [round(1e3 * w / n, 3) for w in walls],
         "sweeps": sweeps, "contacts": contacts,
