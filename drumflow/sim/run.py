@@ -12,6 +12,7 @@ import json
 import math
 import time as _time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -119,6 +120,17 @@ def _json(value):
     return json.loads(value) if isinstance(value, (str, bytes)) else value
 
 
+@contextmanager
+def _load_off(solver):
+    """The solver's contact load not summed inside (settling, the transient: no frame keeps it), and
+    as it was (the caller's choice) after, also when a step raises."""
+    measured, solver.measure_load = solver.measure_load, False
+    try:
+        yield
+    finally:
+        solver.measure_load = measured
+
+
 class Simulation:
     """One run of the protocol (docs/formats.md, section 2): the drum's, or a silo's or incline's.
 
@@ -204,21 +216,20 @@ class Simulation:
         solver = self.solver
         solver.omega = 0.0
         solver.restore = self.SETTLE_RESTORE
-        measured, solver.measure_load = solver.measure_load, False  # no frame is recorded while settling
         max_steps = int(round(p.settle_time / self.config.solver.dt))
         done = 0
         bar = _bar(self.progress, max_steps, "settle")
-        while done < max_steps:
-            n = min(_SETTLE_CHECK, max_steps - done)
-            solver.advance(n)
-            done += n
-            _update(bar, n, solver)
-            vmax = float(np.sqrt((self.state.velocity**2).sum(axis=1).max()))
-            if vmax < p.settle_speed and done >= 4 * _SETTLE_CHECK:
-                break
+        with _load_off(solver):
+            while done < max_steps:
+                n = min(_SETTLE_CHECK, max_steps - done)
+                solver.advance(n)
+                done += n
+                _update(bar, n, solver)
+                vmax = float(np.sqrt((self.state.velocity**2).sum(axis=1).max()))
+                if vmax < p.settle_speed and done >= 4 * _SETTLE_CHECK:
+                    break
         _close(bar)
         solver.restore = 0.0
-        solver.measure_load = measured
         self.state.velocity[:] = 0.0
         self.state.spin[:] = 0.0
         solver.set_contacts(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0), np.empty(0))
@@ -243,26 +254,25 @@ class Simulation:
         solver = self.solver
         solver.omega = self.config.drum.omega
         if self.phase == "transient":
-            solver.measure_load = False  # no frame is recorded: the contact load would be thrown away
             if self.transient_done == 0:
                 self.rotation_start = self.state.time
             n = self._transient_steps()
             bar = _bar(self.progress, n - self.transient_done, "transient")
-            while self.transient_done < n:
-                k = min(_TRANSIENT_CHUNK, n - self.transient_done)
-                solver.advance(k)
-                self.transient_done += k
-                _update(bar, k, solver)
-                if (self.on_transient_checkpoint is not None and self.transient_done < n
-                        and self.transient_done % TRANSIENT_CHECKPOINT_STEPS == 0):
-                    self.on_transient_checkpoint()
+            with _load_off(solver):
+                while self.transient_done < n:
+                    k = min(_TRANSIENT_CHUNK, n - self.transient_done)
+                    solver.advance(k)
+                    self.transient_done += k
+                    _update(bar, k, solver)
+                    if (self.on_transient_checkpoint is not None and self.transient_done < n
+                            and self.transient_done % TRANSIENT_CHECKPOINT_STEPS == 0):
+                        self.on_transient_checkpoint()
             _close(bar)
             self.phase = "record"
         frames = self.config.protocol.frames
         spf = self.steps_per_frame
         bar = _bar(self.progress, (frames - self.frames_done) * spf, "record")
         st = self.state
-        solver.measure_load = True
         while self.frames_done < frames:
             solver.reset_load()  # the contact load of this frame: the mean over its steps
             # the last step alone, so that its displacement gives the step-averaged velocity

@@ -165,11 +165,10 @@ class ContactProblem:
     def lambda_max(self, iterations=200, seed=0):
         """The largest eigenvalue of D^-1 W (power iteration on the linear part of the map)."""
         x = np.random.default_rng(seed).standard_normal(self.P0.shape)
-        zero = np.zeros_like(self.P0)
+        un0, ut0 = self.relative(self.velocities(self.P0))
         lam = 0.0
         for _ in range(iterations):
             # D^-1 W x: the velocity change of impulses x, seen by the contacts, scaled by D^-1
-            un0, ut0 = self.relative(self.velocities(zero + self.P0))
             un1, ut1 = self.relative(self.velocities(x + self.P0))
             y = np.stack([(un1 - un0) * self.wnn_inv, (ut1 - ut0) * self.wtt_inv], axis=1)
             lam = float(np.sqrt((y * y).sum() / (x * x).sum()))

@@ -60,6 +60,20 @@ def test_the_load_is_summed_only_over_recorded_steps(monkeypatch):
         assert np.isfinite(frame.contact_stress).all() and np.abs(frame.contact_stress).max() > 0.0
 
 
+def test_a_caller_who_turns_the_load_off_keeps_it_off():
+    """Settling and the transient turn the load off and then back to what the caller set: a run whose
+    caller asked for no load sums none, on the recorded steps either."""
+    cfg = with_overrides(preset("quick"), **{"drum.diameter": 0.06, "beads.count": 120, "drum.rpm": 30.0,
+                                            "solver.threads": 1, "protocol.settle_time": 0.2,
+                                            "protocol.transient_turns": 0.02, "protocol.frames": 1,
+                                            "protocol.record_turns": 0.01})
+    sim = simulate(cfg)
+    sim.solver.measure_load = False
+    (frame,) = list(sim)
+    assert not sim.solver.measure_load and sim.solver._load_steps == 0
+    assert np.abs(frame.contact_stress).max() == 0.0
+
+
 def test_momentum_balance_gives_the_wall_force_in_a_flowing_drum():
     sim = _flowing()
     st, s = sim.state, sim.solver
