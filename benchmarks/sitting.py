@@ -10,8 +10,9 @@ a cell and its range.
     python benchmarks/sitting.py benchmarks/.cache/flow_7183_*.npz --trees /tmp/old . \
         --cells 1,1,1 1,2,1 2,2,1 2,2,4 --rounds 4 --out sitting.jsonl
 
-A cell is "threads,domains,interleave" or "threads,domains,interleave,acceleration" (solver.acceleration,
-"none" when left out).  A tree without the interleave (acceleration) setting is timed with its
+A cell is "threads,domains,interleave", "threads,domains,interleave,acceleration" (solver.acceleration,
+"none" when left out) or "threads,domains,interleave,acceleration,lanes" (solver.lanes, 1 when left
+out).  A tree without the interleave (acceleration) setting is timed with its
 own sweep for interleave 1 (acceleration "none") and skipped otherwise.
 """
 
@@ -30,17 +31,19 @@ HERE = Path(__file__).resolve().parent
 
 
 def run_cell(tree: Path, state: str, threads: int, domains: int, interleave: int, steps: int,
-             repeat: int, warmup: int, acceleration: str = "none") -> dict | None:
+             repeat: int, warmup: int, acceleration: str = "none", lanes: int = 1) -> dict | None:
     cmd = [sys.executable, str(HERE / "time_from_cache.py"), state, "--threads", str(threads),
            "--domains", str(domains), "--steps", str(steps), "--repeat", str(repeat), "--warmup", str(warmup)]
     if interleave != 1:
         cmd += ["--interleave", str(interleave)]
     if acceleration != "none":
         cmd += ["--acceleration", acceleration]
+    if lanes != 1:
+        cmd += ["--lanes", str(lanes)]
     env = dict(os.environ, PYTHONPATH=str(tree.resolve()))
     p = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if p.returncode != 0:
-        if "no interleave setting" in p.stderr or "no acceleration setting" in p.stderr:
+        if any(f"no {k} setting" in p.stderr for k in ("interleave", "acceleration", "lanes")):
             return None
         raise SystemExit(f"{tree}: {' '.join(cmd)} failed:\n{p.stderr[-2000:]}")
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -61,30 +64,32 @@ def main(argv=None) -> int:
     cells = []
     for c in args.cells:
         parts = c.split(",")
-        cells.append((int(parts[0]), int(parts[1]), int(parts[2]), parts[3] if len(parts) > 3 else "none"))
+        cells.append((int(parts[0]), int(parts[1]), int(parts[2]), parts[3] if len(parts) > 3 else "none",
+                      int(parts[4]) if len(parts) > 4 else 1))
     runs: dict = {}
     with args.out.open("a") as out:
         for r in range(args.rounds):
             for tree in args.trees:
-                for threads, domains, k, acc in cells:
-                    row = run_cell(tree, args.state, threads, domains, k, args.steps, args.repeat, args.warmup, acc)
+                for threads, domains, k, acc, lanes in cells:
+                    row = run_cell(tree, args.state, threads, domains, k, args.steps, args.repeat, args.warmup, acc,
+                                   lanes)
                     if row is None:
                         continue
-                    row.update(tree=str(tree), round=r, cell=f"{threads},{domains},{k},{acc}")
+                    row.update(tree=str(tree), round=r, cell=f"{threads},{domains},{k},{acc},{lanes}")
                     out.write(json.dumps(row) + "\n")
                     out.flush()
-                    runs.setdefault((str(tree), threads, domains, k, acc), []).append(row)
-                    print(f"round {r} {tree} {threads},{domains},{k},{acc}: {row['ms_per_step_runs']} ms/step, "
+                    runs.setdefault((str(tree), threads, domains, k, acc, lanes), []).append(row)
+                    print(f"round {r} {tree} {threads},{domains},{k},{acc},{lanes}: {row['ms_per_step_runs']} ms/step, "
                           f"{row['sweeps']:.1f} sweeps", file=sys.stderr, flush=True)
-    print("| tree | threads | domains | interleave | acceleration | ms/step, median (range) | sweeps/step | "
+    print("| tree | threads | domains | interleave | acceleration | lanes | ms/step, median (range) | sweeps/step | "
           "ns per contact update |")
-    print("|---|---|---|---|---|---|---|---|")
-    for (tree, threads, domains, k, acc), rows in runs.items():
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (tree, threads, domains, k, acc, lanes), rows in runs.items():
         ms = np.concatenate([r["ms_per_step_runs"] for r in rows])
         sweeps = float(np.mean([r["sweeps"] for r in rows]))
         contacts = float(np.mean([r["contacts"] for r in rows]))
         med = float(np.median(ms))
-        print(f"| {tree} | {threads} | {domains} | {k} | {acc} | {med:.2f} ({ms.min():.2f}-{ms.max():.2f}) | "
+        print(f"| {tree} | {threads} | {domains} | {k} | {acc} | {lanes} | {med:.2f} ({ms.min():.2f}-{ms.max():.2f}) | "
               f"{sweeps:.1f} | {1e6 * med / (sweeps * contacts):.2f} |")
     return 0
 

@@ -39,6 +39,8 @@ def main(argv=None) -> int:
                     help="stretches each domain's sweep alternates between (default: the solver's)")
     ap.add_argument("--acceleration", default=None,
                     help='solver.acceleration, "none" or "anderson" (default: the cached one)')
+    ap.add_argument("--lanes", type=int, default=None,
+                    help="solver.lanes: contacts solved at once by the sweep, 1 or 4 (default: the solver's)")
     ap.add_argument("--profile", action="store_true", help="also report the solver's phase timers (ms per step)")
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin in mean diameters (default: the solver's)")
     ap.add_argument("--chunk", type=int, default=None,
@@ -67,6 +69,11 @@ def main(argv=None) -> int:
         if "interleave" not in known:
             raise SystemExit("--interleave: this source tree's solver has no interleave setting")
         cfg["solver"]["interleave"] = args.interleave
+    if args.lanes is not None:
+        if "lanes" in known:
+            cfg["solver"]["lanes"] = args.lanes
+        elif args.lanes != 1:
+            raise SystemExit("--lanes: this source tree's solver has no lanes setting")
     if args.acceleration is not None:
         if "acceleration" in known:
             cfg["solver"]["acceleration"] = args.acceleration
@@ -113,7 +120,8 @@ def main(argv=None) -> int:
         "source": drumflow.__file__, "threads": args.threads, "domains": args.domains,
         "tolerance": sim.config.solver.tolerance,
         "interleave": getattr(sim.config.solver, "interleave", 1),
-        "acceleration": getattr(sim.config.solver, "acceleration", "none"), "skin_d": solver.skin / d,
+        "acceleration": getattr(sim.config.solver, "acceleration", "none"),
+        "lanes": getattr(sim.config.solver, "lanes", 1), "skin_d": solver.skin / d,
         "contact_load": getattr(solver, "measure_load", False), "chunk": solver.CHUNK,
         "ms_per_step": 1e3 * wall / n, "ms_per_step_best": 1e3 * min(walls) / n,
         "ms_per_step_runs": [round(1e3 * w / n, 3) for w in walls],

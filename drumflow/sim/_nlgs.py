@@ -45,6 +45,16 @@ from ._detect import (
     max_displacement,
     warm_start,
 )
+from ._packets import (
+    LANES,
+    build,
+    nlgs_packets,
+    packet_scratch,
+    packet_starts,
+    pad_velocities,
+    put_back,
+    unpad_velocities,
+)
 from ._stress import add_contact_load
 
 # columns of the contact table C
@@ -115,6 +125,7 @@ StepParams = namedtuple("StepParams", [
     "order",               # ORDER_LIST or ORDER_GRAVITY
     "interleave",          # K: each domain's sweep takes its contacts from K stretches in turn
     "min_stretch",         # ... but from no more stretches than leave each this many contacts
+    "lanes",               # 1: the scalar sweep; 4: four contacts at a time (:mod:`._packets`)
     "profile",             # 1: accumulate the wall time of each phase in the timers array (T_*)
 ])
 #: How the NLGS sweeps and when it stops (StepParams.nlgs).
@@ -572,7 +583,7 @@ def _nlgs_domains_plain(starts, table, bodies, rule):
     return it, err
 
 
-def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch):
+def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, lanes=1):
     """Permutation grouping the contacts by domain (beads split at x = splits), interface last.
 
     Within a group the contacts keep list order (``ORDER_LIST``) or run from the
@@ -580,17 +591,19 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_str
     order in which the weight of the pile is passed down).  With interleave = K > 1
     that order is then cut into equal stretches, taken one contact from each in turn
     (:func:`_interleave`): K of them, or fewer where a stretch would hold less than
-    min_stretch contacts.  Returns (perm, starts), starts of length D + 2.
+    min_stretch contacts (with lanes = 4, a multiple of 4: :func:`_stretches`).  Returns (perm,
+    starts), starts of length D + 2.
     """
     nc = ci.shape[0]
     perm = np.empty(nc, np.int64)
     starts = domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch,
-                               np.empty(x_m.shape[0], np.int64), np.empty(nc, np.int64), perm)
+                               np.empty(x_m.shape[0], np.int64), np.empty(nc, np.int64), perm, lanes)
     return perm, starts
 
 
 @njit(cache=True, parallel=True)
-def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, dom, group, perm):
+def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, dom, group, perm,
+                      lanes=1):
     """:func:`domain_order` into given arrays: dom (beads) and group (contacts) are scratch,
     the permutation goes to perm (as long as ci); returns starts.
 
@@ -640,17 +653,21 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
             perm[starts[g]:starts[g + 1]] = seg[np.argsort(depth, kind="mergesort")]
     if interleave > 1:
         for g in prange(n_dom + 1):
-            k = _stretches(starts[g + 1] - starts[g], interleave, min_stretch)
+            k = _stretches(starts[g + 1] - starts[g], interleave, min_stretch, lanes)
             if k > 1:
                 _interleave(perm[starts[g]:starts[g + 1]], k)
     return starts
 
 
 @njit(cache=True, inline="always")
-def _stretches(n, interleave, min_stretch):
+def _stretches(n, interleave, min_stretch, lanes=1):
     """How many stretches a group of n contacts is interleaved from: ``interleave``, but none
-    shorter than min_stretch contacts (1: swept straight through)."""
-    return max(1, min(interleave, n // max(min_stretch, 1)))
+    shorter than min_stretch contacts (1: swept straight through); with lanes > 1 a multiple of
+    lanes (the packets of :mod:`._packets` take one contact from each of ``lanes`` stretches), or 1."""
+    k = max(1, min(interleave, n // max(min_stretch, 1)))
+    if lanes > 1:
+        k = (k // lanes) * lanes
+    return max(k, 1)
 
 
 @njit(cache=True)
@@ -858,7 +875,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     contact_cap = 0
     work = _step_scratch(0)
     n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 else 0
-    ext = _extrapolation(accelerate, 0, V.shape[0], n_domains)
+    ext = _extrapolation(accelerate, 0, V.shape[0], n_domains if p.lanes != LANES else max(n_domains, 1))
+    packets = packet_scratch(0)
+    V4 = np.empty((V.shape[0] if p.lanes == LANES else 0, 4))  # the velocities as the packet sweeps hold them
     for k in range(n_steps):
         t = _clock(prof)
         predict(bodies, x_m, V0, p)
@@ -886,7 +905,8 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         if nc > contact_cap:
             contact_cap = nc + nc // 4 + 1024
             work = _step_scratch(contact_cap)
-            ext = _extrapolation(accelerate, contact_cap, V.shape[0], n_domains)
+            ext = _extrapolation(accelerate, contact_cap, V.shape[0],
+                                 n_domains if p.lanes != LANES else max(n_domains, 1))
         C = work.C[:nc]
         hits = warm_start(now.i, now.j, prev.i, prev.j, prev.pn, prev.pt, now.pn, now.pt)
         t = _lap(timers, T_WARM, t, prof)
@@ -896,7 +916,25 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         t = _lap(timers, T_APPLY, t, prof)
         perm = work.perm[:nc]
         straight = _stretches(nc, p.interleave, p.min_stretch) == 1
-        if splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
+        if p.lanes == LANES:
+            # four contacts at a time (._packets): the groups of nlgs_domains, each cut into packets
+            starts = domain_order_into(now.i, now.j, x_m, splits, n, p.order, upx, upz, p.interleave,
+                                       p.min_stretch, dom, work.group[:nc], perm, LANES)
+            t = _lap(timers, T_ORDER, t, prof)
+            table = SweepTable(perm=perm, C=work.C_sweep[:nc], i=work.i_sweep[:nc], j=work.j_sweep[:nc])
+            gather(perm, C, now.i, now.j, table.C, table.i, table.j)
+            ps = packet_starts(starts)
+            if ps[-1] > packets.first.shape[0]:
+                packets = packet_scratch(ps[-1] + ps[-1] // 4 + 256)
+            build(starts, ps, table.C, table.i, table.j, bodies, n, packets)
+            t = _lap(timers, T_GATHER, t, prof)
+            _group_beads(dom, ext)
+            pad_velocities(V, V4)
+            it, err = nlgs_packets(ps, nc, packets, Bodies(x=x, V=V4, rb=rb, im=bodies.im, iI=bodies.iI), p.nlgs,
+                                   ext)
+            unpad_velocities(V4, V)
+            put_back(ps[-1], packets, table.C)
+        elif splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
             # one domain in list order: the identity permutation, swept in place
             _identity(perm)
             table = SweepTable(perm=perm, C=C, i=now.i, j=now.j)

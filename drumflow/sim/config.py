@@ -142,6 +142,9 @@ class SolverConfig:
                   impulses (drumflow/sim/_accelerate.py), "none" the plain sweeps; stored only when
                   not "none" (the value of every file written before it existed), so that their
                   config_hash is unchanged and a stored configuration without it reads as "none"
+    lanes       : 4 solves four contacts of the interleaved sweep at once with vector arithmetic
+                  (drumflow/sim/_packets.py; interleave must then be a multiple of 4), 1 one at a
+                  time; the same sweeps but for rounding; stored only when not 1
     """
 
     dt: float = 1.0e-3
@@ -158,11 +161,17 @@ class SolverConfig:
     symmetric: bool = False
     interleave: int = 4
     acceleration: str = "anderson"
+    lanes: int = 1
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
 
     def __post_init__(self):
         _check_fields(self, "solver")
+        if self.lanes not in (1, 4):
+            raise DrumflowError(f"config: solver.lanes = {self.lanes!r} is not allowed: allowed 1 or 4")
+        if self.lanes == 4 and self.interleave % 4 != 0:
+            raise DrumflowError(f"config: solver.interleave = {self.interleave!r} must be a multiple of 4 with "
+                                "solver.lanes = 4 (each packet takes one contact from each of four stretches)")
 
 
 @dataclass(frozen=True)
@@ -292,7 +301,7 @@ class SimConfig:
 
 #: Keys added after files were written, and the value a stored configuration without them was run with:
 #: to_dict leaves them out at that value (a file's config_hash does not change with the key's arrival).
-_ABSENT_MEANS = {("solver", "acceleration"): "none"}
+_ABSENT_MEANS = {("solver", "acceleration"): "none", ("solver", "lanes"): 1}
 #: Keys whose default changed after files that lack them were written: a stored configuration without
 #: the key was run with this value.  Unlike _ABSENT_MEANS, to_dict keeps them (every configuration
 #: written since the key's arrival holds it, and its config_hash with it).

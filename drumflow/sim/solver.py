@@ -152,6 +152,7 @@ class Solver:
         self.order = _nlgs.ORDER_GRAVITY if s.order == "gravity" else _nlgs.ORDER_LIST
         self.symmetric = int(s.symmetric)
         self.interleave = int(s.interleave)
+        self.lanes = int(s.lanes)
         self.accelerate = s.acceleration == "anderson"
         # profile = True: self.timers accumulates the wall time (s) of each phase of a step
         # (a _nlgs.PhaseTimes); off by default (no clock is read)
@@ -329,7 +330,8 @@ class Solver:
             mu_bead=f(m.friction_bead), mu_wall=f(m.friction_wall),
             alert=f(alert), cell=f(cell), nlgs=rule, restore=f(self.restore),
             restore_free=f(self.restore_free), skin=f(self.skin), order=int(self.order),
-            interleave=int(self.interleave), min_stretch=int(self.MIN_STRETCH), profile=int(self.profile))
+            interleave=int(self.interleave), min_stretch=int(self.MIN_STRETCH), lanes=int(self.lanes),
+            profile=int(self.profile))
 
     def _advance(self, n_steps: int) -> None:
         st = self.state

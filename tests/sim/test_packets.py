@@ -1,0 +1,159 @@
+"""The sweep four contacts at a time (solver.lanes = 4): the same Gauss-Seidel sweep as one at a time.
+
+Four contacts that share no bead touch disjoint velocities, so solving them at once (the vector
+code of drumflow.sim._packets) must give what solving them one after the other gives, to rounding;
+packets whose contacts share a bead must be found and solved in order.  Checked on random contact
+tables against the scalar kernels of drumflow.sim._nlgs, and on a pile against lanes = 1.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as hs
+
+from drumflow.sim import Solver, _nlgs, _packets, preset, simulate, with_overrides
+from drumflow.sim.config import SolverConfig
+from drumflow.types import DrumflowError
+
+
+def _random_problem(rng, n_beads, n_walls, nc):
+    """A contact table of nc contacts among n_beads beads and n_walls walls (list order, i < j),
+    with impulses in their cones, and velocities."""
+    ci = rng.integers(0, n_beads, nc)
+    to_wall = (rng.random(nc) < 0.2) & (n_walls > 0)
+    cj = np.where(to_wall, n_beads + rng.integers(0, max(n_walls, 1), nc), rng.integers(0, n_beads, nc))
+    keep = (cj >= n_beads) | (ci < cj)
+    ci, cj = ci[keep].astype(np.int64), cj[keep].astype(np.int64)
+    nc = ci.shape[0]
+    rb = np.concatenate([rng.uniform(1e-3, 2e-3, n_beads), np.zeros(n_walls)])
+    im = np.concatenate([rng.uniform(50.0, 200.0, n_beads), np.zeros(n_walls)])
+    iI = np.concatenate([im[:n_beads] / (0.5 * rb[:n_beads] ** 2), np.zeros(n_walls)])
+    angle = rng.uniform(0.0, 2.0 * np.pi, nc)
+    C = np.zeros((nc, _nlgs.N_COLS))
+    C[:, _nlgs.NX], C[:, _nlgs.NZ] = np.cos(angle), np.sin(angle)
+    wnn = im[ci] + im[cj]
+    wtt = wnn + rb[ci] ** 2 * iI[ci] + rb[cj] ** 2 * iI[cj]
+    C[:, _nlgs.WNN_INV], C[:, _nlgs.WTT_INV] = 1.0 / wnn, 1.0 / wtt
+    C[:, _nlgs.MU] = rng.choice([0.0, 0.4, 0.95], nc)
+    C[:, _nlgs.TARGET] = rng.normal(0.0, 0.01, nc)
+    C[:, _nlgs.WUT] = np.where(cj >= n_beads, rng.normal(0.0, 0.01, nc), 0.0)
+    C[:, _nlgs.PN] = rng.uniform(0.0, 1e-4, nc) * (rng.random(nc) < 0.8)
+    C[:, _nlgs.PT] = C[:, _nlgs.MU] * C[:, _nlgs.PN] * rng.uniform(-1.0, 1.0, nc)
+    V = np.concatenate([rng.normal(0.0, 0.05, (n_beads, 3)), np.zeros((n_walls, 3))])
+    return ci, cj, C, V, rb, im, iI
+
+
+def _packets_of(ci, cj, C, rb, im, iI, n_beads):
+    """The packets of the whole table as one group (and an empty interface)."""
+    starts = np.array([0, ci.shape[0], ci.shape[0]], np.int64)
+    ps = _packets.packet_starts(starts)
+    pk = _packets.packet_scratch(int(ps[-1]))
+    bodies = _nlgs.Bodies(x=None, V=None, rb=rb, im=im, iI=iI)
+    _packets.build(starts, ps, C, ci, cj, bodies, n_beads, pk)
+    return ps, pk
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=hs.integers(0, 2**31), n_beads=hs.integers(2, 400), n_walls=hs.integers(0, 3),
+       nc=hs.integers(1, 120), extrapolated=hs.booleans(), backward=hs.booleans(), velocity=hs.booleans())
+def test_packet_sweep_is_the_scalar_sweep_in_the_same_order(seed, n_beads, n_walls, nc, extrapolated, backward,
+                                                            velocity):
+    """Three sweeps over random tables (packets sharing beads among them): the same velocities,
+    impulses and sums as drumflow.sim._nlgs._sweep_extrapolated visiting the contacts in order."""
+    rng = np.random.default_rng(seed)
+    ci, cj, C, V, rb, im, iI = _random_problem(rng, n_beads, n_walls, nc)
+    nc = ci.shape[0]
+    if nc == 0:
+        return
+    _compare_sweeps(ci, cj, C, V, rb, im, iI, n_beads, extrapolated, backward, velocity)
+
+
+def test_packet_sweep_with_mostly_vector_packets():
+    """A sparse table: most packets are solved as vectors, and still as the scalar sweep."""
+    rng = np.random.default_rng(7)
+    ci, cj, C, V, rb, im, iI = _random_problem(rng, 4000, 2, 400)
+    ps, pk = _packets_of(ci, cj, C, rb, im, iI, 4000)
+    assert (pk.real[:ps[-1]] == 0).mean() > 0.8
+    for extrapolated in (False, True):
+        _compare_sweeps(ci, cj, C, V, rb, im, iI, 4000, extrapolated, False, True)
+
+
+def _compare_sweeps(ci, cj, C, V, rb, im, iI, n_beads, extrapolated, backward, velocity):
+    nc = ci.shape[0]
+    ps, pk = _packets_of(ci, cj, C, rb, im, iI, n_beads)
+    Vs, Cs = V.copy(), C.copy()
+    Vp = np.zeros((V.shape[0], 4))
+    _packets.pad_velocities(V, Vp)
+    fd = np.zeros((nc, 4))
+    gamma = -0.7 if extrapolated else 0.0
+    for _ in range(3):
+        if extrapolated:
+            s_ref = _nlgs._sweep_extrapolated(0, nc, backward, ci, cj, Cs, Vs, rb, im, iI, 1.0, velocity, gamma, fd)
+        else:
+            s_ref = _nlgs._sweep_velocity(0, nc, backward, ci, cj, Cs, Vs, rb, im, iI, 1.0) + (0.0, 0.0)
+        s_pk = _packets._sweep_packets(ps[0], ps[1], backward, pk, Vp, 1.0, velocity, gamma, extrapolated)
+        scale = np.abs(np.array(s_ref)).max() + 1e-300
+        np.testing.assert_allclose(np.array(s_pk)[[0, 1, 3, 4]], np.array(s_ref)[[0, 1, 3, 4]], rtol=1e-9,
+                                   atol=1e-12 * scale)
+        if velocity:
+            np.testing.assert_allclose(s_pk[2], s_ref[2], rtol=1e-9, atol=1e-12 * scale)
+    Cp = C.copy()
+    _packets.put_back(int(ps[-1]), pk, Cp)
+    np.testing.assert_allclose(Vp[:, :3], Vs, rtol=0, atol=1e-12 * (np.abs(Vs).max() + 1e-30))
+    np.testing.assert_allclose(Cp[:, _nlgs.PN:], Cs[:, _nlgs.PN:], rtol=0,
+                               atol=1e-12 * (np.abs(Cs[:, _nlgs.PN:]).max() + 1e-30))
+
+
+def test_packets_sharing_a_bead_are_found_and_walls_may_be_shared():
+    n = 10  # beads 0..9, walls 10, 11
+    ci = np.array([0, 2, 4, 6,   0, 2, 4, 0,   1, 3, 5, 7,   1, 3], np.int64)
+    cj = np.array([1, 3, 5, 10,  1, 3, 5, 9,   10, 10, 11, 11, 2, 4], np.int64)
+    nc = ci.shape[0]
+    C = np.zeros((nc, _nlgs.N_COLS))
+    rb, im, iI = np.ones(12), np.ones(12), np.ones(12)
+    ps, pk = _packets_of(ci, cj, C, rb, im, iI, n)
+    assert ps.tolist() == [0, 4, 4]
+    # disjoint beads: a vector packet; bead 0 twice: lane by lane; walls shared only: a vector packet;
+    # the last two contacts: a short packet, lane by lane
+    assert pk.real[:4].tolist() == [0, 4, 0, 2]
+    assert pk.first[:4].tolist() == [0, 4, 8, 12]
+
+
+def test_lanes_must_be_one_or_four_and_interleave_a_multiple_of_four():
+    with pytest.raises(DrumflowError, match="solver.lanes"):
+        SolverConfig(lanes=2)
+    with pytest.raises(DrumflowError, match="solver.interleave = 6 must be a multiple of 4"):
+        SolverConfig(lanes=4, interleave=6)
+    assert SolverConfig(lanes=4, interleave=8).lanes == 4
+
+
+def _pile(**over):
+    return with_overrides(preset("quick"), **{
+        "drum.diameter": 0.05, "drum.rpm": 10.0, "beads.count": 120, "protocol.settle_time": 0.2,
+        "protocol.transient_turns": 0.05, "protocol.record_turns": 0.02, "protocol.frames": 2,
+        "solver.domains": 2, **over})
+
+
+@pytest.fixture
+def short_stretches(monkeypatch):
+    """Let a small drum's sweep be interleaved (it is not with the default stretch floor)."""
+    monkeypatch.setattr(Solver, "MIN_STRETCH", 16)
+
+
+def test_lanes_four_is_thread_independent_and_follows_lanes_one(short_stretches):
+    """A pile run with lanes = 4 on 1 and 2 threads gives the same bits; against lanes = 1 it
+    differs by rounding only over a few steps at a tight tolerance."""
+    import numba
+
+    runs = {}
+    cases = [(4, 1), (1, 1)] + ([(4, 2)] if numba.config.NUMBA_NUM_THREADS >= 2 else [])
+    for lanes, threads in cases:
+        sim = simulate(_pile(**{"solver.lanes": lanes, "solver.threads": threads, "solver.tolerance": 1e-10,
+                                "solver.max_iterations": 20_000, "solver.interleave": 4,
+                                "protocol.settle_time": 0.02}))
+        sim.settle()
+        runs[lanes, threads] = sim.state
+    if (4, 2) in runs:
+        np.testing.assert_array_equal(runs[4, 1].position, runs[4, 2].position)
+        np.testing.assert_array_equal(runs[4, 1].velocity, runs[4, 2].velocity)
+    d = 2.0 * runs[1, 1].radius.mean()
+    np.testing.assert_allclose(runs[4, 1].position, runs[1, 1].position, rtol=0, atol=1e-6 * d)
