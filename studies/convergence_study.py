@@ -54,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--interleave", type=int, default=None, help="solver.interleave (default: the preset's)")
     ap.add_argument("--acceleration", choices=["none", "anderson"], default=None,
                     help="solver.acceleration (default: the preset's)")
+    ap.add_argument("--lanes", type=int, choices=[1, 4], default=None,
+                    help="solver.lanes (default: the preset's)")
     ap.add_argument("--criterion", choices=["impulse", "velocity"], default="impulse",
                     help="NLGS stopping rule; with 'velocity' the settings' tolerance is solver.velocity_tolerance")
     ap.add_argument("--out", type=Path, required=True)
@@ -66,7 +68,8 @@ def main(argv=None) -> int:
         "drum.rpm": args.rpm, "protocol.transient_turns": args.transient_turns,
         "protocol.record_turns": args.record_turns, "protocol.frames": args.frames,
         "solver.threads": args.threads, "solver.domains": args.domains,
-        "solver.interleave": args.interleave, "solver.acceleration": args.acceleration})
+        "solver.interleave": args.interleave, "solver.acceleration": args.acceleration,
+        "solver.lanes": args.lanes})
     try:
         settings = [(float(a), float(b), int(c)) for a, b, c in (x.split(",") for x in args.settings)]
     except ValueError:
@@ -79,6 +82,7 @@ def main(argv=None) -> int:
                                       "seed": seed})
         tag = "vtol" if args.criterion == "velocity" else "tol"
         acc = "" if cfg.solver.acceleration == "none" else f"_{cfg.solver.acceleration}"
+        acc += "" if cfg.solver.lanes == 1 else f"_lanes{cfg.solver.lanes}"
         path = args.out / f"{args.preset}_rpm{args.rpm:g}_dt{dt:g}_{tag}{tol:g}{acc}_seed{seed}.h5"
         print(f"== dt {dt:g} s, tolerance {tol:g}, seed {seed}: {path}", file=sys.stderr, flush=True)
         rows.append(run_one(cfg, path))

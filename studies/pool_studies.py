@@ -29,11 +29,14 @@ KEYS = ("theta_deg", "flowing_thickness_d", "max_surface_speed", "mean_T_flowing
 
 
 def _group(row) -> str:
-    """'criterion,dt,tolerance,domains,interleave', and ',ACCELERATION' when the run used one."""
+    """'criterion,dt,tolerance,domains,interleave', ',ACCELERATION' when the run used one, and
+    ',lanesL' when the sweep solved L contacts at once (solver.lanes)."""
     key = ",".join(str(x) for x in (row.get("criterion", "impulse"), row["dt"], row["tolerance"],
                                      row.get("domains", 1), row.get("interleave", 1)))
     acceleration = row.get("acceleration", "none")  # rows written before the field ran none
-    return key if acceleration == "none" else f"{key},{acceleration}"
+    key = key if acceleration == "none" else f"{key},{acceleration}"
+    lanes = row.get("lanes", 1)  # rows written before the field ran one at a time
+    return key if lanes == 1 else f"{key},lanes{lanes}"
 
 
 def main(argv=None) -> int:

@@ -57,7 +57,7 @@ def run_one(cfg, path: Path) -> dict:
         "dt": s.dt, "seed": cfg.seed, "criterion": s.criterion,
         "tolerance": s.velocity_tolerance if s.criterion == "velocity" else s.tolerance,
         "domains": s.domains, "interleave": s.interleave, "acceleration": s.acceleration,
-        "mean_sweeps": summary["mean_iterations"], "capped_steps": summary["capped_steps"],
+        "lanes": getattr(s, "lanes", 1), "mean_sweeps": summary["mean_iterations"], "capped_steps": summary["capped_steps"],
         "max_overlap_over_d": summary["max_overlap_over_d"],
         "mean_overlap_over_d": summary.get("mean_overlap_over_d"),
         "mean_contacts": summary["mean_contacts"],
