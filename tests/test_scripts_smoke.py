@@ -194,6 +194,13 @@ def test_cached_step_benchmarks(state, capsys, numba_threads):
         [state, "--steps", "3", "--warmup", "1", "--domains", "2", "--interleave", "4", "--profile"]) == 0
     (timed,) = _json_lines(capsys.readouterr().out)
     assert timed["interleave"] == 4 and "nlgs" in timed["profile_ms_per_step_last_run"]
+    assert _script("benchmarks", "time_from_cache").main(
+        [state, "--steps", "3", "--warmup", "1", "--domains", "2", "--interleave", "4", "--lanes", "4"]) == 0
+    (timed,) = _json_lines(capsys.readouterr().out)
+    assert timed["lanes"] == 4 and timed["sweeps"] > 0
+    assert _script("benchmarks", "packet_sweep").main([state, "--sweeps", "2", "--repeat", "1"]) == 0
+    (packets,) = _json_lines(capsys.readouterr().out)
+    assert packets["packets"] > 0 and packets["packets_ns_per_update"] > 0
 
 
 def test_thread_probe(capsys, numba_threads):

@@ -168,7 +168,7 @@ class SolverConfig:
     def __post_init__(self):
         _check_fields(self, "solver")
         if self.lanes not in (1, 4):
-            raise DrumflowError(f"config: solver.lanes = {self.lanes!r} is not allowed: allowed 1 or 4")
+            raise DrumflowError(f"config: solver.lanes = {self.lanes!r} is not allowed: allowed 1, 4")
         if self.lanes == 4 and self.interleave % 4 != 0:
             raise DrumflowError(f"config: solver.interleave = {self.interleave!r} must be a multiple of 4 with "
                                 "solver.lanes = 4 (each packet takes one contact from each of four stretches)")

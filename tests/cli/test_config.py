@@ -91,12 +91,16 @@ def test_the_allowed_range_in_the_comment_is_the_one_enforced(key):
         return
     if m is None:  # a key with named choices: each is accepted, anything else refused naming the key
         choices = re.search(r"allowed (.+)$", KEYS[key]).group(1).split(", ")
-        values = [{"true": True, "false": False}.get(c, c) for c in choices]
+        values = [{"true": True, "false": False}.get(c, int(c) if c.isdigit() else c) for c in choices]
         assert len(values) >= 2, key
         for value in values:
             config_from_dict(_set(key, value), base)
         with pytest.raises(DrumflowError, match=re.escape(key)):
             config_from_dict(_set(key, 3.5 if isinstance(values[0], bool) else "no such choice"), base)
+        if isinstance(values[0], int) and not isinstance(values[0], bool):  # integer choices: a number between
+            between = next(v for v in range(min(values), max(values)) if v not in values)
+            with pytest.raises(DrumflowError, match=re.escape(key)):
+                config_from_dict(_set(key, between), base)
         return
     lo_open, lo, hi, hi_open = m.group(1) == "(", float(m.group(2)), float(m.group(3)), m.group(4) == ")"
     if key == "beads.fill":  # derived from count: read from the config, not its section
