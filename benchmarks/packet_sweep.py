@@ -25,7 +25,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("state", help="a flowing state cached by bench_sim.py (.npz)")
     ap.add_argument("--sweeps", type=int, default=40, help="sweeps per call (the default solver needs about 39)")
-    ap.add_argument("--interleave", type=int, nargs="+", default=[4], help="stretches (multiples of 4)")
+    ap.add_argument("--interleave", type=int, nargs="+", default=[4], help="stretches (4 or more for vector packets)")
     ap.add_argument("--plain", action="store_true", help="the plain sweeps instead of the extrapolated ones")
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args(argv)
@@ -63,13 +63,13 @@ def main(argv=None) -> int:
     extrapolated = not args.plain
     for k in args.interleave:
         perm, starts = _nlgs.domain_order(p.ci, p.cj, p.x_m, np.empty(0), p.n, _nlgs.ORDER_LIST, 0.0, 1.0, k,
-                                          p.solver.MIN_STRETCH, _packets.LANES)
+                                          p.solver.MIN_STRETCH)
         Cp, cip, cjp = np.empty_like(C0), np.empty_like(p.ci), np.empty_like(p.cj)
         _nlgs.gather(perm, C0, p.ci, p.cj, Cp, cip, cjp)
         ps = _packets.packet_starts(starts)
         nb = int(ps[-1])
         pk0 = _packets.packet_scratch(nb)
-        _packets.build(starts, ps, Cp, cip, cjp, bodies, p.n, pk0)
+        _packets.build(starts, ps, np.arange(cip.shape[0]), Cp, cip, cjp, bodies, p.n, pk0)
         fd = np.zeros((cip.shape[0], 4))
 
         def padded(V):
@@ -102,7 +102,7 @@ def main(argv=None) -> int:
                     times[name].append(time.perf_counter() - t0)
         updates = args.sweeps * cip.shape[0]
         res = {"machine": f"{platform.processor() or platform.machine()}, 1 thread", "interleave": k,
-               "stretches": int(_nlgs._stretches(cip.shape[0], k, p.solver.MIN_STRETCH, _packets.LANES)),
+               "stretches": int(_nlgs._stretches(cip.shape[0], k, p.solver.MIN_STRETCH)),
                "sweep": "extrapolated" if extrapolated else "plain", "contacts": int(cip.shape[0]),
                "packets": nb, "packets_lane_by_lane": int((pk0.real[:nb] > 0).sum()), "max_rel_diff_V": rel}
         for name, t in times.items():

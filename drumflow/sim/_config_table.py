@@ -121,7 +121,7 @@ CONFIG_KEYS: dict[str, Key] = {
                                     "impulses (Anderson acceleration with a history of one; about half the sweeps, "
                                     'docs/results.md 3d), or "none", the plain sweeps', choices=("none", "anderson")),
     "solver.lanes": Key(int, "contacts solved at once by the sweep: 1, or 4 (vector arithmetic on four contacts "
-                             "of four stretches, the same sweep but for rounding; interleave a multiple of 4)",
+                             "of four stretches, interleave 4 or more; the same sweep but for rounding)",
                         lo=1, hi=4, allowed="1, 4"),
     "solver.guard_overlap": Key(float, "the run stops when an overlap or a bead's exit through the wall exceeds "
                                        "this fraction of d_min", **_FRACTION),

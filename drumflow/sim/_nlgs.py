@@ -583,7 +583,7 @@ def _nlgs_domains_plain(starts, table, bodies, rule):
     return it, err
 
 
-def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, lanes=1):
+def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch):
     """Permutation grouping the contacts by domain (beads split at x = splits), interface last.
 
     Within a group the contacts keep list order (``ORDER_LIST``) or run from the
@@ -591,19 +591,17 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_str
     order in which the weight of the pile is passed down).  With interleave = K > 1
     that order is then cut into equal stretches, taken one contact from each in turn
     (:func:`_interleave`): K of them, or fewer where a stretch would hold less than
-    min_stretch contacts (with lanes = 4, a multiple of 4: :func:`_stretches`).  Returns (perm,
-    starts), starts of length D + 2.
+    min_stretch contacts.  Returns (perm, starts), starts of length D + 2.
     """
     nc = ci.shape[0]
     perm = np.empty(nc, np.int64)
     starts = domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch,
-                               np.empty(x_m.shape[0], np.int64), np.empty(nc, np.int64), perm, lanes)
+                               np.empty(x_m.shape[0], np.int64), np.empty(nc, np.int64), perm)
     return perm, starts
 
 
 @njit(cache=True, parallel=True)
-def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, dom, group, perm,
-                      lanes=1):
+def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, dom, group, perm):
     """:func:`domain_order` into given arrays: dom (beads) and group (contacts) are scratch,
     the permutation goes to perm (as long as ci); returns starts.
 
@@ -653,21 +651,17 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
             perm[starts[g]:starts[g + 1]] = seg[np.argsort(depth, kind="mergesort")]
     if interleave > 1:
         for g in prange(n_dom + 1):
-            k = _stretches(starts[g + 1] - starts[g], interleave, min_stretch, lanes)
+            k = _stretches(starts[g + 1] - starts[g], interleave, min_stretch)
             if k > 1:
                 _interleave(perm[starts[g]:starts[g + 1]], k)
     return starts
 
 
 @njit(cache=True, inline="always")
-def _stretches(n, interleave, min_stretch, lanes=1):
+def _stretches(n, interleave, min_stretch):
     """How many stretches a group of n contacts is interleaved from: ``interleave``, but none
-    shorter than min_stretch contacts (1: swept straight through); with lanes > 1 a multiple of
-    lanes (the packets of :mod:`._packets` take one contact from each of ``lanes`` stretches), or 1."""
-    k = max(1, min(interleave, n // max(min_stretch, 1)))
-    if lanes > 1:
-        k = (k // lanes) * lanes
-    return max(k, 1)
+    shorter than min_stretch contacts (1: swept straight through)."""
+    return max(1, min(interleave, n // max(min_stretch, 1)))
 
 
 @njit(cache=True)
@@ -917,23 +911,23 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         perm = work.perm[:nc]
         straight = _stretches(nc, p.interleave, p.min_stretch) == 1
         if p.lanes == LANES:
-            # four contacts at a time (._packets): the groups of nlgs_domains, each cut into packets
+            # four contacts at a time (._packets): the order and groups of nlgs_domains, cut into packets
             starts = domain_order_into(now.i, now.j, x_m, splits, n, p.order, upx, upz, p.interleave,
-                                       p.min_stretch, dom, work.group[:nc], perm, LANES)
+                                       p.min_stretch, dom, work.group[:nc], perm)
             t = _lap(timers, T_ORDER, t, prof)
-            table = SweepTable(perm=perm, C=work.C_sweep[:nc], i=work.i_sweep[:nc], j=work.j_sweep[:nc])
-            gather(perm, C, now.i, now.j, table.C, table.i, table.j)
             ps = packet_starts(starts)
             if ps[-1] > packets.first.shape[0]:
                 packets = packet_scratch(ps[-1] + ps[-1] // 4 + 256)
-            build(starts, ps, table.C, table.i, table.j, bodies, n, packets)
+            build(starts, ps, perm, C, now.i, now.j, bodies, n, packets)  # the packets take the sweep order
+            pad_velocities(V, V4)
             t = _lap(timers, T_GATHER, t, prof)
             _group_beads(dom, ext)
-            pad_velocities(V, V4)
             it, err = nlgs_packets(ps, nc, packets, Bodies(x=x, V=V4, rb=rb, im=bodies.im, iI=bodies.iI), p.nlgs,
                                    ext)
             unpad_velocities(V4, V)
-            put_back(ps[-1], packets, table.C)
+            put_back(ps[-1], packets, perm, C)  # the impulses into the list-ordered table, which finish reads
+            _identity(work.group[:nc])
+            table = SweepTable(perm=work.group[:nc], C=C, i=now.i, j=now.j)
         elif splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
             # one domain in list order: the identity permutation, swept in place
             _identity(perm)

@@ -1,20 +1,23 @@
 """Numba kernels: the NLGS sweep four contacts at a time, with SIMD arithmetic (``solver.lanes = 4``).
 
-The interleaved sweep (``solver.interleave`` = K, a multiple of 4) takes each domain's contacts from
-K stretches of its order in turn, so four consecutive contacts of the sweep come from four stretches
-far apart in the pile and almost never share a bead.  Such four form a *packet*: their local solves
+The interleaved sweep (``solver.interleave`` = K) takes each domain's contacts from K stretches of its
+order in turn, so with K >= 4 four consecutive contacts of the sweep come from four stretches far
+apart in the pile and almost never share a bead.  Such four form a *packet*: their local solves
 (:func:`drumflow.sim._nlgs._local_solve`, the same contact law) read and write disjoint bodies, so
 solving them at once is the same Gauss-Seidel sweep as solving them one after the other.  The packet's
 arithmetic runs on <4 x double> vectors: numba does not vectorise the scalar sweep (each update reads
-the bodies the last one wrote), so :func:`_packet_solve` writes the LLVM vector code itself.  A packet
-whose contacts do share a bead (a few per thousand, where stretches meet), or that is short at the
-end of a group, is solved lane by lane in order, in scalar code: the sweep stays the Gauss-Seidel
-sweep of the interleaved order, whatever the packets.
+the bodies the last one wrote), so :func:`_make_packet_solve` writes the LLVM vector code itself.  A
+packet whose contacts do share a bead (a few per thousand, where stretches meet; nearly all of a
+group swept straight through), or that is short at the end of a group, is solved lane by lane in
+order, in scalar code: the sweep stays the Gauss-Seidel sweep of the same order as ``lanes = 1``,
+whatever the packets.
 
 Results depend on the lanes only through rounding: the vector code neither fuses multiplications
-into additions nor reorders sums as the scalar kernel's fast-math may, so a run with lanes = 4
-follows the statistics of lanes = 1, not its bits (the paired-packing test decides the default,
-docs/results/convergence.md 2c).
+into additions nor reorders sums as the scalar kernel's fast-math may, and sums its packets' terms
+lane by lane, so a run with lanes = 4 follows the statistics of lanes = 1, not its bits (the
+paired-packing test decides the default, docs/results/convergence.md 2c).  The clamps use LLVM's
+maxnum / minnum, which turn a NaN impulse into 0 where the scalar code keeps it; the velocities of a
+NaN step are NaN either way, and the run's guard stops it.
 
 Layout: a packet is one row of a (packets, COLS, 4) table, column k of its four lanes contiguous (one
 vector load), with the bodies' constants copied in (they do not change within a step), so that only
@@ -30,6 +33,7 @@ import numpy as np
 from llvmlite import ir
 from numba import njit, prange, types
 from numba.core import cgutils
+from numba.core.errors import TypingError
 from numba.extending import intrinsic, overload
 
 from ._accelerate import coefficient, step_beads, step_velocities
@@ -71,9 +75,10 @@ def packet_starts(starts):
 
 
 @njit(cache=True, parallel=True)
-def build(starts, ps, C, ci, cj, bodies, n, pk):
-    """Fill the packets pk (:data:`Packets`) from the sweep-ordered table (C, ci, cj) grouped at starts,
-    packets ps (:func:`packet_starts`); n beads (rows n.. are walls, never changed by a sweep)."""
+def build(starts, ps, perm, C, ci, cj, bodies, n, pk):
+    """Fill the packets pk (:data:`Packets`) of the sweep order perm (sweep position a is contact
+    perm[a] of the list-ordered table C, ci, cj), grouped at starts, packets ps (:func:`packet_starts`);
+    n beads (rows n.. are walls, never changed by a sweep)."""
     rb, im, iI = bodies.rb, bodies.im, bodies.iI
     table, pi, pj, first, real = pk.table, pk.i, pk.j, pk.first, pk.real
     ng = starts.shape[0] - 1
@@ -84,12 +89,12 @@ def build(starts, ps, C, ci, cj, bodies, n, pk):
             first[b] = a0
             count = min(LANES, hi - a0)
             for q in range(LANES):
-                a = a0 + q
                 if q < count:
-                    i = _U(ci[a])
-                    j = _U(cj[a])
+                    c = _U(perm[a0 + q])
+                    i = _U(ci[c])
+                    j = _U(cj[c])
                     for k in range(_C_COLS):
-                        table[b, k, q] = C[a, k]
+                        table[b, k, q] = C[c, k]
                     table[b, K_RI, q] = rb[i]
                     table[b, K_RJ, q] = rb[j]
                     table[b, K_MI, q] = im[i]
@@ -136,14 +141,16 @@ def unpad_velocities(V4, V):
 
 
 @njit(cache=True, parallel=True)
-def put_back(ps_end, pk, C):
-    """The packets' impulses back into the sweep-ordered table C (column 7, 8: P_n, P_t)."""
+def put_back(ps_end, pk, perm, C):
+    """The packets' impulses back into the list-ordered table C (columns P_n, P_t of contact
+    perm[a] for sweep position a)."""
     table, first, real = pk.table, pk.first, pk.real
     for b in prange(ps_end):
         count = LANES if real[b] == 0 else real[b]
         for q in range(count):
-            C[first[b] + q, K_PN] = table[b, K_PN, q]
-            C[first[b] + q, K_PT] = table[b, K_PT, q]
+            c = _U(perm[first[b] + q])
+            C[c, K_PN] = table[b, K_PN, q]
+            C[c, K_PT] = table[b, K_PT, q]
 
 
 # ---- the vector solve of one packet (LLVM <4 x double>) ----
@@ -165,6 +172,15 @@ def _make_packet_solve(extrapolated: bool, velocity: bool):
 
     @intrinsic
     def packet_solve(typingctx, P, b, ii, jj, V, relax, gamma, acc):
+        # the code below reads the arrays' memory by hand: refuse any other layout at typing time
+        arrays = ((P, 3, types.float64), (ii, 2, types.int64), (jj, 2, types.int64), (V, 2, types.float64),
+                  (acc, 2, types.float64))
+        if not all(isinstance(a, types.Array) and a.ndim == nd and a.layout == "C" and a.dtype == dt
+                   for a, nd, dt in arrays):
+            raise TypingError("packet_solve: P (float64, 3-D), ii, jj (int64, 2-D), V, acc (float64, 2-D), "
+                              "all C-contiguous")
+        if not (isinstance(b, types.Integer) and relax == types.float64 and gamma == types.float64):
+            raise TypingError("packet_solve: b an integer, relax and gamma float64")
         sig = types.void(P, b, ii, jj, V, relax, gamma, acc)
 
         def codegen(context, builder, signature, args):
@@ -284,7 +300,7 @@ _solve_extrapolated = _make_packet_solve(True, False)
 _solve_extrapolated_velocity = _make_packet_solve(True, True)
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, inline="always")
 def _lane_solve(P, b, q, ii, jj, V, relax, gamma, extrapolated):
     """Lane q of packet b solved alone, in scalar code (the packet's lanes share a bead or some are
     empty); the same arithmetic as the vector solve.  Returns (dPn, dPt, Pn, Pt, sa, sb)."""

@@ -142,9 +142,10 @@ class SolverConfig:
                   impulses (drumflow/sim/_accelerate.py), "none" the plain sweeps; stored only when
                   not "none" (the value of every file written before it existed), so that their
                   config_hash is unchanged and a stored configuration without it reads as "none"
-    lanes       : 4 solves four contacts of the interleaved sweep at once with vector arithmetic
-                  (drumflow/sim/_packets.py; interleave must then be a multiple of 4), 1 one at a
-                  time; the same sweeps but for rounding; stored only when not 1
+    lanes       : 4 solves four consecutive contacts of the sweep at once with vector arithmetic
+                  where they share no bead (drumflow/sim/_packets.py: those of an order interleaved
+                  from 4 or more stretches), 1 one at a time; the same sweep order, the same
+                  results but for rounding; stored only when not 1
     """
 
     dt: float = 1.0e-3
@@ -169,9 +170,6 @@ class SolverConfig:
         _check_fields(self, "solver")
         if self.lanes not in (1, 4):
             raise DrumflowError(f"config: solver.lanes = {self.lanes!r} is not allowed: allowed 1, 4")
-        if self.lanes == 4 and self.interleave % 4 != 0:
-            raise DrumflowError(f"config: solver.interleave = {self.interleave!r} must be a multiple of 4 with "
-                                "solver.lanes = 4 (each packet takes one contact from each of four stretches)")
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as hs
 
-from drumflow.sim import Solver, _nlgs, _packets, preset, simulate, with_overrides
+from drumflow.sim import Solver, _accelerate, _nlgs, _packets, preset, simulate, with_overrides
 from drumflow.sim.config import SolverConfig
 from drumflow.types import DrumflowError
 
@@ -48,7 +48,7 @@ def _packets_of(ci, cj, C, rb, im, iI, n_beads):
     ps = _packets.packet_starts(starts)
     pk = _packets.packet_scratch(int(ps[-1]))
     bodies = _nlgs.Bodies(x=None, V=None, rb=rb, im=im, iI=iI)
-    _packets.build(starts, ps, C, ci, cj, bodies, n_beads, pk)
+    _packets.build(starts, ps, np.arange(ci.shape[0]), C, ci, cj, bodies, n_beads, pk)
     return ps, pk
 
 
@@ -97,7 +97,7 @@ def _compare_sweeps(ci, cj, C, V, rb, im, iI, n_beads, extrapolated, backward, v
         if velocity:
             np.testing.assert_allclose(s_pk[2], s_ref[2], rtol=1e-9, atol=1e-12 * scale)
     Cp = C.copy()
-    _packets.put_back(int(ps[-1]), pk, Cp)
+    _packets.put_back(int(ps[-1]), pk, np.arange(nc), Cp)
     np.testing.assert_allclose(Vp[:, :3], Vs, rtol=0, atol=1e-12 * (np.abs(Vs).max() + 1e-30))
     np.testing.assert_allclose(Cp[:, _nlgs.PN:], Cs[:, _nlgs.PN:], rtol=0,
                                atol=1e-12 * (np.abs(Cs[:, _nlgs.PN:]).max() + 1e-30))
@@ -118,12 +118,75 @@ def test_packets_sharing_a_bead_are_found_and_walls_may_be_shared():
     assert pk.first[:4].tolist() == [0, 4, 8, 12]
 
 
-def test_lanes_must_be_one_or_four_and_interleave_a_multiple_of_four():
-    with pytest.raises(DrumflowError, match="solver.lanes"):
+def test_lanes_must_be_one_or_four():
+    with pytest.raises(DrumflowError, match="solver.lanes = 2 is not allowed: allowed 1, 4"):
         SolverConfig(lanes=2)
-    with pytest.raises(DrumflowError, match="solver.interleave = 6 must be a multiple of 4"):
-        SolverConfig(lanes=4, interleave=6)
-    assert SolverConfig(lanes=4, interleave=8).lanes == 4
+    assert SolverConfig(lanes=4, interleave=6).lanes == 4
+
+
+def _grouped_problem(rng, n_beads=600, nc=1500):
+    """A table of local contacts (j a few beads after i, or a wall; the last wall a glued bead with a
+    radius) in the groups of drumflow.sim._nlgs.nlgs_domains: beads below n_beads / 2 in domain 0,
+    the others in domain 1, contacts between the two in the interface; each group interleaved from 4
+    stretches.  Returns the table in sweep order, the bodies, starts and the beads' domains."""
+    ci, cj, C, V, rb, im, iI = _random_problem(rng, n_beads, 3, nc)
+    near = cj < n_beads
+    cj[near] = np.minimum(ci[near] + rng.integers(1, 6, near.sum()), n_beads - 1)
+    keep = (cj >= n_beads) | (ci < cj)
+    ci, cj, C = ci[keep], cj[keep], C[keep]
+    rb[-1] = 1.5e-3  # a glued bead: a radius, but no mass or inertia to move
+    dom = (np.arange(n_beads) >= n_beads // 2).astype(np.int64)
+    group = np.where((cj >= n_beads) | (dom[ci] == dom[np.minimum(cj, n_beads - 1)]), dom[ci], 2)
+    order = []
+    for g in range(3):
+        seg = np.nonzero(group == g)[0].astype(np.int64)
+        _nlgs._interleave(seg, 4)
+        order.append(seg)
+    perm = np.concatenate(order)
+    starts = np.array([0, len(order[0]), len(order[0]) + len(order[1]), len(perm)], np.int64)
+    return ci[perm].copy(), cj[perm].copy(), C[perm].copy(), V, rb, im, iI, starts, dom
+
+
+@pytest.mark.parametrize("extrapolated, symmetric, relax", [(True, 0, 1.0), (False, 0, 1.3), (True, 1, 1.0)])
+def test_packet_solver_is_the_domain_solver(extrapolated, symmetric, relax):
+    """nlgs_packets against nlgs_domains on the same grouped, interleaved table (2 domains and the
+    interface, the extrapolation's velocity steps by domain): after 40 sweeps the same stopping
+    measure, velocities and impulses to rounding, and the walls' velocities (a glued bead's among them)
+    left exactly as they were."""
+    rng = np.random.default_rng(3)
+    ci, cj, C, V, rb, im, iI, starts, dom = _grouped_problem(rng)
+    nc, nb = ci.shape[0], V.shape[0]
+    rule = _nlgs.SweepRule(tol=0.0, max_it=40, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=relax,
+                           symmetric=symmetric, gamma_max=2.0)  # tolerance 0: 40 sweeps each
+
+    def scratch():
+        if not extrapolated:
+            return None
+        ext = _accelerate.extrapolation_scratch(nc, nb, 2)
+        _accelerate.group_beads(dom, ext)
+        return ext
+
+    Cs, Vs = C.copy(), V.copy()
+    it_s, err_s = _nlgs.nlgs_domains(starts, _nlgs.SweepTable(np.arange(nc), Cs, ci, cj),
+                                     _nlgs.Bodies(x=None, V=Vs, rb=rb, im=im, iI=iI), rule, scratch())
+    ps = _packets.packet_starts(starts)
+    pk = _packets.packet_scratch(int(ps[-1]))
+    _packets.build(starts, ps, np.arange(nc), C, ci, cj, _nlgs.Bodies(x=None, V=None, rb=rb, im=im, iI=iI),
+                   rb.shape[0] - 3, pk)
+    assert (pk.real[:ps[-1]] == 0).mean() > 0.5  # most packets solved as vectors
+    V4 = np.zeros((nb, 4))
+    _packets.pad_velocities(V, V4)
+    it_p, err_p = _packets.nlgs_packets(ps, nc, pk, _nlgs.Bodies(x=None, V=V4, rb=rb, im=im, iI=iI), rule,
+                                        scratch())
+    Vp = V.copy()
+    _packets.unpad_velocities(V4, Vp)
+    Cp = C.copy()
+    _packets.put_back(int(ps[-1]), pk, np.arange(nc), Cp)
+    assert it_s == it_p == 40
+    np.testing.assert_allclose(err_p, err_s, rtol=1e-6)
+    np.testing.assert_allclose(Vp, Vs, rtol=0, atol=1e-8 * np.abs(Vs).max())
+    np.testing.assert_allclose(Cp[:, _nlgs.PN:], Cs[:, _nlgs.PN:], rtol=0, atol=1e-8 * np.abs(Cs[:, _nlgs.PN:]).max())
+    np.testing.assert_array_equal(Vp[-3:], V[-3:])
 
 
 def _pile(**over):
