@@ -665,6 +665,18 @@ def _stretches(n, interleave, min_stretch):
 
 
 @njit(cache=True)
+def _packed(starts, interleave, min_stretch):
+    """Whether solver.lanes = 4 sweeps this step's groups (starts, as :func:`domain_order` returns
+    them) in packets: when every domain's group is interleaved from at least LANES stretches, so that
+    its packets are solved as vectors (the interface, small, is packed all the same); otherwise the
+    scalar sweep of the same order runs, as with lanes = 1."""
+    for g in range(starts.shape[0] - 2):
+        if _stretches(starts[g + 1] - starts[g], interleave, min_stretch) < LANES:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _interleave(seg, k):
     """Reorder seg in place as its k equal stretches taken one entry from each in turn:
     seg[0], seg[L], seg[2L], ..., seg[1], seg[L + 1], ... (L = ceil(len / k)).
@@ -910,25 +922,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         t = _lap(timers, T_APPLY, t, prof)
         perm = work.perm[:nc]
         straight = _stretches(nc, p.interleave, p.min_stretch) == 1
-        if p.lanes == LANES:
-            # four contacts at a time (._packets): the order and groups of nlgs_domains, cut into packets
-            starts = domain_order_into(now.i, now.j, x_m, splits, n, p.order, upx, upz, p.interleave,
-                                       p.min_stretch, dom, work.group[:nc], perm)
-            t = _lap(timers, T_ORDER, t, prof)
-            ps = packet_starts(starts)
-            if ps[-1] > packets.first.shape[0]:
-                packets = packet_scratch(ps[-1] + ps[-1] // 4 + 256)
-            build(starts, ps, perm, C, now.i, now.j, bodies, n, packets)  # the packets take the sweep order
-            pad_velocities(V, V4)
-            t = _lap(timers, T_GATHER, t, prof)
-            _group_beads(dom, ext)
-            it, err = nlgs_packets(ps, nc, packets, Bodies(x=x, V=V4, rb=rb, im=bodies.im, iI=bodies.iI), p.nlgs,
-                                   ext)
-            unpad_velocities(V4, V)
-            put_back(ps[-1], packets, perm, C)  # the impulses into the list-ordered table, which finish reads
-            _identity(work.group[:nc])
-            table = SweepTable(perm=work.group[:nc], C=C, i=now.i, j=now.j)
-        elif splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
+        if splits.shape[0] == 0 and p.order == ORDER_LIST and straight:
             # one domain in list order: the identity permutation, swept in place
             _identity(perm)
             table = SweepTable(perm=perm, C=C, i=now.i, j=now.j)
@@ -938,14 +932,30 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
             starts = domain_order_into(now.i, now.j, x_m, splits, n, p.order, upx, upz, p.interleave,
                                        p.min_stretch, dom, work.group[:nc], perm)
             t = _lap(timers, T_ORDER, t, prof)
-            table = SweepTable(perm=perm, C=work.C_sweep[:nc], i=work.i_sweep[:nc], j=work.j_sweep[:nc])
-            gather(perm, C, now.i, now.j, table.C, table.i, table.j)
-            t = _lap(timers, T_GATHER, t, prof)
-            if splits.shape[0] == 0:  # one domain: the same sweeps without a parallel region each
-                it, err = nlgs_serial(table, bodies, p.nlgs, ext)
-            else:
+            if p.lanes == LANES and _packed(starts, p.interleave, p.min_stretch):
+                # four contacts at a time (._packets): the same order and groups, cut into packets
+                ps = packet_starts(starts)
+                if ps[-1] > packets.first.shape[0]:
+                    packets = packet_scratch(ps[-1] + ps[-1] // 4 + 256)
+                build(starts, ps, perm, C, now.i, now.j, bodies, n, packets)
+                pad_velocities(V, V4)
+                t = _lap(timers, T_GATHER, t, prof)
                 _group_beads(dom, ext)
-                it, err = nlgs_domains(starts, table, bodies, p.nlgs, ext)
+                it, err = nlgs_packets(ps, nc, packets, Bodies(x=x, V=V4, rb=rb, im=bodies.im, iI=bodies.iI),
+                                       p.nlgs, ext)
+                unpad_velocities(V4, V)
+                put_back(ps[-1], packets, perm, C)  # into the list-ordered table, which finish then reads
+                _identity(work.group[:nc])
+                table = SweepTable(perm=work.group[:nc], C=C, i=now.i, j=now.j)
+            else:
+                table = SweepTable(perm=perm, C=work.C_sweep[:nc], i=work.i_sweep[:nc], j=work.j_sweep[:nc])
+                gather(perm, C, now.i, now.j, table.C, table.i, table.j)
+                t = _lap(timers, T_GATHER, t, prof)
+                if splits.shape[0] == 0:  # one domain: the same sweeps without a parallel region each
+                    it, err = nlgs_serial(table, bodies, p.nlgs, ext)
+                else:
+                    _group_beads(dom, ext)
+                    it, err = nlgs_domains(starts, table, bodies, p.nlgs, ext)
         t = _lap(timers, T_NLGS, t, prof)
         max_overlap, sum_overlap, n_overlap = finish(table, bodies, x_m, found.gap, p, now.pn, now.pt,
                                                      work.overlap[:nc])

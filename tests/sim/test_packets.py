@@ -220,3 +220,16 @@ def test_lanes_four_is_thread_independent_and_follows_lanes_one(short_stretches)
         np.testing.assert_array_equal(runs[4, 1].velocity, runs[4, 2].velocity)
     d = 2.0 * runs[1, 1].radius.mean()
     np.testing.assert_allclose(runs[4, 1].position, runs[1, 1].position, rtol=0, atol=1e-6 * d)
+    assert not np.array_equal(runs[4, 1].position, runs[1, 1].position)  # the packets did sweep
+
+
+def test_lanes_four_without_four_stretches_is_lanes_one_exactly():
+    """A drum too small for four stretches per domain (this one: straight through) is swept by the
+    scalar kernels under lanes = 4 too: the same bits as lanes = 1."""
+    states = []
+    for lanes in (1, 4):
+        sim = simulate(_pile(**{"solver.lanes": lanes, "solver.threads": 1, "protocol.settle_time": 0.02}))
+        sim.settle()
+        states.append(sim.state)
+    np.testing.assert_array_equal(states[0].position, states[1].position)
+    np.testing.assert_array_equal(states[0].velocity, states[1].velocity)
