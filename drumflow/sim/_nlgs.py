@@ -56,6 +56,7 @@ from ._packets import (
     unpad_velocities,
 )
 from ._stress import add_contact_load
+from ._sweep_sums import CRIT_IMPULSE, CRIT_VELOCITY, put_sums, stopping_measure  # noqa: F401 (CRIT_IMPULSE: _nlgs.CRIT_*)
 
 # columns of the contact table C
 NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
@@ -99,10 +100,7 @@ N_PHASES = len(PHASE_NAMES)
 (T_PREDICT, T_VERLET, T_FILTER, T_WARM, T_ASSEMBLE, T_APPLY, T_ORDER, T_GATHER, T_NLGS,
  T_FINISH) = range(N_PHASES)
 
-# stopping rules (SweepRule.criterion): the relative impulse change of a sweep, or the RMS change
-# of the contacts' relative velocities over SweepRule.v_ref (LMGC90 offers both kinds)
-CRIT_IMPULSE = 0
-CRIT_VELOCITY = 1
+# stopping rules (SweepRule.criterion): CRIT_IMPULSE, CRIT_VELOCITY (._sweep_sums)
 
 # sweep orders (StepParams.order)
 ORDER_LIST = 0     # each domain's contacts in list order (bead index, then partner)
@@ -332,15 +330,6 @@ def _sweep_any(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, velocity):
     return _sweep(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax)
 
 
-@njit(cache=True, inline="always")
-def _criterion(num, den, dv, nc, criterion, v_ref):
-    """The stopping measure of a sweep: sqrt(sum |dP|^2 / sum |P|^2) (``CRIT_IMPULSE``) or
-    the RMS change of the contacts' relative velocities over v_ref (``CRIT_VELOCITY``)."""
-    if criterion == CRIT_VELOCITY:
-        return np.sqrt(dv / nc) / v_ref if nc > 0 else 0.0
-    return np.sqrt(num / den) if den > 0.0 else 0.0
-
-
 @njit(cache=True, fastmath=True)
 def _sweep_extrapolated(lo, hi, backward, ci, cj, C, V, rb, im, iI, relax, velocity, gamma, fd):
     """:func:`_sweep_velocity` (with ``velocity``; else without its sum) that starts each contact from
@@ -399,7 +388,7 @@ def _nlgs_serial_extrapolated(table, bodies, rule, ext):
         num, den, dv, sa, sb = _sweep_extrapolated(0, nc, backward, ci, cj, C, V, rb, im, iI, relax, velocity, gamma,
                                                    fd)
         gamma = coefficient(sa, sb, gamma_max) if it > 1 else 0.0
-        err = _criterion(num, den, dv, nc, criterion, v_ref)
+        err = stopping_measure(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
@@ -454,21 +443,10 @@ def _nlgs_serial_plain(table, bodies, rule):
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
         num, den, dv = _sweep_any(0, nc, backward, ci, cj, C, V, rb, im, iI, relax, velocity)
-        err = _criterion(num, den, dv, nc, criterion, v_ref)
+        err = stopping_measure(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
-
-
-@njit(cache=True, inline="always")
-def _put(part, k, sums):
-    """Row k of part takes the five sums of :func:`_sweep_extrapolated` (a tuple's store into a row
-    slice costs numba seconds of compile in a parallel kernel)."""
-    part[k, 0] = sums[0]
-    part[k, 1] = sums[1]
-    part[k, 2] = sums[2]
-    part[k, 3] = sums[3]
-    part[k, 4] = sums[4]
 
 
 @njit(cache=True, parallel=True)
@@ -499,22 +477,22 @@ def _nlgs_domains_extrapolated(starts, table, bodies, rule, ext):
         if it > 1 and not by_domain:
             step_velocities(V, ext, gamma)
         if backward:
-            _put(part, n_dom, _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI,
+            put_sums(part, n_dom, _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI,
                                                  relax, velocity, gamma, fd))
         for k in prange(n_dom):
             if by_domain:
                 step_beads(V, vg, beads, bead_starts[k], bead_starts[k + 1], gamma)
-            _put(part, k, _sweep_extrapolated(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+            put_sums(part, k, _sweep_extrapolated(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
                                              velocity, gamma, fd))
         if not backward:
-            _put(part, n_dom, _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI,
+            put_sums(part, n_dom, _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI,
                                                  relax, velocity, gamma, fd))
         total[:] = 0.0
         for k in range(n_dom + 1):  # in a fixed order: the sums do not depend on the thread count
             for q in range(5):
                 total[q] += part[k, q]
         gamma = coefficient(total[3], total[4], gamma_max) if it > 1 else 0.0
-        err = _criterion(total[0], total[1], total[2], nc, criterion, v_ref)
+        err = stopping_measure(total[0], total[1], total[2], nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
@@ -530,7 +508,7 @@ def nlgs_domains(starts, table, bodies, rule, ext):
     domain D-1, interface), whatever the number of threads: results do not
     depend on it.  With ``symmetric`` every second sweep runs that ordering
     backwards (interface first).  The impulses already in C (warm start) must
-    already be in V.  Convergence: :func:`_criterion` < tol over a sweep.
+    already be in V.  Convergence: :func:`._sweep_sums.stopping_measure` < tol over a sweep.
     bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`
     (:func:`_nlgs_domains_extrapolated`).  Returns (sweeps, final norm).
     """
@@ -577,7 +555,7 @@ def _nlgs_domains_plain(starts, table, bodies, rule):
             num += part[k, 0]
             den += part[k, 1]
             dv += part[k, 2]
-        err = _criterion(num, den, dv, nc, criterion, v_ref)
+        err = stopping_measure(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
     return it, err

@@ -38,9 +38,9 @@ from numba.extending import intrinsic, overload
 
 from ._accelerate import coefficient, step_beads, step_velocities
 from ._detect import _U
+from ._sweep_sums import CRIT_VELOCITY, put_sums, stopping_measure
 
 LANES = 4
-_CRIT_VELOCITY = 1  # drumflow.sim._nlgs.CRIT_VELOCITY (that module imports this one)
 # columns of the packet table (each holds LANES values): the contact table's (drumflow.sim._nlgs C)
 # first, then the bodies' constants (r_i, r_j, 1/m_i, 1/m_j, r_i/I_i, r_j/I_j), then the
 # extrapolation's f (this sweep's change) and D (the change between two sweeps' results)
@@ -424,30 +424,13 @@ def _sweep_packets(lo, hi, backward, pk, V, relax, velocity, gamma, extrapolated
     return _sweep_plain(lo, hi, backward, pk, V, relax)
 
 
-@njit(cache=True, inline="always")
-def _criterion(num, den, dv, nc, velocity, v_ref):
-    """drumflow.sim._nlgs._criterion (repeated: that module imports this one)."""
-    if velocity:
-        return np.sqrt(dv / nc) / v_ref if nc > 0 else 0.0
-    return np.sqrt(num / den) if den > 0.0 else 0.0
-
-
-@njit(cache=True, inline="always")
-def _put(part, k, sums):
-    part[k, 0] = sums[0]
-    part[k, 1] = sums[1]
-    part[k, 2] = sums[2]
-    part[k, 3] = sums[3]
-    part[k, 4] = sums[4]
-
-
 @njit(cache=True, parallel=True)
 def _nlgs_packets_plain(ps, nc, pk, bodies, rule):
     """:func:`nlgs_packets` with the plain sweeps."""
     V = bodies.V
     tol, max_it, relax = rule.tol, rule.max_it, rule.relax
     symmetric, v_ref = rule.symmetric, rule.v_ref
-    velocity = rule.criterion == _CRIT_VELOCITY
+    velocity = rule.criterion == CRIT_VELOCITY
     n_dom = ps.shape[0] - 2
     part = np.zeros((n_dom + 1, 5))
     err = 0.0
@@ -455,11 +438,11 @@ def _nlgs_packets_plain(ps, nc, pk, bodies, rule):
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
         if backward:
-            _put(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], True, pk, V, relax, velocity, 0.0, False))
+            put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], True, pk, V, relax, velocity, 0.0, False))
         for k in prange(n_dom):
-            _put(part, k, _sweep_packets(ps[k], ps[k + 1], backward, pk, V, relax, velocity, 0.0, False))
+            put_sums(part, k, _sweep_packets(ps[k], ps[k + 1], backward, pk, V, relax, velocity, 0.0, False))
         if not backward:
-            _put(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], False, pk, V, relax, velocity, 0.0, False))
+            put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], False, pk, V, relax, velocity, 0.0, False))
         num = 0.0
         den = 0.0
         dv = 0.0
@@ -467,7 +450,7 @@ def _nlgs_packets_plain(ps, nc, pk, bodies, rule):
             num += part[k, 0]
             den += part[k, 1]
             dv += part[k, 2]
-        err = _criterion(num, den, dv, nc, velocity, v_ref)
+        err = stopping_measure(num, den, dv, nc, rule.criterion, v_ref)
         if err < tol:
             break
     return it, err
@@ -480,7 +463,7 @@ def _nlgs_packets_extrapolated(ps, nc, pk, bodies, rule, ext):
     V = bodies.V
     tol, max_it, relax, gamma_max = rule.tol, rule.max_it, rule.relax, rule.gamma_max
     symmetric, v_ref = rule.symmetric, rule.v_ref
-    velocity = rule.criterion == _CRIT_VELOCITY
+    velocity = rule.criterion == CRIT_VELOCITY
     n_dom = ps.shape[0] - 2
     vg, beads, bead_starts = ext.vg, ext.beads, ext.bead_starts
     grouped = bead_starts.shape[0] == n_dom + 1
@@ -498,19 +481,19 @@ def _nlgs_packets_extrapolated(ps, nc, pk, bodies, rule, ext):
         if it > 1 and not by_domain:
             step_velocities(V, ext, gamma)
         if backward:
-            _put(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], True, pk, V, relax, velocity, gamma, True))
+            put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], True, pk, V, relax, velocity, gamma, True))
         for k in prange(n_dom):
             if by_domain:
                 step_beads(V, vg, beads, bead_starts[k], bead_starts[k + 1], gamma)
-            _put(part, k, _sweep_packets(ps[k], ps[k + 1], backward, pk, V, relax, velocity, gamma, True))
+            put_sums(part, k, _sweep_packets(ps[k], ps[k + 1], backward, pk, V, relax, velocity, gamma, True))
         if not backward:
-            _put(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], False, pk, V, relax, velocity, gamma, True))
+            put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], False, pk, V, relax, velocity, gamma, True))
         total[:] = 0.0
         for k in range(n_dom + 1):
             for q in range(5):
                 total[q] += part[k, q]
         gamma = coefficient(total[3], total[4], gamma_max) if it > 1 else 0.0
-        err = _criterion(total[0], total[1], total[2], nc, velocity, v_ref)
+        err = stopping_measure(total[0], total[1], total[2], nc, rule.criterion, v_ref)
         if err < tol:
             break
     return it, err
