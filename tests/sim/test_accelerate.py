@@ -17,12 +17,7 @@ from drumflow.sim._accelerate import coefficient, extrapolation_scratch, group_b
 from drumflow.sim.config import config_from_dict
 from drumflow.types import DrumflowError
 
-
-def _pile(**over):
-    return with_overrides(preset("quick"), **{
-        "drum.diameter": 0.05, "drum.rpm": 10.0, "beads.count": 120, "protocol.settle_time": 0.2,
-        "protocol.transient_turns": 0.05, "protocol.record_turns": 0.02, "protocol.frames": 2,
-        "solver.domains": 2, **over})
+from ._util import small_pile
 
 
 def _copy(st):
@@ -33,7 +28,7 @@ def _copy(st):
 @pytest.fixture(scope="module")
 def frictionless_step():
     """A settled, turning frictionless pile and its contacts with impulses."""
-    sim = simulate(_pile(**{"materials.friction_bead": 0.0, "materials.friction_wall": 0.0}))
+    sim = simulate(small_pile(**{"materials.friction_bead": 0.0, "materials.friction_wall": 0.0}))
     sim.settle()
     state0 = _copy(sim.state)
     sim.solver.omega = sim.config.drum.omega
@@ -66,7 +61,7 @@ def test_extrapolation_halves_the_sweeps_of_a_frictional_pile_at_equal_velocity_
     """On the settled frictional pile at a tight tolerance the plain sweeps converge slowly (the
     slow mode the extrapolation follows); with it the same stopping rule is met in fewer sweeps,
     and the velocities are as close to a converged reference as the plain sweeps' are."""
-    sim = simulate(_pile())
+    sim = simulate(small_pile())
     sim.settle()
     state0 = _copy(sim.state)
     sim.solver.omega = sim.config.drum.omega
@@ -99,7 +94,7 @@ def test_extrapolated_sweeps_are_thread_independent_and_change_the_trajectory():
         pytest.skip("one numba thread only")
     runs = {}
     for acceleration, threads in (("anderson", 1), ("anderson", 2), ("none", 2)):
-        frames = list(simulate(_pile(**{"solver.acceleration": acceleration, "solver.threads": threads})))
+        frames = list(simulate(small_pile(**{"solver.acceleration": acceleration, "solver.threads": threads})))
         runs[acceleration, threads] = frames[-1]
     np.testing.assert_array_equal(runs["anderson", 1].position, runs["anderson", 2].position)
     np.testing.assert_array_equal(runs["anderson", 1].velocity, runs["anderson", 2].velocity)

@@ -11,6 +11,8 @@ from hypothesis import given, settings, strategies as hs
 from drumflow.sim import BeadState, Solver, preset, simulate, with_overrides
 from drumflow.sim._nlgs import _interleave
 
+from ._util import small_pile
+
 
 @settings(max_examples=200, deadline=None)
 @given(n=hs.integers(0, 500), k=hs.integers(1, 16))
@@ -31,19 +33,6 @@ def test_interleave_is_a_permutation_taking_one_entry_per_stretch_in_turn(n, k):
             assert part == sorted(part)
 
 
-def _pile(**over):
-    return with_overrides(preset("quick"), **{
-        "drum.diameter": 0.05, "drum.rpm": 10.0, "beads.count": 120, "protocol.settle_time": 0.2,
-        "protocol.transient_turns": 0.05, "protocol.record_turns": 0.02, "protocol.frames": 2,
-        "solver.domains": 2, **over})
-
-
-@pytest.fixture
-def short_stretches(monkeypatch):
-    """Let a small drum's sweep be interleaved (it is not with the default stretch floor)."""
-    monkeypatch.setattr(Solver, "MIN_STRETCH", 16)
-
-
 def test_interleaved_sweep_is_thread_independent_and_changes_the_order(short_stretches):
     import numba
 
@@ -51,7 +40,7 @@ def test_interleaved_sweep_is_thread_independent_and_changes_the_order(short_str
         pytest.skip("one numba thread only")
     runs = {}
     for k, threads in ((4, 1), (4, 2), (1, 2)):
-        frames = list(simulate(_pile(**{"solver.interleave": k, "solver.threads": threads})))
+        frames = list(simulate(small_pile(**{"solver.interleave": k, "solver.threads": threads})))
         runs[k, threads] = frames[-1]
     np.testing.assert_array_equal(runs[4, 1].position, runs[4, 2].position)
     np.testing.assert_array_equal(runs[4, 1].velocity, runs[4, 2].velocity)
@@ -64,7 +53,7 @@ def test_interleaved_and_straight_sweeps_reach_the_same_frictionless_solution(sh
     """Without friction one step's contact problem is a strictly convex quadratic program in the
     velocities (kinetic energy of v - v_free under u_n >= target), so its solution is unique:
     any Gauss-Seidel order converged tightly must give the same velocities."""
-    sim = simulate(_pile(**{"materials.friction_bead": 0.0, "materials.friction_wall": 0.0,
+    sim = simulate(small_pile(**{"materials.friction_bead": 0.0, "materials.friction_wall": 0.0,
                             "solver.domains": domains}))
     sim.settle()
     state0 = sim.state

@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as hs
 
-from drumflow.sim import Solver, _accelerate, _nlgs, _packets, preset, simulate, with_overrides
+from drumflow.sim import _accelerate, _nlgs, _packets, simulate
 from drumflow.sim.config import SolverConfig
 from drumflow.types import DrumflowError
+
+from ._util import small_pile
 
 
 def _random_problem(rng, n_beads, n_walls, nc):
@@ -189,19 +191,6 @@ def test_packet_solver_is_the_domain_solver(extrapolated, symmetric, relax):
     np.testing.assert_array_equal(Vp[-3:], V[-3:])
 
 
-def _pile(**over):
-    return with_overrides(preset("quick"), **{
-        "drum.diameter": 0.05, "drum.rpm": 10.0, "beads.count": 120, "protocol.settle_time": 0.2,
-        "protocol.transient_turns": 0.05, "protocol.record_turns": 0.02, "protocol.frames": 2,
-        "solver.domains": 2, **over})
-
-
-@pytest.fixture
-def short_stretches(monkeypatch):
-    """Let a small drum's sweep be interleaved (it is not with the default stretch floor)."""
-    monkeypatch.setattr(Solver, "MIN_STRETCH", 16)
-
-
 def test_lanes_four_is_thread_independent_and_follows_lanes_one(short_stretches):
     """A pile run with lanes = 4 on 1 and 2 threads gives the same bits; against lanes = 1 it
     differs by rounding only over a few steps at a tight tolerance."""
@@ -210,7 +199,7 @@ def test_lanes_four_is_thread_independent_and_follows_lanes_one(short_stretches)
     runs = {}
     cases = [(4, 1), (1, 1)] + ([(4, 2)] if numba.config.NUMBA_NUM_THREADS >= 2 else [])
     for lanes, threads in cases:
-        sim = simulate(_pile(**{"solver.lanes": lanes, "solver.threads": threads, "solver.tolerance": 1e-10,
+        sim = simulate(small_pile(**{"solver.lanes": lanes, "solver.threads": threads, "solver.tolerance": 1e-10,
                                 "solver.max_iterations": 20_000, "solver.interleave": 4,
                                 "protocol.settle_time": 0.02}))
         sim.settle()
@@ -228,7 +217,7 @@ def test_lanes_four_without_four_stretches_is_lanes_one_exactly():
     scalar kernels under lanes = 4 too: the same bits as lanes = 1."""
     states = []
     for lanes in (1, 4):
-        sim = simulate(_pile(**{"solver.lanes": lanes, "solver.threads": 1, "protocol.settle_time": 0.02}))
+        sim = simulate(small_pile(**{"solver.lanes": lanes, "solver.threads": 1, "protocol.settle_time": 0.02}))
         sim.settle()
         states.append(sim.state)
     np.testing.assert_array_equal(states[0].position, states[1].position)
