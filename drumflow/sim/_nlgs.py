@@ -859,7 +859,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     contact_cap = 0
     work = _step_scratch(0)
     n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 else 0
-    ext = _extrapolation(accelerate, 0, V.shape[0], n_domains if p.lanes != LANES else max(n_domains, 1))
+    # the packet sweeps group the beads of a single domain too (their driver always steps by domain)
+    ext_domains = max(n_domains, 1) if p.lanes == LANES else n_domains
+    ext = _extrapolation(accelerate, 0, V.shape[0], ext_domains)
     packets = packet_scratch(0)
     V4 = np.empty((V.shape[0] if p.lanes == LANES else 0, 4))  # the velocities as the packet sweeps hold them
     for k in range(n_steps):
@@ -889,8 +891,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         if nc > contact_cap:
             contact_cap = nc + nc // 4 + 1024
             work = _step_scratch(contact_cap)
-            ext = _extrapolation(accelerate, contact_cap, V.shape[0],
-                                 n_domains if p.lanes != LANES else max(n_domains, 1))
+            ext = _extrapolation(accelerate, contact_cap, V.shape[0], ext_domains)
         C = work.C[:nc]
         hits = warm_start(now.i, now.j, prev.i, prev.j, prev.pn, prev.pt, now.pn, now.pt)
         t = _lap(timers, T_WARM, t, prof)
