@@ -16,8 +16,9 @@ Results depend on the lanes only through rounding: the vector code neither fuses
 into additions nor reorders sums as the scalar kernel's fast-math may, and sums its packets' terms
 lane by lane, so a run with lanes = 4 follows the statistics of lanes = 1, not its bits (the
 paired-packing test decides the default, docs/results/convergence.md 2c).  The clamps use LLVM's
-maxnum / minnum, which turn a NaN impulse into 0 where the scalar code keeps it; the velocities of a
-NaN step are NaN either way, and the run's guard stops it.
+maxnum / minnum, which turn a NaN impulse into 0 where the scalar code (and :func:`_lane_solve`) keeps
+it; a NaN that comes from the positions or velocities leaves the beads' velocities NaN either way, and
+the run's guard (positions, velocities) stops it.
 
 Layout: a packet is one row of a (packets, COLS, 4) table, column k of its four lanes contiguous (one
 vector load), with the bodies' constants copied in (they do not change within a step), so that only
@@ -303,7 +304,8 @@ _solve_extrapolated_velocity = _make_packet_solve(True, True)
 @njit(cache=True, inline="always")
 def _lane_solve(P, b, q, ii, jj, V, relax, gamma, extrapolated):
     """Lane q of packet b solved alone, in scalar code (the packet's lanes share a bead or some are
-    empty); the same arithmetic as the vector solve.  Returns (dPn, dPt, Pn, Pt, sa, sb)."""
+    empty); the same arithmetic as the vector solve, but for a NaN impulse, which its max / min keep
+    as the scalar kernels do.  Returns (dPn, dPt, Pn, Pt, sa, sb)."""
     i = ii[b, q]
     j = jj[b, q]
     gn = P[b, K_PN, q]

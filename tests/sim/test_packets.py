@@ -149,17 +149,25 @@ def _grouped_problem(rng, n_beads=600, nc=1500):
     return ci[perm].copy(), cj[perm].copy(), C[perm].copy(), V, rb, im, iI, starts, dom
 
 
-@pytest.mark.parametrize("extrapolated, symmetric, relax", [(True, 0, 1.0), (False, 0, 1.3), (True, 1, 1.0)])
-def test_packet_solver_is_the_domain_solver(extrapolated, symmetric, relax):
+@pytest.mark.parametrize("extrapolated, symmetric, relax, criterion", [
+    (True, 0, 1.0, _nlgs.CRIT_IMPULSE), (False, 0, 1.3, _nlgs.CRIT_IMPULSE), (True, 1, 1.0, _nlgs.CRIT_IMPULSE),
+    (False, 1, 1.0, _nlgs.CRIT_IMPULSE), (True, 0, 1.0, _nlgs.CRIT_VELOCITY), (False, 1, 1.3, _nlgs.CRIT_VELOCITY)])
+def test_packet_solver_is_the_domain_solver(extrapolated, symmetric, relax, criterion):
     """nlgs_packets against nlgs_domains on the same grouped, interleaved table (2 domains and the
-    interface, the extrapolation's velocity steps by domain): after 40 sweeps the same stopping
-    measure, velocities and impulses to rounding, and the walls' velocities (a glued bead's among them)
-    left exactly as they were."""
+    interface, the extrapolation's velocity steps by domain; forward and symmetric sweeps, both
+    stopping measures): after 40 sweeps the same stopping measure, velocities and impulses to
+    rounding, and the walls' velocities (a glued bead's among them) left exactly as they were.  The
+    packets are built from, and put back into, a list-ordered table through a shuffled permutation,
+    as run_steps builds them."""
     rng = np.random.default_rng(3)
     ci, cj, C, V, rb, im, iI, starts, dom = _grouped_problem(rng)
     nc, nb = ci.shape[0], V.shape[0]
-    rule = _nlgs.SweepRule(tol=0.0, max_it=40, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=relax,
+    rule = _nlgs.SweepRule(tol=0.0, max_it=40, criterion=criterion, v_ref=1.0, relax=relax,
                            symmetric=symmetric, gamma_max=2.0)  # tolerance 0: 40 sweeps each
+    # the list-ordered table: sweep position s holds list contact perm[s]
+    perm = rng.permutation(nc).astype(np.int64)
+    C_list, ci_list, cj_list = np.empty_like(C), np.empty_like(ci), np.empty_like(cj)
+    C_list[perm], ci_list[perm], cj_list[perm] = C, ci, cj
 
     def scratch():
         if not extrapolated:
@@ -173,8 +181,8 @@ def test_packet_solver_is_the_domain_solver(extrapolated, symmetric, relax):
                                      _nlgs.Bodies(x=None, V=Vs, rb=rb, im=im, iI=iI), rule, scratch())
     ps = _packets.packet_starts(starts)
     pk = _packets.packet_scratch(int(ps[-1]))
-    _packets.build(starts, ps, np.arange(nc), C, ci, cj, _nlgs.Bodies(x=None, V=None, rb=rb, im=im, iI=iI),
-                   rb.shape[0] - 3, pk)
+    _packets.build(starts, ps, perm, C_list, ci_list, cj_list,
+                   _nlgs.Bodies(x=None, V=None, rb=rb, im=im, iI=iI), rb.shape[0] - 3, pk)
     assert (pk.real[:ps[-1]] == 0).mean() > 0.5  # most packets solved as vectors
     V4 = np.zeros((nb, 4))
     _packets.pad_velocities(V, V4)
@@ -182,12 +190,13 @@ def test_packet_solver_is_the_domain_solver(extrapolated, symmetric, relax):
                                         scratch())
     Vp = V.copy()
     _packets.unpad_velocities(V4, Vp)
-    Cp = C.copy()
-    _packets.put_back(int(ps[-1]), pk, np.arange(nc), Cp)
+    Cp = C_list.copy()
+    _packets.put_back(int(ps[-1]), pk, perm, Cp)
     assert it_s == it_p == 40
     np.testing.assert_allclose(err_p, err_s, rtol=1e-6)
     np.testing.assert_allclose(Vp, Vs, rtol=0, atol=1e-8 * np.abs(Vs).max())
-    np.testing.assert_allclose(Cp[:, _nlgs.PN:], Cs[:, _nlgs.PN:], rtol=0, atol=1e-8 * np.abs(Cs[:, _nlgs.PN:]).max())
+    np.testing.assert_allclose(Cp[perm, _nlgs.PN:], Cs[:, _nlgs.PN:], rtol=0,
+                               atol=1e-8 * np.abs(Cs[:, _nlgs.PN:]).max())
     np.testing.assert_array_equal(Vp[-3:], V[-3:])
 
 
@@ -222,3 +231,32 @@ def test_lanes_four_without_four_stretches_is_lanes_one_exactly():
         states.append(sim.state)
     np.testing.assert_array_equal(states[0].position, states[1].position)
     np.testing.assert_array_equal(states[0].velocity, states[1].velocity)
+
+
+def _settled_state(cfg):
+    sim = simulate(cfg)
+    sim.settle()
+    return sim.state
+
+
+@pytest.mark.parametrize("case", ["drum, 1 domain", "incline", "silo"])
+def test_lanes_four_follows_lanes_one_in_every_geometry(short_stretches, case):
+    """The packet sweep in the other flows (the incline's glued base beads and periodic x, the
+    silo's segments) and with one domain (the extrapolation's velocity steps for the single group):
+    a short settle at a tight tolerance differs from lanes = 1 by rounding only."""
+    from drumflow.sim import preset, with_overrides
+
+    tight = {"solver.tolerance": 1e-10, "solver.max_iterations": 20_000, "solver.interleave": 4,
+             "solver.threads": 1, "protocol.settle_time": 0.02}
+    if case == "incline":
+        base = with_overrides(preset("incline"), **{"beads.count": 200, "geometry.length": 0.06, **tight})
+    elif case == "silo":
+        base = with_overrides(preset("silo"), **{"beads.count": 150, "geometry.width": 0.05,
+                                                 "geometry.height": 0.08, **tight})
+    else:
+        base = small_pile(**{"solver.domains": 1, **tight})
+    one, four = (_settled_state(with_overrides(base, **{"solver.lanes": lanes})) for lanes in (1, 4))
+    d = 2.0 * one.radius.mean()
+    np.testing.assert_allclose(four.position, one.position, rtol=0, atol=1e-6 * d)
+    np.testing.assert_allclose(four.velocity, one.velocity, rtol=0, atol=1e-6 * np.abs(one.velocity).max())
+    assert not np.array_equal(four.position, one.position)  # the packets did sweep
