@@ -289,6 +289,8 @@ class Solver:
         V = np.zeros((n + n_walls, 3))
         V[:n, :2] = st.velocity[perm]
         V[:n, 2] = st.spin[perm]
+        # walls (glued beads among them) never move under an impulse: 1/m = 1/I = 0, which the packet
+        # sweep (solver.lanes = 4) relies on when lanes share a wall
         zero = np.zeros(n_walls)
         r_wall = np.where(table[:, 0] == DISK, table[:, 5], 0.0)
         bodies = _nlgs.Bodies(x=np.ascontiguousarray(st.position[perm]), V=V,
