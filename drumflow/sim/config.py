@@ -142,10 +142,13 @@ class SolverConfig:
                   impulses (drumflow/sim/_accelerate.py), "none" the plain sweeps; stored only when
                   not "none" (the value of every file written before it existed), so that their
                   config_hash is unchanged and a stored configuration without it reads as "none"
-    lanes       : 4 solves four consecutive contacts of the sweep at once with vector arithmetic
-                  where they share no bead (drumflow/sim/_packets.py: those of an order interleaved
-                  from 4 or more stretches), 1 one at a time; the same sweep order, the same
-                  results but for rounding; stored only when not 1
+    lanes       : 4 (the default since issue 30's replication on 60 paired packings) solves four
+                  consecutive contacts of the sweep at once with vector arithmetic where they share
+                  no bead (drumflow/sim/_packets.py: those of an order interleaved from 4 or more
+                  stretches), 1 one at a time; the same sweep order, the same results but for
+                  rounding; drums with fewer than 4 stretches per domain run the scalar sweep
+                  either way; stored only when not 1, so that files written before the key keep
+                  their config_hash and a stored configuration without it reads as 1
     """
 
     dt: float = 1.0e-3
@@ -162,7 +165,7 @@ class SolverConfig:
     symmetric: bool = False
     interleave: int = 4
     acceleration: str = "anderson"
-    lanes: int = 1
+    lanes: int = 4
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
 
