@@ -91,15 +91,19 @@ def _partners(i, x, r, alert, ncx, ncz, period, cell_of, counts, order, out, cap
     k = 0
     icx = cell_of[i] % ncx
     icz = cell_of[i] // ncx
+    # the three cells of a row are consecutive in the cell list, so their beads are one stretch of
+    # order (one loop of about ten beads instead of three of about three: fewer mispredicted loop
+    # exits); a row that wraps around periodic x is three stretches
+    wraps = period > 0.0 and (icx == 0 or icx == ncx - 1)
     for jz in range(max(icz - 1, 0), min(icz + 2, ncz)):
-        for a in range(3):
-            jx = icx - 1 + a
-            if period > 0.0:
-                jx = (jx + ncx) % ncx
-            elif jx < 0 or jx >= ncx:
-                continue
-            cc = jz * ncx + jx
-            for q in range(counts[cc], counts[cc + 1]):
+        for a in range(3 if wraps else 1):
+            if wraps:
+                cc = jz * ncx + (icx - 1 + a + ncx) % ncx
+                lo, hi = counts[cc], counts[cc + 1]
+            else:
+                lo = counts[jz * ncx + max(icx - 1, 0)]
+                hi = counts[jz * ncx + min(icx + 1, ncx - 1) + 1]
+            for q in range(lo, hi):
                 j = order[q]
                 ju = _U(j)
                 dx = image(x[i, 0] - x[ju, 0], period)

@@ -4,7 +4,7 @@ distance is found once, sorted by (i, j), with unit normals from j to i."""
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from drumflow.sim._detect import detect_contacts, warm_start
+from drumflow.sim._detect import candidate_pairs_into, detect_contacts, grid_of, warm_start
 
 
 def brute(x, r, R, alert):
@@ -41,6 +41,30 @@ def test_detection_matches_brute_force(n, seed, alert):
             np.testing.assert_allclose([nx[c], nz[c]], (x[i] - x[j]) / np.hypot(*(x[i] - x[j])), atol=1e-12)
         else:  # towards the drum centre
             np.testing.assert_allclose([nx[c], nz[c]], -x[i] / np.hypot(*x[i]), atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 80), seed=st.integers(0, 2**31 - 1), cells=st.integers(3, 8), alert=st.floats(1e-4, 2e-3))
+def test_candidates_across_periodic_x_match_brute_force(n, seed, cells, alert):
+    """Beads in a periodic strip a few cell-list cells long (the rows that wrap around x at both
+    ends among them): the pairs within the alert distance of the nearest periodic image, each once,
+    sorted by (i, j) (brute force over all pairs)."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(1.5e-3, 1.8e-3, n)
+    cell = 2 * r.max() + alert
+    period = cells * cell * rng.uniform(1.0, 1.3)
+    x = np.column_stack([rng.uniform(0.0, period, n), rng.uniform(0.0, 0.03, n)])
+    x0, z0, ncx, ncz, width = grid_of((0.0, 0.0, period, 0.03), cell, period)
+    ci, cj = candidate_pairs_into(x, r, np.zeros((0, 7)), period, x0, z0, ncx, ncz, width, alert, cell,
+                                  np.empty((n, 25), np.int64))
+    expect = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = x[i, 0] - x[j, 0]
+            dx -= period * np.floor(dx / period + 0.5)
+            if np.hypot(dx, x[i, 1] - x[j, 1]) < r[i] + r[j] + alert:
+                expect.append((i, j))
+    assert list(zip(ci.tolist(), cj.tolist())) == expect
 
 
 @settings(max_examples=40, deadline=None)
