@@ -12,7 +12,9 @@ mean.
     python studies/pool_studies.py docs/figures/convergence_tol_paper6.json runs/*/study.json \\
         --same "impulse,0.001,0.001,*,*"
 
-``--paired A B`` also compares two groups seed by seed (the same packings run both ways).
+``--paired A B`` also compares two groups seed by seed (the same packings run both ways), and the
+solver's figures of the runs (sweeps per step, largest overlap, capped steps, wall time) where the
+rows hold them.
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ from pathlib import Path
 import numpy as np
 
 KEYS = ("theta_deg", "flowing_thickness_d", "max_surface_speed", "mean_T_flowing")
+# the solver's own figures of a run, compared seed by seed under --paired where both groups' rows hold
+# them (wall time: the runs' own, not a sitting's)
+RUN_STATS = ("mean_sweeps", "max_overlap_over_d", "capped_steps", "wall_s_per_simulated_s")
 
 
 def _group(row) -> str:
@@ -126,6 +131,19 @@ def _paired(groups: dict, a: str, b: str) -> dict:
         res["keys"][k] = {"difference": float(d.mean()), "standard_error": se, "paired_p": p_paired,
                           "welch_p": p_welch, "correlation_by_seed": float(np.corrcoef(va, vb)[0, 1])}
         print(f"  {k}: {d.mean():+.4g} +- {se:.2g} (paired t-test p = {p_paired:.3f}; Welch p = {p_welch:.3f})")
+    stats = [k for k in RUN_STATS if all(k in by_a[s] and k in by_b[s] for s in seeds)]
+    if stats:
+        print("  the solver, seed by seed:")
+        res["run_stats"] = {}
+    for k in stats:
+        va = np.array([by_a[s][k] for s in seeds])
+        vb = np.array([by_b[s][k] for s in seeds])
+        d = vb - va
+        se = float(d.std(ddof=1) / np.sqrt(d.size))
+        res["run_stats"][k] = {"mean_a": float(va.mean()), "max_a": float(va.max()), "mean_b": float(vb.mean()),
+                               "max_b": float(vb.max()), "difference": float(d.mean()), "standard_error": se}
+        print(f"  {k}: {a} mean {va.mean():.4g} max {va.max():.4g}; {b} mean {vb.mean():.4g} max {vb.max():.4g}; "
+              f"difference {d.mean():+.3g} +- {se:.2g}")
     return res
 
 

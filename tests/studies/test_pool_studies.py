@@ -58,3 +58,30 @@ def test_paired_needs_shared_seeds(tmp_path):
         _load().main([str(fa), str(fb), "--paired", "impulse,0.001,0.001,2,1", "impulse,0.001,0.001,2,4"])
     with pytest.raises(SystemExit, match="no group 'impulse,0.001,0.001,2,8'"):
         _load().main([str(fa), str(fb), "--paired", "impulse,0.001,0.001,2,1", "impulse,0.001,0.001,2,8"])
+
+
+def test_paired_compares_the_solver_figures_where_both_groups_hold_them(tmp_path, capsys):
+    """Group B runs one sweep per step more than A on every seed, and a seed only B ran does not
+    count: the difference is exactly 1 (standard error 0); rows without the figures print none."""
+    vals = {k: np.array([19.0, 19.5, 20.0]) for k in KEYS}
+    fa = _study(tmp_path / "a.json", 1, vals, [0, 1, 2])
+    fb = _study(tmp_path / "b.json", 4, vals, [0, 1, 2])
+    _load().main([str(fa), str(fb), "--paired", "impulse,0.001,0.001,2,1", "impulse,0.001,0.001,2,4"])
+    assert "the solver, seed by seed" not in capsys.readouterr().out
+    for path, sweeps in ((fa, [37.0, 38.0, 39.0]), (fb, [38.0, 39.0, 40.0, 1.0])):
+        rows = json.loads(path.read_text())["rows"]
+        if len(sweeps) > len(rows):  # a seed that only B ran
+            rows.append(dict(rows[0], seed=9))
+        for r, n in zip(rows, sweeps):
+            r.update(mean_sweeps=n, max_overlap_over_d=0.05, capped_steps=0, wall_s_per_simulated_s=8.0)
+        path.write_text(json.dumps({"rows": rows}))
+    out = tmp_path / "out.json"
+    _load().main([str(fa), str(fb), "--json", str(out), "--paired", "impulse,0.001,0.001,2,1",
+                  "impulse,0.001,0.001,2,4"])
+    printed = capsys.readouterr().out
+    assert ("mean_sweeps: impulse,0.001,0.001,2,1 mean 38 max 39; impulse,0.001,0.001,2,4 mean 39 max 40; "
+            "difference +1 +- 0") in printed
+    res = json.loads(out.read_text())["paired"]
+    assert res["seeds"] == [0, 1, 2]
+    assert res["run_stats"]["mean_sweeps"]["difference"] == 1.0
+    assert res["run_stats"]["mean_sweeps"]["standard_error"] == 0.0
