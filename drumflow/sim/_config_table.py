@@ -122,7 +122,8 @@ CONFIG_KEYS: dict[str, Key] = {
                                     'docs/results.md 3d), or "none", the plain sweeps', choices=("none", "anderson")),
     "solver.lanes": Key(int, "contacts solved at once by the sweep: 4, the default (vector arithmetic on four "
                              "contacts of four stretches, interleave 4 or more; about a fifth less wall time per "
-                             "step on the paper drum, docs/results.md 3j), or 1; the same sweep but for rounding",
+                             "step on the paper drum, docs/results/performance.md 3j), or 1; the same sweep but "
+                             "for rounding",
                         lo=1, hi=4, allowed="1, 4"),
     "solver.guard_overlap": Key(float, "the run stops when an overlap or a bead's exit through the wall exceeds "
                                        "this fraction of d_min", **_FRACTION),
