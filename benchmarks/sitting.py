@@ -34,12 +34,9 @@ def run_cell(tree: Path, state: str, threads: int, domains: int, interleave: int
              repeat: int, warmup: int, acceleration: str = "none", lanes: int = 1) -> dict | None:
     cmd = [sys.executable, str(HERE / "time_from_cache.py"), state, "--threads", str(threads),
            "--domains", str(domains), "--steps", str(steps), "--repeat", str(repeat), "--warmup", str(warmup)]
-    if interleave != 1:
-        cmd += ["--interleave", str(interleave)]
-    if acceleration != "none":
-        cmd += ["--acceleration", acceleration]
-    if lanes != 1:
-        cmd += ["--lanes", str(lanes)]
+    # every setting passed, also at its old default: a cached state keeps the configuration it was
+    # run with, which a cell must not inherit
+    cmd += ["--interleave", str(interleave), "--acceleration", acceleration, "--lanes", str(lanes)]
     env = dict(os.environ, PYTHONPATH=str(tree.resolve()))
     p = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if p.returncode != 0:

@@ -66,9 +66,10 @@ def main(argv=None) -> int:
     if args.tolerance is not None:
         cfg["solver"]["tolerance"] = args.tolerance
     if args.interleave is not None:
-        if "interleave" not in known:
+        if "interleave" in known:
+            cfg["solver"]["interleave"] = args.interleave
+        elif args.interleave != 1:  # a tree from before the setting sweeps straight through
             raise SystemExit("--interleave: this source tree's solver has no interleave setting")
-        cfg["solver"]["interleave"] = args.interleave
     if args.lanes is not None:
         if "lanes" in known:
             cfg["solver"]["lanes"] = args.lanes
