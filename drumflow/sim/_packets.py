@@ -75,52 +75,69 @@ def packet_starts(starts):
     return ps
 
 
+@njit(cache=True, inline="always")
+def _build_one(b, lo, hi, a0, perm, C, ci, cj, rb, im, iI, n, table, pi, pj, first, real):
+    """Packet b: sweep positions a0..a0+3 of the group lo..hi-1 (fewer at its end)."""
+    first[b] = a0
+    count = min(LANES, hi - a0)
+    for q in range(LANES):
+        if q < count:
+            c = _U(perm[a0 + q])
+            i = _U(ci[c])
+            j = _U(cj[c])
+            for k in range(_C_COLS):
+                table[b, k, q] = C[c, k]
+            table[b, K_RI, q] = rb[i]
+            table[b, K_RJ, q] = rb[j]
+            table[b, K_MI, q] = im[i]
+            table[b, K_MJ, q] = im[j]
+            table[b, K_RII, q] = rb[i] * iI[i]
+            table[b, K_RIJ, q] = rb[j] * iI[j]
+            pi[b, q] = i
+            pj[b, q] = j
+        else:
+            for k in range(N_COLS):
+                table[b, k, q] = 0.0
+            pi[b, q] = pi[b, 0]
+            pj[b, q] = pj[b, 0]
+        table[b, K_FN, q] = 0.0
+        table[b, K_FT, q] = 0.0
+        table[b, K_DN, q] = 0.0
+        table[b, K_DT, q] = 0.0
+    shared = count < LANES
+    for q in range(count):
+        for r in range(q + 1, count):
+            i, j = pi[b, q], pj[b, q]
+            i2, j2 = pi[b, r], pj[b, r]
+            if i == i2 or (i == j2 and j2 < n) or (j < n and (j == i2 or j == j2)):
+                shared = True
+    real[b] = count if shared else 0
+
+
 @njit(cache=True, parallel=True)
 def build(starts, ps, perm, C, ci, cj, bodies, n, pk):
     """Fill the packets pk (:data:`Packets`) of the sweep order perm (sweep position a is contact
     perm[a] of the list-ordered table C, ci, cj), grouped at starts, packets ps (:func:`packet_starts`);
-    n beads (rows n.. are walls, never changed by a sweep)."""
+    n beads (rows n.. are walls, never changed by a sweep).
+
+    Each domain's packets are filled in one task of a parallel loop over the domains, as the sweeps
+    (:func:`nlgs_packets`) run them: the thread that sweeps a domain finds its packets in its own
+    cache (filled by the other core, a table of a few MB would cross between the cores every step).
+    The interface's, swept after the domains, and a single domain's are filled in parallel."""
     rb, im, iI = bodies.rb, bodies.im, bodies.iI
     table, pi, pj, first, real = pk.table, pk.i, pk.j, pk.first, pk.real
-    ng = starts.shape[0] - 1
-    for g in range(ng):
+    n_dom = starts.shape[0] - 2
+    by_domain = n_dom if n_dom > 1 else 0  # one domain is swept by one thread: its packets filled in parallel
+    for g in prange(by_domain):
+        lo, hi = starts[g], starts[g + 1]
+        for b in range(ps[g], ps[g + 1]):
+            _build_one(b, lo, hi, lo + (b - ps[g]) * LANES, perm, C, ci, cj, rb, im, iI, n, table, pi, pj,
+                       first, real)
+    for g in range(by_domain, n_dom + 1):
         lo, hi = starts[g], starts[g + 1]
         for b in prange(ps[g], ps[g + 1]):
-            a0 = lo + (b - ps[g]) * LANES
-            first[b] = a0
-            count = min(LANES, hi - a0)
-            for q in range(LANES):
-                if q < count:
-                    c = _U(perm[a0 + q])
-                    i = _U(ci[c])
-                    j = _U(cj[c])
-                    for k in range(_C_COLS):
-                        table[b, k, q] = C[c, k]
-                    table[b, K_RI, q] = rb[i]
-                    table[b, K_RJ, q] = rb[j]
-                    table[b, K_MI, q] = im[i]
-                    table[b, K_MJ, q] = im[j]
-                    table[b, K_RII, q] = rb[i] * iI[i]
-                    table[b, K_RIJ, q] = rb[j] * iI[j]
-                    pi[b, q] = i
-                    pj[b, q] = j
-                else:
-                    for k in range(N_COLS):
-                        table[b, k, q] = 0.0
-                    pi[b, q] = pi[b, 0]
-                    pj[b, q] = pj[b, 0]
-                table[b, K_FN, q] = 0.0
-                table[b, K_FT, q] = 0.0
-                table[b, K_DN, q] = 0.0
-                table[b, K_DT, q] = 0.0
-            shared = count < LANES
-            for q in range(count):
-                for r in range(q + 1, count):
-                    i, j = pi[b, q], pj[b, q]
-                    i2, j2 = pi[b, r], pj[b, r]
-                    if i == i2 or (i == j2 and j2 < n) or (j < n and (j == i2 or j == j2)):
-                        shared = True
-            real[b] = count if shared else 0
+            _build_one(b, lo, hi, lo + (b - ps[g]) * LANES, perm, C, ci, cj, rb, im, iI, n, table, pi, pj,
+                       first, real)
 
 
 @njit(cache=True, parallel=True)
