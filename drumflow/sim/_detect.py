@@ -345,6 +345,17 @@ def filter_into(x, r, walls, period, alert, cand_i, cand_j, g_all, nx_all, nz_al
     return first[n_chunks]
 
 
+@njit(cache=True, inline="always")
+def bead_block(ci, n, parts, p):
+    """Part p of ``parts`` of the n beads, for a list sorted by (i, j) with i < j: beads b0..b1-1
+    and the list positions a0..a1-1 of their contacts as bead i, (b0, b1, a0, a1).  The contacts that
+    reach these beads as bead j lie before a0, so a part that reads the list up to a1 adds its beads'
+    terms in list order: each bead's sums are those of one pass in list order, whatever the parts."""
+    b0 = p * n // parts
+    b1 = (p + 1) * n // parts
+    return b0, b1, np.searchsorted(ci, b0), np.searchsorted(ci, b1)
+
+
 @njit(cache=True)
 def max_displacement(x, x_ref):
     """Largest distance (m) between matching rows of x and x_ref."""

@@ -940,7 +940,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
                                                      work.overlap[:nc])
         if load.stress.shape[0] == n:
             add_contact_load(found.i, found.j, found.nx, found.nz, found.gap, now.pn, now.pt, x_m, rb, p.h, p.tcx,
-                             p.tcz, load.stress, load.wall)
+                             p.tcz, load.stress, load.wall, max(n_domains, 1))
         _lap(timers, T_FINISH, t, prof)
         stats[k, S_SWEEPS] = it
         stats[k, S_RESIDUAL] = err

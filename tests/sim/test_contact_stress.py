@@ -186,3 +186,70 @@ def test_pile_at_rest_carries_its_weight_on_the_wall():
     # the deepest beads carry the most: pressure grows with depth
     depth = -st.position[:, 1]
     assert np.corrcoef(depth, pressure)[0, 1] > 0.5
+
+
+def _random_contact_list(rng, n, n_walls, m):
+    """A contact list as the filter writes it: distinct pairs sorted by (i, j), i < j, walls j >= n."""
+    pairs = set()
+    while len(pairs) < m:
+        i = int(rng.integers(0, n))
+        j = int(rng.integers(i + 1, n + n_walls)) if i + 1 < n + n_walls else None
+        if j is not None:
+            pairs.add((i, j))
+    ci, cj = (np.array(a, np.int64) for a in zip(*sorted(pairs)))
+    return ci, cj
+
+
+def _load_in_list_order(ci, cj, nx, nz, gap, pn, pt, x_m, rb, h, cx, cz):
+    """The contact load of docs/method.md, "Contact stress", one contact after the other in list order."""
+    n = x_m.shape[0]
+    stress = np.zeros((n, 4))
+    wall = np.zeros(3)
+    for c in range(ci.shape[0]):
+        fn, ft = pn[c] / h, pt[c] / h
+        if fn == 0.0 and ft == 0.0:
+            continue
+        i, j = ci[c], cj[c]
+        fx, fz = fn * nx[c] - ft * nz[c], fn * nz[c] + ft * nx[c]
+        length = rb[i] + rb[j] + gap[c]
+        lx, lz = length * nx[c], length * nz[c]
+        share = np.array([fx * lx, fx * lz, fz * lx, fz * lz])
+        if j >= n:
+            stress[i] += share
+            wall -= [fx, fz, 0.0]
+            px, pz = x_m[i, 0] - lx - cx, x_m[i, 1] - lz - cz
+            wall[2] += px * (-fz) - pz * (-fx)
+        else:
+            stress[i] += 0.5 * share
+            stress[j] += 0.5 * share
+    return stress, wall
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_load_summed_by_blocks_of_beads_is_the_list_order_sum_whatever_the_parts(seed):
+    """The kernel adds each bead's terms in list order by blocks of beads in parallel: the same sums,
+    bit for bit, for any number of parts (the solver passes its domain count), and the sums of one
+    pass in list order (to rounding: the reference is numpy's arithmetic, not the kernel's)."""
+    from drumflow.sim._stress import add_contact_load
+
+    rng = np.random.default_rng(seed)
+    n, n_walls = 60, 3
+    ci, cj = _random_contact_list(rng, n, n_walls, 150)
+    m = ci.shape[0]
+    angle = rng.uniform(0.0, 2.0 * np.pi, m)
+    nx, nz, gap = np.cos(angle), np.sin(angle), rng.uniform(-1e-4, 1e-4, m)
+    pn, pt = rng.uniform(0.0, 1e-3, m), rng.uniform(-1e-3, 1e-3, m)
+    pn[::7] = 0.0
+    pt[::7] = 0.0  # contacts without impulse add nothing
+    x_m = rng.uniform(-0.05, 0.05, (n, 2))
+    rb = np.append(rng.uniform(1e-3, 2e-3, n), np.zeros(n_walls))
+    args = (ci, cj, nx, nz, gap, pn, pt, x_m, rb, 1e-3, 0.01, -0.02)
+    want_stress, want_wall = _load_in_list_order(*args)
+    got = []
+    for parts in (1, 2, 3, 5, n + 4):
+        stress, wall = np.full((n, 4), 0.25), np.full(3, 0.5)  # the kernel adds to what is there
+        add_contact_load(*args, stress, wall, parts)
+        got.append((stress, wall))
+        assert np.array_equal(stress, got[0][0]) and np.array_equal(wall, got[0][1]), parts
+    np.testing.assert_allclose(got[0][0] - 0.25, want_stress, rtol=1e-12, atol=1e-12 * np.abs(want_stress).max())
+    np.testing.assert_allclose(got[0][1] - 0.5, want_wall, rtol=1e-12, atol=1e-12 * np.abs(want_wall).max())

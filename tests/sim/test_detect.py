@@ -160,3 +160,27 @@ def test_filter_keeps_the_candidates_order_across_chunks():
     np.testing.assert_array_equal(cj, cand_j[keep])
     np.testing.assert_allclose(gap, d[keep], rtol=0, atol=1e-15)
     np.testing.assert_allclose(np.hypot(nx, nz), 1.0, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 40), st.integers(0, 3), st.integers(1, 9), st.integers(0, 10_000))
+def test_bead_blocks_cut_the_list_where_their_beads_start(n, n_walls, parts, seed):
+    """bead_block's parts cover the beads and the list once, in order; a block's list positions are
+    exactly the contacts of its beads as bead i, and every contact reaching its beads as bead j
+    (j > i) lies before them (what the parallel sums in list order rely on)."""
+    from drumflow.sim._detect import bead_block
+
+    rng = np.random.default_rng(seed)
+    pairs = sorted({(int(i), int(j)) for i, j in rng.integers(0, n + n_walls, (3 * n, 2)) if i < j and i < n})
+    ci = np.array([p[0] for p in pairs], np.int64)
+    cj = np.array([p[1] for p in pairs], np.int64)
+    parts = min(parts, n)
+    b_end = a_end = 0
+    for p in range(parts):
+        b0, b1, a0, a1 = bead_block(ci, n, parts, p)
+        assert (b0, a0) == (b_end, a_end) and b0 <= b1 and a0 <= a1
+        b_end, a_end = b1, a1
+        assert np.all((ci[a0:a1] >= b0) & (ci[a0:a1] < b1))
+        reach = np.nonzero((cj >= b0) & (cj < b1))[0]
+        assert np.all((reach < a1) & ((reach >= a0) | (ci[reach] < b0)))
+    assert (b_end, a_end) == (n, ci.shape[0])
