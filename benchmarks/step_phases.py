@@ -89,7 +89,7 @@ def main(argv=None) -> int:
         "warm_start (match)": lambda: _detect.warm_start(ci, cj, *prev, pn, pt),
         "assemble": assemble,
         "apply_warm_start": lambda: _nlgs.apply_warm_start(C, _nlgs.ContactList(ci, cj, pn, pt),
-                                                           bodies._replace(V=V.copy())),
+                                                           bodies._replace(V=V.copy()), max(args.domains, 1)),
         "domain_order": lambda: _nlgs.domain_order(ci, cj, x_m, splits, n, _nlgs.ORDER_LIST, 0.0, 1.0,
                                                    args.interleave, s.MIN_STRETCH),
         "gather": lambda: _nlgs.gather(perm, C, ci, cj, Cp, cip, cjp),

@@ -30,8 +30,11 @@ from collections import namedtuple
 from dataclasses import dataclass, fields
 
 import numpy as np
+from llvmlite import ir
 from numba import njit, objmode, prange, types
-from numba.extending import overload
+from numba.core import cgutils
+from numba.core.errors import TypingError
+from numba.extending import intrinsic, overload
 
 from ._accelerate import begin, coefficient, extrapolation_scratch, group_beads, step_beads, step_velocities
 from ._detect import (
@@ -40,6 +43,7 @@ from ._detect import (
     _DISK,
     _PER_BEAD,
     _U,
+    bead_block,
     candidate_pairs_into,
     filter_into,
     max_displacement,
@@ -692,19 +696,60 @@ def predict(bodies, x_m, V0, p):
         V[i, 1] += h * gz
 
 
-@njit(cache=True)
-def apply_warm_start(C, warm, bodies):
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c, rounded once (llvm.fma.f64)."""
+    if not (a == types.float64 and b == types.float64 and c == types.float64):
+        raise TypingError("_fma: three float64")
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        return builder.call(cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
+                                                           "llvm.fma.f64"), args)
+
+    return types.float64(types.float64, types.float64, types.float64), codegen
+
+
+@njit(cache=True, inline="always")
+def _push(C, c, b, m_b, dpn, dpt, V, rb, iI):
+    """Body b's share of :func:`_apply` (m_b: its 1/m, negated for body j), with the roundings the
+    fast-math compilation of _apply gives it (its multiply-adds spelled out), so that the velocities
+    are those of _apply bit for bit."""
+    nx = C[c, NX]
+    nz = C[c, NZ]
+    px = _fma(nx, dpn, -(nz * dpt))
+    pz = _fma(nz, dpn, nx * dpt)
+    V[b, 0] = _fma(m_b, px, V[b, 0])
+    V[b, 1] = _fma(m_b, pz, V[b, 1])
+    V[b, 2] = _fma(-iI[b], rb[b] * dpt, V[b, 2])
+
+
+@njit(cache=True, parallel=True)
+def apply_warm_start(C, warm, bodies, parts):
     """Put the warm-start impulses of the :data:`ContactList` warm (its pn, pt) in the table C
-    and into the velocities of the :data:`Bodies`, in list order (so that the sums do not
-    depend on the thread count)."""
+    and into the velocities of the beads (:data:`Bodies`; the walls, 1/m = 1/I = 0, keep theirs).
+    Each bead's terms are added in list order, by ``parts`` blocks of beads in parallel
+    (:func:`._detect.bead_block`): the velocities do not depend on the parts or the thread count."""
     ci, cj, pn, pt = warm.i, warm.j, warm.pn, warm.pt
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
-    for a in range(ci.shape[0]):
-        c = _U(a)
-        C[c, PN] = pn[c]
-        C[c, PT] = pt[c]
-        if pn[c] != 0.0 or pt[c] != 0.0:
-            _apply(C, c, _U(ci[c]), _U(cj[c]), pn[c], pt[c], V, rb, im, iI)
+    n = bodies.x.shape[0]
+    parts = max(1, min(parts, n))
+    for p in prange(parts):
+        b0, b1, a0, a1 = bead_block(ci, n, parts, p)
+        for a in range(a0):  # contacts of the beads before, reaching these as bead j
+            c = _U(a)
+            j = cj[c]
+            if j >= b0 and j < b1 and (pn[c] != 0.0 or pt[c] != 0.0):
+                _push(C, c, _U(j), -im[_U(j)], pn[c], pt[c], V, rb, iI)
+        for a in range(a0, a1):
+            c = _U(a)
+            C[c, PN] = pn[c]
+            C[c, PT] = pt[c]
+            if pn[c] != 0.0 or pt[c] != 0.0:
+                i = _U(ci[c])
+                _push(C, c, i, im[i], pn[c], pt[c], V, rb, iI)
+                if cj[c] < b1:
+                    _push(C, c, _U(cj[c]), -im[_U(cj[c])], pn[c], pt[c], V, rb, iI)
 
 
 @njit(cache=True, parallel=True)
@@ -897,7 +942,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         t = _lap(timers, T_WARM, t, prof)
         n_closed = assemble(found, x_m, V0, bodies, p, C)
         t = _lap(timers, T_ASSEMBLE, t, prof)
-        apply_warm_start(C, now, bodies)
+        apply_warm_start(C, now, bodies, max(n_domains, 1))
         t = _lap(timers, T_APPLY, t, prof)
         perm = work.perm[:nc]
         straight = _stretches(nc, p.interleave, p.min_stretch) == 1

@@ -92,7 +92,7 @@ def with_warm_start(p, pn, pt):
     """(C, V) of problem p with the impulses (pn, pt) in the table and applied to the bodies."""
     C = p.C.copy()
     V = p.V.copy()
-    _nlgs.apply_warm_start(C, _nlgs.ContactList(p.ci, p.cj, pn, pt), _nlgs.Bodies(p.x, V, p.rb, p.im, p.iI))
+    _nlgs.apply_warm_start(C, _nlgs.ContactList(p.ci, p.cj, pn, pt), _nlgs.Bodies(p.x, V, p.rb, p.im, p.iI), 1)
     return C, V
 
 

@@ -17,6 +17,8 @@ import pytest
 
 from drumflow.sim import BeadState, Solver, preset, simulate, with_overrides
 
+from ._util import random_contact_list
+
 G = 9.81
 
 
@@ -188,18 +190,6 @@ def test_pile_at_rest_carries_its_weight_on_the_wall():
     assert np.corrcoef(depth, pressure)[0, 1] > 0.5
 
 
-def _random_contact_list(rng, n, n_walls, m):
-    """A contact list as the filter writes it: distinct pairs sorted by (i, j), i < j, walls j >= n."""
-    pairs = set()
-    while len(pairs) < m:
-        i = int(rng.integers(0, n))
-        j = int(rng.integers(i + 1, n + n_walls)) if i + 1 < n + n_walls else None
-        if j is not None:
-            pairs.add((i, j))
-    ci, cj = (np.array(a, np.int64) for a in zip(*sorted(pairs)))
-    return ci, cj
-
-
 def _load_in_list_order(ci, cj, nx, nz, gap, pn, pt, x_m, rb, h, cx, cz):
     """The contact load of docs/method.md, "Contact stress", one contact after the other in list order."""
     n = x_m.shape[0]
@@ -234,7 +224,7 @@ def test_the_load_summed_by_blocks_of_beads_is_the_list_order_sum_whatever_the_p
 
     rng = np.random.default_rng(seed)
     n, n_walls = 60, 3
-    ci, cj = _random_contact_list(rng, n, n_walls, 150)
+    ci, cj = random_contact_list(rng, n, n_walls, 150)
     m = ci.shape[0]
     angle = rng.uniform(0.0, 2.0 * np.pi, m)
     nx, nz, gap = np.cos(angle), np.sin(angle), rng.uniform(-1e-4, 1e-4, m)
