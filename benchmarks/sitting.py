@@ -10,6 +10,11 @@ a cell and its range.
     python benchmarks/sitting.py benchmarks/.cache/flow_7183_*.npz --trees /tmp/old . \
         --cells 1,1,1 1,2,1 2,2,1 2,2,4 --rounds 4 --out sitting.jsonl
 
+With ``--split-us X`` a parallel region is timed before and after each run (``parallel_overhead.py``), and
+the table is given again for the runs with both below X and both above: on a virtual machine whose two
+cores move between placements (near: sharing a cache; apart: 2-3x the cost of a region) the codes are
+then compared placement by placement.
+
 A cell is "threads,domains,interleave", "threads,domains,interleave,acceleration" (solver.acceleration,
 "none" when left out) or "threads,domains,interleave,acceleration,lanes" (solver.lanes, 1 when left
 out).  A tree without the interleave (acceleration) setting is timed with its
@@ -46,6 +51,32 @@ def run_cell(tree: Path, state: str, threads: int, domains: int, interleave: int
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+def region_cost() -> float:
+    """Microseconds per parallel region of 2 threads now (parallel_overhead.py): on a virtual machine
+    whose two cores move between placements, it tells them apart (issue 30, seventh session: about
+    0.85 us with the two sharing an L3 cache, 2.2 us apart)."""
+    cmd = [sys.executable, str(HERE / "parallel_overhead.py"), "--threads", "2", "--regions", "5000", "--repeat", "3"]
+    p = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return float(json.loads(p.stdout.strip().splitlines()[-1])["us_per_region_median"])
+
+
+def _table(runs: dict, title: str | None = None) -> None:
+    if title:
+        print(f"\n{title}\n")
+    print("| tree | threads | domains | interleave | acceleration | lanes | ms/step, median (range) | runs | "
+          "sweeps/step | ns per contact update |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for (tree, threads, domains, k, acc, lanes), rows in runs.items():
+        if not rows:
+            continue
+        ms = np.concatenate([r["ms_per_step_runs"] for r in rows])
+        sweeps = float(np.mean([r["sweeps"] for r in rows]))
+        contacts = float(np.mean([r["contacts"] for r in rows]))
+        med = float(np.median(ms))
+        print(f"| {tree} | {threads} | {domains} | {k} | {acc} | {lanes} | {med:.2f} ({ms.min():.2f}-{ms.max():.2f}) | "
+              f"{ms.size} | {sweeps:.1f} | {1e6 * med / (sweeps * contacts):.2f} |")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("state", help="a flowing state cached by bench_sim.py (.npz)")
@@ -57,6 +88,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--warmup", type=int, default=50)
     ap.add_argument("--out", type=Path, required=True, help="JSON lines, one per run of a cell")
+    ap.add_argument("--split-us", type=float, default=None,
+                    help="time a parallel region before and after each run (region_cost) and give the table "
+                         "also for the runs with both below and both above this many microseconds")
     args = ap.parse_args(argv)
     cells = []
     for c in args.cells:
@@ -68,26 +102,28 @@ def main(argv=None) -> int:
         for r in range(args.rounds):
             for tree in args.trees:
                 for threads, domains, k, acc, lanes in cells:
+                    before = region_cost() if args.split_us is not None else None
                     row = run_cell(tree, args.state, threads, domains, k, args.steps, args.repeat, args.warmup, acc,
                                    lanes)
                     if row is None:
                         continue
                     row.update(tree=str(tree), round=r, cell=f"{threads},{domains},{k},{acc},{lanes}")
+                    if before is not None:
+                        row.update(region_us_before=before, region_us_after=region_cost())
                     out.write(json.dumps(row) + "\n")
                     out.flush()
                     runs.setdefault((str(tree), threads, domains, k, acc, lanes), []).append(row)
                     print(f"round {r} {tree} {threads},{domains},{k},{acc},{lanes}: {row['ms_per_step_runs']} ms/step, "
                           f"{row['sweeps']:.1f} sweeps", file=sys.stderr, flush=True)
-    print("| tree | threads | domains | interleave | acceleration | lanes | ms/step, median (range) | sweeps/step | "
-          "ns per contact update |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for (tree, threads, domains, k, acc, lanes), rows in runs.items():
-        ms = np.concatenate([r["ms_per_step_runs"] for r in rows])
-        sweeps = float(np.mean([r["sweeps"] for r in rows]))
-        contacts = float(np.mean([r["contacts"] for r in rows]))
-        med = float(np.median(ms))
-        print(f"| {tree} | {threads} | {domains} | {k} | {acc} | {lanes} | {med:.2f} ({ms.min():.2f}-{ms.max():.2f}) | "
-              f"{sweeps:.1f} | {1e6 * med / (sweeps * contacts):.2f} |")
+    _table(runs)
+    if args.split_us is not None:
+        cut = args.split_us
+        near = {key: [r for r in rows if max(r["region_us_before"], r["region_us_after"]) < cut]
+                for key, rows in runs.items()}
+        apart = {key: [r for r in rows if min(r["region_us_before"], r["region_us_after"]) >= cut]
+                 for key, rows in runs.items()}
+        _table(near, f"Runs with a parallel region below {cut} us before and after (the two cores near):")
+        _table(apart, f"Runs with a parallel region of {cut} us or more before and after (the two cores apart):")
     return 0
 
 

@@ -203,6 +203,21 @@ def test_cached_step_benchmarks(state, capsys, numba_threads):
     assert packets["packets"] > 0 and packets["packets_ns_per_update"] > 0
 
 
+def test_sitting_passes_every_setting_and_splits_by_placement(state, tmp_path, capsys):
+    """benchmarks/sitting.py on this source tree: each cell runs with its own settings, not the cached
+    state's (the state was run with interleave 4, the extrapolation and lanes 4), and --split-us
+    records a parallel region's cost around each run and gives the table per placement."""
+    out = tmp_path / "sitting.jsonl"
+    assert _script("benchmarks", "sitting").main(
+        [state, "--trees", str(REPO), "--cells", "1,1,1", "1,1,4,anderson,4", "--rounds", "1", "--repeat", "1",
+         "--steps", "2", "--warmup", "1", "--out", str(out), "--split-us", "1e9"]) == 0
+    rows = _json_lines(out.read_text())
+    assert [(r["interleave"], r["acceleration"], r["lanes"]) for r in rows] == [(1, "none", 1), (4, "anderson", 4)]
+    assert all(r["region_us_before"] > 0 and r["region_us_after"] > 0 for r in rows)
+    text = capsys.readouterr().out
+    assert "(the two cores near)" in text and "(the two cores apart)" in text
+
+
 def test_thread_probe(capsys, numba_threads):
     assert _script("benchmarks", "thread_probe").main(["--scale", "1e-3", "--repeat", "1"]) == 0
     rows = _json_lines(capsys.readouterr().out)
