@@ -318,6 +318,42 @@ _solve_extrapolated = _make_packet_solve(True, False)
 _solve_extrapolated_velocity = _make_packet_solve(True, True)
 
 
+@intrinsic
+def _prefetch_row(typingctx, V, i):
+    """Ask for row i of V (4 doubles, one cache line or half of one) in this core's cache, to be
+    written (prefetchw): it does not wait for the line, and changes nothing."""
+    if not (isinstance(V, types.Array) and V.ndim == 2 and V.layout == "C" and V.dtype == types.float64
+            and isinstance(i, types.Integer)):
+        raise TypingError("_prefetch_row: V (float64, 2-D, C-contiguous) and an integer row")
+
+    def codegen(context, builder, signature, args):
+        aV, ai = args
+        data = context.make_array(signature.args[0])(context, builder, aV).data
+        row = builder.sext(ai, _I64) if ai.type.width < 64 else ai
+        ptr = builder.gep(data, [builder.mul(row, _I64(LANES))])
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+                                            "llvm.prefetch.p0i8")
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(1), i32(3), i32(1)])  # write, keep close, data
+        return context.get_dummy_value()
+
+    return types.void(V, i), codegen
+
+
+@njit(cache=True, inline="always")
+def _prefetch_bodies(lo, hi, pk, V):
+    """Prefetch the velocity rows of packets lo..hi-1's bodies.  The interface's sweep, run by one
+    thread after the domains', reads the rows of the other domain's beads at the interface, which
+    the other core has just written: asked for all at once, their transfers overlap instead of
+    coming one after the other along the sweep (each update waits for the last)."""
+    ii, jj = pk.i, pk.j
+    for b in range(lo, hi):
+        for q in range(LANES):
+            _prefetch_row(V, ii[b, q])
+            _prefetch_row(V, jj[b, q])
+
+
 @njit(cache=True, inline="always")
 def _lane_solve(P, b, q, ii, jj, V, relax, gamma, extrapolated):
     """Lane q of packet b solved alone, in scalar code (the packet's lanes share a bead or some are
@@ -461,6 +497,7 @@ def _nlgs_packets_plain(ps, nc, pk, bodies, rule):
         for k in prange(n_dom):
             put_sums(part, k, _sweep_packets(ps[k], ps[k + 1], backward, pk, V, relax, velocity, 0.0, False))
         if not backward:
+            _prefetch_bodies(ps[n_dom], ps[n_dom + 1], pk, V)
             put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], False, pk, V, relax, velocity, 0.0, False))
         num = 0.0
         den = 0.0
@@ -506,6 +543,7 @@ def _nlgs_packets_extrapolated(ps, nc, pk, bodies, rule, ext):
                 step_beads(V, vg, beads, bead_starts[k], bead_starts[k + 1], gamma)
             put_sums(part, k, _sweep_packets(ps[k], ps[k + 1], backward, pk, V, relax, velocity, gamma, True))
         if not backward:
+            _prefetch_bodies(ps[n_dom], ps[n_dom + 1], pk, V)
             put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], False, pk, V, relax, velocity, gamma, True))
         total[:] = 0.0
         for k in range(n_dom + 1):
