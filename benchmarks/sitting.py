@@ -60,6 +60,17 @@ def region_cost() -> float:
     return float(json.loads(p.stdout.strip().splitlines()[-1])["us_per_region_median"])
 
 
+def by_placement(runs: dict, cut: float) -> tuple[dict, dict]:
+    """The runs of each cell split by the cost of a parallel region around them: (near, apart), those
+    with both probes below ``cut`` us and those with both at or above it (a run whose placement
+    changed between the probes is in neither)."""
+    near = {key: [r for r in rows if max(r["region_us_before"], r["region_us_after"]) < cut]
+            for key, rows in runs.items()}
+    apart = {key: [r for r in rows if min(r["region_us_before"], r["region_us_after"]) >= cut]
+             for key, rows in runs.items()}
+    return near, apart
+
+
 def _table(runs: dict, title: str | None = None) -> None:
     if title:
         print(f"\n{title}\n")
@@ -117,13 +128,10 @@ def main(argv=None) -> int:
                           f"{row['sweeps']:.1f} sweeps", file=sys.stderr, flush=True)
     _table(runs)
     if args.split_us is not None:
-        cut = args.split_us
-        near = {key: [r for r in rows if max(r["region_us_before"], r["region_us_after"]) < cut]
-                for key, rows in runs.items()}
-        apart = {key: [r for r in rows if min(r["region_us_before"], r["region_us_after"]) >= cut]
-                 for key, rows in runs.items()}
-        _table(near, f"Runs with a parallel region below {cut} us before and after (the two cores near):")
-        _table(apart, f"Runs with a parallel region of {cut} us or more before and after (the two cores apart):")
+        near, apart = by_placement(runs, args.split_us)
+        _table(near, f"Runs with a parallel region below {args.split_us} us before and after (the two cores near):")
+        _table(apart, f"Runs with a parallel region of {args.split_us} us or more before and after "
+                      "(the two cores apart):")
     return 0
 
 

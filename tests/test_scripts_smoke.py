@@ -218,6 +218,14 @@ def test_sitting_passes_every_setting_and_splits_by_placement(state, tmp_path, c
     assert "(the two cores near)" in text and "(the two cores apart)" in text
 
 
+def test_sitting_splits_the_runs_by_the_cost_of_a_region_around_them():
+    by_placement = _script("benchmarks", "sitting").by_placement
+    rows = [{"region_us_before": b, "region_us_after": a, "n": k}
+            for k, (b, a) in enumerate([(0.8, 0.9), (2.2, 2.1), (0.8, 2.3), (2.4, 0.9), (1.5, 1.6)])]
+    near, apart = by_placement({"cell": rows}, 1.5)
+    assert [r["n"] for r in near["cell"]] == [0] and [r["n"] for r in apart["cell"]] == [1, 4]
+
+
 def test_thread_probe(capsys, numba_threads):
     assert _script("benchmarks", "thread_probe").main(["--scale", "1e-3", "--repeat", "1"]) == 0
     rows = _json_lines(capsys.readouterr().out)

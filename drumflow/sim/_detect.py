@@ -345,6 +345,8 @@ def filter_into(x, r, walls, period, alert, cand_i, cand_j, g_all, nx_all, nz_al
     return first[n_chunks]
 
 
+# Inlined into the cached kernels of _nlgs and _stress: numba's cache keys a function by its own file,
+# so after editing bead_block clear drumflow/sim/__pycache__/*.nb[ci] (make clean) before timing or testing.
 @njit(cache=True, inline="always")
 def bead_block(ci, n, parts, p):
     """Part p of ``parts`` of the n beads, for a list sorted by (i, j) with i < j: beads b0..b1-1

@@ -714,7 +714,10 @@ def _fma(typingctx, a, b, c):
 def _push(C, c, b, m_b, dpn, dpt, V, rb, iI):
     """Body b's share of :func:`_apply` (m_b: its 1/m, negated for body j), with the roundings the
     fast-math compilation of _apply gives it (its multiply-adds spelled out), so that the velocities
-    are those of _apply bit for bit."""
+    are those of _apply bit for bit.  That holds on a CPU with fused multiply-adds (x86-64 since
+    2013-2015: every CPU the simulator is tested on) and for the contractions this numba's LLVM
+    chooses in _apply; without FMA the multiply-adds are rounded once here and twice there.
+    tests/sim/test_warm_start.py compares the two exactly and fails if either changes."""
     nx = C[c, NX]
     nz = C[c, NZ]
     px = _fma(nx, dpn, -(nz * dpt))
@@ -724,32 +727,43 @@ def _push(C, c, b, m_b, dpn, dpt, V, rb, iI):
     V[b, 2] = _fma(-iI[b], rb[b] * dpt, V[b, 2])
 
 
+@njit(cache=True, inline="always")
+def _warm_start_block(p, parts, C, ci, cj, pn, pt, V, rb, im, iI, n):
+    """Block p of :func:`apply_warm_start`: its beads' terms in list order, its contacts' impulses."""
+    b0, b1, a0, a1 = bead_block(ci, n, parts, p)
+    for a in range(a0):  # contacts of the beads before, reaching these as bead j
+        c = _U(a)
+        j = cj[c]
+        if j >= b0 and j < b1 and (pn[c] != 0.0 or pt[c] != 0.0):
+            _push(C, c, _U(j), -im[_U(j)], pn[c], pt[c], V, rb, iI)
+    for a in range(a0, a1):
+        c = _U(a)
+        C[c, PN] = pn[c]
+        C[c, PT] = pt[c]
+        if pn[c] != 0.0 or pt[c] != 0.0:
+            i = _U(ci[c])
+            _push(C, c, i, im[i], pn[c], pt[c], V, rb, iI)
+            if cj[c] < b1:
+                _push(C, c, _U(cj[c]), -im[_U(cj[c])], pn[c], pt[c], V, rb, iI)
+
+
 @njit(cache=True, parallel=True)
 def apply_warm_start(C, warm, bodies, parts):
     """Put the warm-start impulses of the :data:`ContactList` warm (its pn, pt) in the table C
     and into the velocities of the beads (:data:`Bodies`; the walls, 1/m = 1/I = 0, keep theirs).
     Each bead's terms are added in list order, by ``parts`` blocks of beads in parallel
-    (:func:`._detect.bead_block`): the velocities do not depend on the parts or the thread count."""
+    (:func:`._detect.bead_block`; block p reads the list up to its own contacts' end, so the work
+    grows as parts x contacts / 2: parts is the domain count), one block without a parallel region:
+    the velocities do not depend on the parts or the thread count."""
     ci, cj, pn, pt = warm.i, warm.j, warm.pn, warm.pt
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
     n = bodies.x.shape[0]
     parts = max(1, min(parts, n))
+    if parts == 1:
+        _warm_start_block(0, 1, C, ci, cj, pn, pt, V, rb, im, iI, n)
+        return
     for p in prange(parts):
-        b0, b1, a0, a1 = bead_block(ci, n, parts, p)
-        for a in range(a0):  # contacts of the beads before, reaching these as bead j
-            c = _U(a)
-            j = cj[c]
-            if j >= b0 and j < b1 and (pn[c] != 0.0 or pt[c] != 0.0):
-                _push(C, c, _U(j), -im[_U(j)], pn[c], pt[c], V, rb, iI)
-        for a in range(a0, a1):
-            c = _U(a)
-            C[c, PN] = pn[c]
-            C[c, PT] = pt[c]
-            if pn[c] != 0.0 or pt[c] != 0.0:
-                i = _U(ci[c])
-                _push(C, c, i, im[i], pn[c], pt[c], V, rb, iI)
-                if cj[c] < b1:
-                    _push(C, c, _U(cj[c]), -im[_U(cj[c])], pn[c], pt[c], V, rb, iI)
+        _warm_start_block(p, parts, C, ci, cj, pn, pt, V, rb, im, iI, n)
 
 
 @njit(cache=True, parallel=True)

@@ -121,8 +121,10 @@ def build(starts, ps, perm, C, ci, cj, bodies, n, pk):
     n beads (rows n.. are walls, never changed by a sweep).
 
     Each domain's packets are filled in one task of a parallel loop over the domains, as the sweeps
-    (:func:`nlgs_packets`) run them: the thread that sweeps a domain finds its packets in its own
-    cache (filled by the other core, a table of a few MB would cross between the cores every step).
+    (:func:`nlgs_packets`) run them: with the OpenMP layer's static schedule (the one drumflow runs,
+    drumflow/_threading_layer.py) a domain goes to the same thread in both loops, which then finds
+    its packets in its own cache (filled by the other core, a table of a few MB would cross between
+    the cores every step).  The packets are the same whichever thread fills them.
     The interface's, swept after the domains, and a single domain's are filled in parallel."""
     rb, im, iI = bodies.rb, bodies.im, bodies.iI
     table, pi, pj, first, real = pk.table, pk.i, pk.j, pk.first, pk.real
@@ -320,22 +322,26 @@ _solve_extrapolated_velocity = _make_packet_solve(True, True)
 
 @intrinsic
 def _prefetch_row(typingctx, V, i):
-    """Ask for row i of V (4 doubles, one cache line or half of one) in this core's cache, to be
-    written (prefetchw): it does not wait for the line, and changes nothing."""
+    """Ask for the start of row i of V in this core's cache, to be written (prefetchw; a row of the
+    padded velocities, 4 doubles, is one cache line or half of one): it does not wait for the line,
+    and changes nothing."""
     if not (isinstance(V, types.Array) and V.ndim == 2 and V.layout == "C" and V.dtype == types.float64
             and isinstance(i, types.Integer)):
         raise TypingError("_prefetch_row: V (float64, 2-D, C-contiguous) and an integer row")
 
+    signed = i.signed
+
     def codegen(context, builder, signature, args):
         aV, ai = args
-        data = context.make_array(signature.args[0])(context, builder, aV).data
-        row = builder.sext(ai, _I64) if ai.type.width < 64 else ai
-        ptr = builder.gep(data, [builder.mul(row, _I64(LANES))])
+        ary = context.make_array(signature.args[0])(context, builder, aV)
+        row = ai if ai.type.width == 64 else (builder.sext(ai, _I64) if signed else builder.zext(ai, _I64))
         i8p = ir.IntType(8).as_pointer()
+        stride = cgutils.unpack_tuple(builder, ary.strides, 2)[0]  # bytes per row
+        ptr = builder.gep(builder.bitcast(ary.data, i8p), [builder.mul(row, stride)])
         i32 = ir.IntType(32)
         fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
                                             "llvm.prefetch.p0i8")
-        builder.call(fn, [builder.bitcast(ptr, i8p), i32(1), i32(3), i32(1)])  # write, keep close, data
+        builder.call(fn, [ptr, i32(1), i32(3), i32(1)])  # write, keep close, data
         return context.get_dummy_value()
 
     return types.void(V, i), codegen

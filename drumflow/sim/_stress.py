@@ -51,6 +51,31 @@ def _force_and_branch(c, i, j, nx, nz, gap, pn, pt, rb, inv_h):
     return fn * ex - ft * ez, fn * ez + ft * ex, length * ex, length * ez
 
 
+@njit(cache=True, inline="always")
+def _load_block(p, parts, ci, cj, nx, nz, gap, pn, pt, rb, inv_h, stress, n):
+    """Block p of :func:`add_contact_load`: its beads' shares, in list order."""
+    b0, b1, a0, a1 = bead_block(ci, n, parts, p)
+    for a in range(a0):  # contacts of the beads before, reaching these as bead j
+        c = _U(a)
+        j = cj[c]
+        if j >= b0 and j < b1 and (pn[c] != 0.0 or pt[c] != 0.0):
+            fx, fz, lx, lz = _force_and_branch(c, _U(ci[c]), _U(j), nx, nz, gap, pn, pt, rb, inv_h)
+            _bead_share(stress, _U(j), True, fx, fz, lx, lz)
+    for a in range(a0, a1):
+        c = _U(a)
+        if pn[c] == 0.0 and pt[c] == 0.0:
+            continue
+        i = _U(ci[c])
+        j = _U(cj[c])
+        fx, fz, lx, lz = _force_and_branch(c, i, j, nx, nz, gap, pn, pt, rb, inv_h)
+        if j >= _U(n):
+            _bead_share(stress, i, False, fx, fz, lx, lz)
+        else:
+            _bead_share(stress, i, True, fx, fz, lx, lz)
+            if j < _U(b1):
+                _bead_share(stress, j, True, fx, fz, lx, lz)
+
+
 @njit(cache=True, parallel=True)
 def add_contact_load(ci, cj, nx, nz, gap, pn, pt, x_m, rb, h, cx, cz, stress, wall, parts):
     """Add one step's contacts to ``stress`` and ``wall``.  ci, cj, nx, nz, gap: the step's contacts
@@ -58,32 +83,17 @@ def add_contact_load(ci, cj, nx, nz, gap, pn, pt, x_m, rb, h, cx, cz, stress, wa
     intermediate positions (m); rb (N + W,) radii (m, 0 for the walls but glued beads); (cx, cz) the
     point the torque is taken about (m).  Each bead's terms are added in list order, by ``parts``
     blocks of beads in parallel (:func:`drumflow.sim._detect.bead_block`: the contacts that reach a
-    block's beads as bead j lie before the block's own), the walls' in list order after them: the
-    sums do not depend on the parts or the thread count."""
+    block's beads as bead j lie before the block's own; parts is the domain count, one block without
+    a parallel region), the walls' in list order after them: the sums do not depend on the parts or
+    the thread count."""
     n = x_m.shape[0]
     inv_h = 1.0 / h
     parts = max(1, min(parts, n))
-    for p in prange(parts):
-        b0, b1, a0, a1 = bead_block(ci, n, parts, p)
-        for a in range(a0):  # contacts of the beads before, reaching these as bead j
-            c = _U(a)
-            j = cj[c]
-            if j >= b0 and j < b1 and (pn[c] != 0.0 or pt[c] != 0.0):
-                fx, fz, lx, lz = _force_and_branch(c, _U(ci[c]), _U(j), nx, nz, gap, pn, pt, rb, inv_h)
-                _bead_share(stress, _U(j), True, fx, fz, lx, lz)
-        for a in range(a0, a1):
-            c = _U(a)
-            if pn[c] == 0.0 and pt[c] == 0.0:
-                continue
-            i = _U(ci[c])
-            j = _U(cj[c])
-            fx, fz, lx, lz = _force_and_branch(c, i, j, nx, nz, gap, pn, pt, rb, inv_h)
-            if j >= _U(n):
-                _bead_share(stress, i, False, fx, fz, lx, lz)
-            else:
-                _bead_share(stress, i, True, fx, fz, lx, lz)
-                if j < _U(b1):
-                    _bead_share(stress, j, True, fx, fz, lx, lz)
+    if parts == 1:
+        _load_block(0, 1, ci, cj, nx, nz, gap, pn, pt, rb, inv_h, stress, n)
+    else:
+        for p in prange(parts):
+            _load_block(p, parts, ci, cj, nx, nz, gap, pn, pt, rb, inv_h, stress, n)
     for a in range(ci.shape[0]):  # the walls' load, in list order
         c = _U(a)
         j = _U(cj[c])

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
 from drumflow.sim import BeadState, Solver, preset, simulate, with_overrides
 
@@ -190,42 +191,51 @@ def test_pile_at_rest_carries_its_weight_on_the_wall():
     assert np.corrcoef(depth, pressure)[0, 1] > 0.5
 
 
-def _load_in_list_order(ci, cj, nx, nz, gap, pn, pt, x_m, rb, h, cx, cz):
-    """The contact load of docs/method.md, "Contact stress", one contact after the other in list order."""
+@njit
+def _load_in_list_order(ci, cj, nx, nz, gap, pn, pt, x_m, rb, h, cx, cz, stress, wall):
+    """The contact load of docs/method.md, "Contact stress", one contact after the other in list order
+    (the kernel as it was before its blocks of beads, issue 30): the same arithmetic, serial."""
     n = x_m.shape[0]
-    stress = np.zeros((n, 4))
-    wall = np.zeros(3)
+    inv_h = 1.0 / h
     for c in range(ci.shape[0]):
-        fn, ft = pn[c] / h, pt[c] / h
+        fn = pn[c] * inv_h
+        ft = pt[c] * inv_h
         if fn == 0.0 and ft == 0.0:
             continue
         i, j = ci[c], cj[c]
-        fx, fz = fn * nx[c] - ft * nz[c], fn * nz[c] + ft * nx[c]
+        ex, ez = nx[c], nz[c]
+        fx, fz = fn * ex - ft * ez, fn * ez + ft * ex
         length = rb[i] + rb[j] + gap[c]
-        lx, lz = length * nx[c], length * nz[c]
-        share = np.array([fx * lx, fx * lz, fz * lx, fz * lz])
+        lx, lz = length * ex, length * ez
         if j >= n:
-            stress[i] += share
-            wall -= [fx, fz, 0.0]
+            stress[i, 0] += fx * lx
+            stress[i, 1] += fx * lz
+            stress[i, 2] += fz * lx
+            stress[i, 3] += fz * lz
+            wall[0] -= fx
+            wall[1] -= fz
             px, pz = x_m[i, 0] - lx - cx, x_m[i, 1] - lz - cz
             wall[2] += px * (-fz) - pz * (-fx)
         else:
-            stress[i] += 0.5 * share
-            stress[j] += 0.5 * share
-    return stress, wall
+            for b in (i, j):
+                stress[b, 0] += 0.5 * fx * lx
+                stress[b, 1] += 0.5 * fx * lz
+                stress[b, 2] += 0.5 * fz * lx
+                stress[b, 3] += 0.5 * fz * lz
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_the_load_summed_by_blocks_of_beads_is_the_list_order_sum_whatever_the_parts(seed):
-    """The kernel adds each bead's terms in list order by blocks of beads in parallel: the same sums,
-    bit for bit, for any number of parts (the solver passes its domain count), and the sums of one
-    pass in list order (to rounding: the reference is numpy's arithmetic, not the kernel's)."""
+@pytest.mark.parametrize("seed, m", [(0, 150), (1, 150), (2, 150), (3, 0)])
+def test_the_load_summed_by_blocks_of_beads_is_the_list_order_sum_whatever_the_parts(seed, m):
+    """The kernel adds each bead's terms in list order by blocks of beads in parallel: the sums of one
+    pass in list order, bit for bit, for any number of parts (the solver passes its domain count)."""
     from drumflow.sim._stress import add_contact_load
 
     rng = np.random.default_rng(seed)
     n, n_walls = 60, 3
-    ci, cj = random_contact_list(rng, n, n_walls, 150)
-    m = ci.shape[0]
+    if m:
+        ci, cj = random_contact_list(rng, n, n_walls, m)
+    else:
+        ci, cj = np.empty(0, np.int64), np.empty(0, np.int64)
     angle = rng.uniform(0.0, 2.0 * np.pi, m)
     nx, nz, gap = np.cos(angle), np.sin(angle), rng.uniform(-1e-4, 1e-4, m)
     pn, pt = rng.uniform(0.0, 1e-3, m), rng.uniform(-1e-3, 1e-3, m)
@@ -234,12 +244,10 @@ def test_the_load_summed_by_blocks_of_beads_is_the_list_order_sum_whatever_the_p
     x_m = rng.uniform(-0.05, 0.05, (n, 2))
     rb = np.append(rng.uniform(1e-3, 2e-3, n), np.zeros(n_walls))
     args = (ci, cj, nx, nz, gap, pn, pt, x_m, rb, 1e-3, 0.01, -0.02)
-    want_stress, want_wall = _load_in_list_order(*args)
-    got = []
+    start_stress, start_wall = rng.normal(0.0, 1.0, (n, 4)), rng.normal(0.0, 1.0, 3)  # it adds to what is there
+    want_stress, want_wall = start_stress.copy(), start_wall.copy()
+    _load_in_list_order(*args, want_stress, want_wall)
     for parts in (1, 2, 3, 5, n + 4):
-        stress, wall = np.full((n, 4), 0.25), np.full(3, 0.5)  # the kernel adds to what is there
+        stress, wall = start_stress.copy(), start_wall.copy()
         add_contact_load(*args, stress, wall, parts)
-        got.append((stress, wall))
-        assert np.array_equal(stress, got[0][0]) and np.array_equal(wall, got[0][1]), parts
-    np.testing.assert_allclose(got[0][0] - 0.25, want_stress, rtol=1e-12, atol=1e-12 * np.abs(want_stress).max())
-    np.testing.assert_allclose(got[0][1] - 0.5, want_wall, rtol=1e-12, atol=1e-12 * np.abs(want_wall).max())
+        assert np.array_equal(stress, want_stress) and np.array_equal(wall, want_wall), parts
