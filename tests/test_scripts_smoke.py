@@ -226,6 +226,14 @@ def test_sitting_splits_the_runs_by_the_cost_of_a_region_around_them():
     assert [r["n"] for r in near["cell"]] == [0] and [r["n"] for r in apart["cell"]] == [1, 4]
 
 
+def test_domain_balance(state, capsys, numba_threads):
+    assert _script("benchmarks", "domain_balance").main([state, "--threads", "1", "--sweeps", "3", "--repeat", "1",
+                                                         "--swap"]) == 0
+    (row,) = _json_lines(capsys.readouterr().out)
+    assert row["domains"] == 2 and row["swap"] and len(row["domain_kcycles"]) == 2
+    assert sum(row["contacts"]) > 0 and row["slowest_over_mean"] >= 1.0
+
+
 def test_thread_probe(capsys, numba_threads):
     assert _script("benchmarks", "thread_probe").main(["--scale", "1e-3", "--repeat", "1"]) == 0
     rows = _json_lines(capsys.readouterr().out)
