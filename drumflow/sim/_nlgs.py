@@ -918,8 +918,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     contact_cap = 0
     work = _step_scratch(0)
     n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 else 0
+    blocks = max(n_domains, 1)  # blocks of beads of the warm start and the contact load (_detect.bead_block)
     # the packet sweeps group the beads of a single domain too (their driver always steps by domain)
-    ext_domains = max(n_domains, 1) if p.lanes == LANES else n_domains
+    ext_domains = blocks if p.lanes == LANES else n_domains
     ext = _extrapolation(accelerate, 0, V.shape[0], ext_domains)
     packets = packet_scratch(0)
     V4 = np.empty((V.shape[0] if p.lanes == LANES else 0, 4))  # the velocities as the packet sweeps hold them
@@ -956,7 +957,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         t = _lap(timers, T_WARM, t, prof)
         n_closed = assemble(found, x_m, V0, bodies, p, C)
         t = _lap(timers, T_ASSEMBLE, t, prof)
-        apply_warm_start(C, now, bodies, max(n_domains, 1))
+        apply_warm_start(C, now, bodies, blocks)
         t = _lap(timers, T_APPLY, t, prof)
         perm = work.perm[:nc]
         straight = _stretches(nc, p.interleave, p.min_stretch) == 1
@@ -999,7 +1000,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
                                                      work.overlap[:nc])
         if load.stress.shape[0] == n:
             add_contact_load(found.i, found.j, found.nx, found.nz, found.gap, now.pn, now.pt, x_m, rb, p.h, p.tcx,
-                             p.tcz, load.stress, load.wall, max(n_domains, 1))
+                             p.tcz, load.stress, load.wall, blocks)
         _lap(timers, T_FINISH, t, prof)
         stats[k, S_SWEEPS] = it
         stats[k, S_RESIDUAL] = err
