@@ -334,14 +334,19 @@ def filter_into(x, r, walls, period, alert, cand_i, cand_j, g_all, nx_all, nz_al
         first[q + 1] += first[q]
     for q in prange(n_chunks):
         m = first[q]
+        end = first[q + 1]
         for a in range(q * _CHUNK, min(m_all, (q + 1) * _CHUNK)):
-            if g_all[a] < alert:
+            # each candidate written to the next free place, which moves on only if it is kept:
+            # no branch on the gap (kept or not is near random, and its mispredictions cost more
+            # than the stores); the test on end, true until the chunk's last contact is written and
+            # false after, keeps a chunk off the next chunk's places
+            if m < end:
                 ci[m] = cand_i[a]
                 cj[m] = cand_j[a]
                 nx[m] = nx_all[a]
                 nz[m] = nz_all[a]
                 gap[m] = g_all[a]
-                m += 1
+                m += g_all[a] < alert
     return first[n_chunks]
 
 

@@ -781,7 +781,9 @@ def finish(table, bodies, x_m, gap, p, pn, pt, overlap):
     """End of a step: the impulses of the swept :data:`SweepTable` back in list order (into pn, pt),
     the new positions x = x_m + h theta V (into bodies.x), and the overlaps (m) left at the end of
     the step of the contacts of gap (list order; into the scratch array overlap).  p: :data:`StepParams`.
-    Returns (max overlap, sum of overlaps, number overlapping), summed in list order."""
+    Returns (max overlap, sum of overlaps, number overlapping): the sum over blocks of _CHUNK
+    contacts in list order, each block's sum in list order, then the blocks' in order (a fixed
+    order: the statistics do not depend on the thread count)."""
     perm, Cp, cip, cjp = table.perm, table.C, table.i, table.j
     x, V, rb = bodies.x, bodies.V, bodies.rb
     h, theta = p.h, p.theta
@@ -792,16 +794,31 @@ def finish(table, bodies, x_m, gap, p, pn, pt, overlap):
         overlap[c] = max(0.0, -(gap[c] + h * theta * un))
         pn[c] = Cp[a, PN]
         pt[c] = Cp[a, PT]
-    # reductions in a fixed order: the statistics do not depend on the thread count
+    # in one thread this loop cost 0.07 ms per step of the paper drum (about 2 % of a 2-thread step)
+    n_blocks = (nc + _CHUNK - 1) // _CHUNK
+    block = np.zeros((n_blocks, 3))  # max, sum, count of each block
+    for q in prange(n_blocks):
+        top = 0.0
+        total = 0.0
+        count = 0
+        for c in range(q * _CHUNK, min(nc, (q + 1) * _CHUNK)):
+            # as "if overlap > 0: add it", without a branch to mispredict (adding 0.0 changes no
+            # sum; a NaN is left out, as by the branch)
+            positive = overlap[c] > 0.0
+            o = overlap[c] if positive else 0.0
+            total += o
+            count += positive
+            top = max(top, o)
+        block[q, 0] = top
+        block[q, 1] = total
+        block[q, 2] = count
     max_overlap = 0.0
     sum_overlap = 0.0
     n_overlap = 0
-    for c in range(nc):
-        if overlap[c] > 0.0:
-            sum_overlap += overlap[c]
-            n_overlap += 1
-            if overlap[c] > max_overlap:
-                max_overlap = overlap[c]
+    for q in range(n_blocks):
+        max_overlap = max(max_overlap, block[q, 0])
+        sum_overlap += block[q, 1]
+        n_overlap += int(block[q, 2])
     for i in prange(x.shape[0]):
         x[i, 0] = x_m[i, 0] + h * theta * V[i, 0]
         x[i, 1] = x_m[i, 1] + h * theta * V[i, 1]
