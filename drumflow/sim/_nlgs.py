@@ -632,11 +632,19 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
                 depth[a] = -hi_
             perm[starts[g]:starts[g + 1]] = seg[np.argsort(depth, kind="mergesort")]
     if interleave > 1:
-        for g in prange(n_dom + 1):
-            k = _stretches(starts[g + 1] - starts[g], interleave, min_stretch)
-            if k > 1:
-                _interleave(perm[starts[g]:starts[g + 1]], k)
+        # the domains in parallel, then the interface (a loop over all n_dom + 1 groups gave one
+        # thread both domains when the schedule cut 3 groups as 2 + 1)
+        for g in prange(n_dom):
+            _interleave_group(perm, starts, g, interleave, min_stretch)
+        _interleave_group(perm, starts, n_dom, interleave, min_stretch)
     return starts
+
+
+@njit(cache=True, inline="always")
+def _interleave_group(perm, starts, g, interleave, min_stretch):
+    k = _stretches(starts[g + 1] - starts[g], interleave, min_stretch)
+    if k > 1:
+        _interleave(perm[starts[g]:starts[g + 1]], k)
 
 
 @njit(cache=True, inline="always")
