@@ -153,6 +153,14 @@ Contacts = namedtuple("Contacts", ["i", "j", "nx", "nz", "gap"])
 Load = namedtuple("Load", ["stress", "wall"])
 #: The contact table in sweep order: row a of C, i, j is contact perm[a] of the list.
 SweepTable = namedtuple("SweepTable", ["perm", "C", "i", "j"])
+#: The work arrays of run_steps, kept from one call to the next (fresh arrays of a few MB cost a
+#: page fault per 4 kB page, and this virtual machine's faults about 2.5 us each: 3 ms per call
+#: of 50 steps of the paper drum): the filter's (:data:`FilterScratch`), the two contact buffers
+#: (:data:`ContactList`) the steps alternate between, the step's (:data:`StepScratch`), the
+#: extrapolation's (or None), the packets (._packets.Packets), the padded velocities V4, and the
+#: per-bead x_m, V0, dom and the candidate search's part.  Grown by run_steps when too small.
+Workspace = namedtuple("Workspace", ["filt", "fill", "spare", "work", "ext", "packets", "V4", "x_m", "V0", "dom",
+                                     "part"])
 #: Work arrays of the contact filter for up to cap candidate pairs: its scratch (gap_all, nx_all,
 #: nz_all) and its output beside the pairs (nx, nz, gap).
 FilterScratch = namedtuple("FilterScratch", ["gap_all", "nx_all", "nz_all", "nx", "nz", "gap"])
@@ -906,7 +914,7 @@ def _group_beads_of_type(dom, ext):
 
 
 @njit(cache=True, parallel=True)
-def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, accelerate):
+def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, accelerate, ws):
     """Advance positions and velocities (``bodies``, a :data:`Bodies`) in place by n_steps steps.
 
     p: :data:`StepParams`.  prev: :data:`ContactList` of the step before, for the warm start.
@@ -919,36 +927,31 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     wall time (s) of each phase T_* (:class:`PhaseTimes`).  Each step's contact forces are added
     to ``load`` (a :data:`Load`; empty arrays: not measured).  accelerate: None, the plain sweeps, or
     any other value (the solver passes True), the extrapolation between sweeps (:mod:`._accelerate`):
-    each is its own compiled kernel, chosen by the type of accelerate.
-    Returns (the last step's ContactList, the Verlet list).
+    each is its own compiled kernel, chosen by the type of accelerate.  ws: the :data:`Workspace`
+    (:func:`workspace`, for the same bodies, domains, lanes and accelerate), used and grown.
+    Returns (the last step's ContactList, the Verlet list, the Workspace).
     """
     x, V, rb = bodies.x, bodies.V, bodies.rb
     n = x.shape[0]
     g_norm = np.sqrt(p.gx * p.gx + p.gz * p.gz)
     upx = -p.gx / g_norm if g_norm > 0.0 else 0.0
     upz = -p.gz / g_norm if g_norm > 0.0 else 1.0
-    x_m = np.empty_like(x)
-    V0 = np.empty_like(V)
-    dom = np.empty(n, np.int64)
-    part = np.empty((n, _PER_BEAD + 1), np.int64)  # scratch of the candidate search
+    x_m, V0, dom, part = ws.x_m, ws.V0, ws.dom, ws.part  # part: scratch of the candidate search
     cand_i, cand_j, x_build, cand_state = verlet.cand_i, verlet.cand_j, verlet.x_build, verlet.state
     prof = p.profile != 0
-    # the per-contact arrays of a step live in scratch arrays reused from step to step (fresh
-    # ones cost a page fault per 4 kB, about 0.6 ms per step on the paper drum); the contact
-    # list and impulses alternate between two buffers, one of them the previous step's
-    cand_cap = 0
-    filt = _filter_scratch(0)
-    fill = _contact_buffer(0)
-    spare = _contact_buffer(0)
-    contact_cap = 0
-    work = _step_scratch(0)
+    # the per-contact arrays of a step live in the workspace, reused from step to step and call to
+    # call (Workspace); the contact list and impulses alternate between two buffers, one of them the
+    # previous step's (the caller's prev is its own arrays)
+    filt, fill, spare, work = ws.filt, ws.fill, ws.spare, ws.work
+    cand_cap = filt.gap.shape[0]
+    contact_cap = work.overlap.shape[0]
     n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 else 0
     blocks = max(n_domains, 1)  # blocks of beads of the warm start and the contact load (_detect.bead_block)
     # the packet sweeps group the beads of a single domain too (their driver always steps by domain)
-    ext_domains = blocks if p.lanes == LANES else n_domains
-    ext = _extrapolation(accelerate, 0, V.shape[0], ext_domains)
-    packets = packet_scratch(0)
-    V4 = np.empty((V.shape[0] if p.lanes == LANES else 0, 4))  # the velocities as the packet sweeps hold them
+    ext_domains = _ext_domains(n_domains, p.lanes)
+    ext = ws.ext
+    packets = ws.packets
+    V4 = ws.V4  # the velocities as the packet sweeps hold them (rows only with lanes = 4)
     for k in range(n_steps):
         t = _clock(prof)
         predict(bodies, x_m, V0, p)
@@ -1037,4 +1040,23 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         stats[k, S_N_OVERLAP] = n_overlap
         prev = now
         fill, spare = spare, fill  # the next step writes the other buffer
-    return prev, Verlet(cand_i, cand_j, x_build, cand_state)
+    return (prev, Verlet(cand_i, cand_j, x_build, cand_state),
+            Workspace(filt=filt, fill=fill, spare=spare, work=work, ext=ext, packets=packets, V4=V4, x_m=x_m, V0=V0,
+                      dom=dom, part=part))
+
+
+@njit(cache=True, inline="always")
+def _ext_domains(n_domains, lanes):
+    """The extrapolation's bead groups: the domains, and one for a single domain under the packet
+    sweeps (their driver always steps by domain)."""
+    return max(n_domains, 1) if lanes == LANES else n_domains
+
+
+@njit(cache=True)
+def workspace(n, nb, n_domains, lanes, accelerate):
+    """An empty :data:`Workspace` (no room for contacts yet) for run_steps on n beads, nb bodies (beads
+    and walls), n_domains (0: one serial sweep), lanes and accelerate as run_steps takes them."""
+    return Workspace(filt=_filter_scratch(0), fill=_contact_buffer(0), spare=_contact_buffer(0), work=_step_scratch(0),
+                     ext=_extrapolation(accelerate, 0, nb, _ext_domains(n_domains, lanes)), packets=packet_scratch(0),
+                     V4=np.empty((nb if lanes == LANES else 0, 4)), x_m=np.empty((n, 2)), V0=np.empty((nb, 3)),
+                     dom=np.empty(n, np.int64), part=np.empty((n, _PER_BEAD + 1), np.int64))

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..geometry import ARC, DISK, Geometry
 from ..types import DrumflowError
-from . import _nlgs
+from . import _nlgs, _numbering
 from ._detect import grid_of
 from .config import SimConfig
 
@@ -236,23 +236,22 @@ class Solver:
         width = 4.0 * 2.0 * float(self.state.radius.mean())
         strip = np.floor((x[:, 0] - self.geometry.box[0]) / width).astype(np.int64)
         z = np.where(strip % 2 == 0, x[:, 1], -x[:, 1])
-        return np.lexsort((z, strip))
+        if not strip.size:
+            return np.empty(0, np.int64)
+        strip -= strip.min()  # the same order, from strip 0
+        if strip.max() > 4 * strip.size:  # a bead far out (the guard stops the run after this chunk)
+            return np.lexsort((z, strip))
+        return _numbering.strip_walk(strip, z)  # np.lexsort((z, strip)), as a counting sort
 
     @staticmethod
-    def _relabel(ci, cj, pn, pt, new_of_old, n, n_walls):
+    def _relabel(ci, cj, pn, pt, new_of_old, n):
         """Contacts under a new numbering of the n beads (walls j >= n keep theirs), pairs as
         (min, max), sorted by (i, j).
 
         Swapping i and j flips n and t, so (Pn, Pt) keep their values."""
-        a = new_of_old[ci]
-        b = np.where(cj >= n, cj, new_of_old[np.minimum(cj, n - 1)])
-        i = np.minimum(a, b)
-        j = np.maximum(a, b)
-        # the pairs are distinct, so sorting one key (i, j) -> i (N + W) + j gives the order of
-        # np.lexsort((j, i)), ten times faster
-        order = np.argsort(i * (n + n_walls) + j)
-        return (np.ascontiguousarray(i[order]), np.ascontiguousarray(j[order]),
-                np.ascontiguousarray(pn[order]), np.ascontiguousarray(pt[order]))
+        return _numbering.relabel(np.ascontiguousarray(ci, np.int64), np.ascontiguousarray(cj, np.int64),
+                                  np.ascontiguousarray(pn, np.float64), np.ascontiguousarray(pt, np.float64),
+                                  np.ascontiguousarray(new_of_old, np.int64), int(n))
 
     def advance(self, n_steps: int = 1) -> None:
         """Run n Moreau-Jean steps (in numba calls of at most ``CHUNK`` steps).
@@ -338,7 +337,6 @@ class Solver:
     def _advance(self, n_steps: int) -> None:
         st = self.state
         n = st.position.shape[0]
-        n_walls = self.geometry.n_walls
         left = int(n_steps)
         while left > 0:
             k = min(left, self.CHUNK)
@@ -346,7 +344,7 @@ class Solver:
             splits = self._splits()
             perm, inv, bodies = self._packed()
             x, V = bodies.x, bodies.V
-            pi, pj, ppn, ppt = self._relabel(self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, inv, n, n_walls)
+            pi, pj, ppn, ppt = self._relabel(self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, inv, n)
             if alert != self._cand_alert or not np.array_equal(perm, self._cand_perm):
                 self._cand_state[0] = 1  # the Verlet list holds for one alert distance and numbering
                 self._cand_alert = alert
@@ -356,9 +354,10 @@ class Solver:
             verlet = _nlgs.Verlet(cand_i=self._cand_i, cand_j=self._cand_j, x_build=self._x_build,
                                   state=self._cand_state)
             load = _nlgs.Load(stress=np.zeros((n if self.measure_load else 0, 4)), wall=np.zeros(3))
-            last, verlet = _nlgs.run_steps(k, bodies, self._step_params(alert), splits,
-                                           _nlgs.ContactList(pi, pj, ppn, ppt), rows, verlet, seconds, load,
-                                           True if self.accelerate else None)
+            accelerate = True if self.accelerate else None
+            last, verlet, self._work = _nlgs.run_steps(k, bodies, self._step_params(alert), splits,
+                                                       _nlgs.ContactList(pi, pj, ppn, ppt), rows, verlet, seconds,
+                                                       load, accelerate, self._workspace(bodies, splits, accelerate))
             if self.measure_load:
                 self._stress_sum[perm] += load.stress
                 self._wall_sum += load.wall
@@ -366,7 +365,7 @@ class Solver:
             if self.profile:
                 self.timers.add(seconds)
             self._cand_i, self._cand_j = verlet.cand_i, verlet.cand_j
-            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = self._relabel(*last, perm, n, n_walls)
+            self.prev_i, self.prev_j, self.prev_pn, self.prev_pt = self._relabel(*last, perm, n)
             st.position[perm] = x
             st.velocity[perm] = V[:n, :2]
             st.spin[perm] = V[:n, 2]
@@ -377,6 +376,17 @@ class Solver:
             self._boundaries()
             self._guard(rows)
             left -= k
+
+    def _workspace(self, bodies, splits, accelerate):
+        """run_steps' work arrays, kept from call to call (:data:`_nlgs.Workspace`), new when the bodies,
+        the domains, the lanes or the extrapolation differ from the last call's."""
+        n, nb = bodies.x.shape[0], bodies.V.shape[0]
+        n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 else 0
+        key = (n, nb, n_domains, int(self.lanes), accelerate is not None)
+        if getattr(self, "_work_key", None) != key or getattr(self, "_work", None) is None:
+            self._work = _nlgs.workspace(n, nb, n_domains, int(self.lanes), accelerate)
+            self._work_key = key
+        return self._work
 
     def _boundaries(self) -> None:
         """After a chunk: periodic x wrapped back into its period, fallen beads re-injected (the

@@ -81,7 +81,7 @@ def rebuild_step(state_file, steps_before=50, last_tolerance=None):
 def warm_impulses(p, contacts):
     """(Pn, Pt, found) of p's contacts from a caller-numbered contact list (0 where absent)."""
     nc = p.ci.shape[0]
-    pi, pj, ppn, ppt = p.solver._relabel(*contacts, p.inv, p.n, p.n)
+    pi, pj, ppn, ppt = p.solver._relabel(*contacts, p.inv, p.n)
     pn, pt, found, _ = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
     _detect.warm_start(p.ci, p.cj, pi, pj, ppn, ppt, pn, pt)
     _detect.warm_start(p.ci, p.cj, pi, pj, np.ones(pi.size), np.ones(pi.size), found, _)
