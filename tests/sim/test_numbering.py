@@ -4,8 +4,7 @@ run_steps' work arrays, kept from one call to the next, change no trajectory."""
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from drumflow.sim import Solver, _numbering, simulate
 
