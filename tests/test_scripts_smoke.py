@@ -256,3 +256,9 @@ def test_convergence_run_of_a_tiny_drum(tmp_path):
     again = run_one(cfg, tmp_path / "run.h5")
     same = [k for k in row if k != "this_call_wall_s" and not (row[k] != row[k] and again[k] != again[k])]  # NaN
     assert {k: again[k] for k in same} == {k: row[k] for k in same}
+
+
+def test_page_faults(capsys):
+    assert _script("benchmarks", "page_faults").main(["--kb", "64", "--calls", "2"]) == 0
+    (row,) = _json_lines(capsys.readouterr().out)
+    assert row["kb_each"] == 64 and row["us_fresh"] > 0 and row["us_kept"] > 0

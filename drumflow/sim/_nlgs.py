@@ -154,8 +154,8 @@ Load = namedtuple("Load", ["stress", "wall"])
 #: The contact table in sweep order: row a of C, i, j is contact perm[a] of the list.
 SweepTable = namedtuple("SweepTable", ["perm", "C", "i", "j"])
 #: The work arrays of run_steps, kept from one call to the next (fresh arrays of a few MB cost a
-#: page fault per 4 kB page, and this virtual machine's faults about 2.5 us each: 3 ms per call
-#: of 50 steps of the paper drum): the filter's (:data:`FilterScratch`), the two contact buffers
+#: page fault per 4 kB page, about 2 us each on the 2-core virtual machine of docs/results/performance.md
+#: 3m: some 3 ms per call of 50 steps of the paper drum): the filter's (:data:`FilterScratch`), the two contact buffers
 #: (:data:`ContactList`) the steps alternate between, the step's (:data:`StepScratch`), the
 #: extrapolation's (or None), the packets (._packets.Packets), the padded velocities V4, and the
 #: per-bead x_m, V0, dom and the candidate search's part.  Grown by run_steps when too small.
