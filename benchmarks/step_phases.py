@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     ci, cj, nx, nz, gap = p.ci, p.cj, p.nx, p.nz, p.gap
     nc = ci.shape[0]
     inv = p.inv
-    prev = s._relabel(*p.last, inv, n, n)
+    prev = s._relabel(*p.last, inv, n)
     pn = np.empty(nc)
     pt = np.empty(nc)
     C = np.empty((nc, _nlgs.N_COLS))
@@ -101,8 +101,8 @@ def main(argv=None) -> int:
         s._alert()
         s._splits()
         perm_, inv_, _ = s._packed()
-        s._relabel(*p.last, inv_, n, n)
-        s._relabel(*prev, perm_, n, n)
+        s._relabel(*p.last, inv_, n)
+        s._relabel(*prev, perm_, n)
 
     for threads in args.threads:
         numba.set_num_threads(threads)
