@@ -9,6 +9,9 @@ one JSON line per interleave: ns per update (median and best of --repeat calls),
 lane by lane.  Alternate runs on an otherwise idle machine:
 
     NUMBA_THREADING_LAYER=omp python benchmarks/packet_sweep.py benchmarks/.cache/flow_7183_*.npz --interleave 4 8 16
+
+With ``--working-set N ...`` the packet sweep is also timed over the first N packets of the table
+only, as many updates: what the sweep would cost if its table fitted the core's caches.
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ def main(argv=None) -> int:
     ap.add_argument("--interleave", type=int, nargs="+", default=[4], help="stretches (4 or more for vector packets)")
     ap.add_argument("--plain", action="store_true", help="the plain sweeps instead of the extrapolated ones")
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--working-set", type=int, nargs="*", default=[], metavar="N",
+                    help="also time the packet sweep over the first N packets only (as many updates): ns per "
+                         "update against the size of the table it streams (one JSON line per N)")
     args = ap.parse_args(argv)
 
     import numba
@@ -109,6 +115,21 @@ def main(argv=None) -> int:
             res[f"{name}_ns_per_update"] = round(1e9 * float(np.median(t)) / updates, 3)
             res[f"{name}_ns_best"] = round(1e9 * float(min(t)) / updates, 3)
         print(json.dumps(res))
+        row_bytes = pk0.table[0].nbytes + pk0.i[0].nbytes + pk0.j[0].nbytes
+        for sub in args.working_set:
+            sub = min(sub, nb)
+            sweeps = max(args.sweeps, round(args.sweeps * nb / sub))
+            t = []
+            for r in range(args.repeat + 1):
+                pk, Vq = fresh_packets(), padded(V0)
+                t0 = time.perf_counter()
+                packet_sweeps(sweeps, sub, pk, Vq, extrapolated)
+                if r:
+                    t.append(time.perf_counter() - t0)
+            updates = sweeps * sub * _packets.LANES
+            print(json.dumps({"interleave": k, "packets": sub, "table_kB": round(sub * row_bytes / 1e3, 1),
+                              "ns_per_update": round(1e9 * float(np.median(t)) / updates, 3),
+                              "ns_best": round(1e9 * min(t) / updates, 3)}))
     return 0
 
 

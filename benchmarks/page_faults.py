@@ -51,7 +51,7 @@ def main(argv=None) -> int:
 
     for kb in args.kb:
         n = kb * 128
-        arrays = [np.empty(n) for _ in range(6)]
+        arrays = tuple(np.empty(n) for _ in range(6))  # a tuple: numba takes it without reflection
         fresh(n, 1)
         kept(arrays, 1)
         t0 = time.perf_counter()

@@ -198,9 +198,11 @@ def test_cached_step_benchmarks(state, capsys, numba_threads):
         [state, "--steps", "3", "--warmup", "1", "--domains", "2", "--interleave", "4", "--lanes", "4"]) == 0
     (timed,) = _json_lines(capsys.readouterr().out)
     assert timed["lanes"] == 4 and timed["sweeps"] > 0
-    assert _script("benchmarks", "packet_sweep").main([state, "--sweeps", "2", "--repeat", "1"]) == 0
-    (packets,) = _json_lines(capsys.readouterr().out)
+    assert _script("benchmarks", "packet_sweep").main([state, "--sweeps", "2", "--repeat", "1",
+                                                       "--working-set", "3"]) == 0
+    packets, subset = _json_lines(capsys.readouterr().out)
     assert packets["packets"] > 0 and packets["packets_ns_per_update"] > 0
+    assert subset["packets"] == 3 and subset["ns_per_update"] > 0 and subset["table_kB"] > 0
 
 
 def test_sitting_passes_every_setting_and_splits_by_placement(state, tmp_path, capsys):
@@ -262,3 +264,12 @@ def test_page_faults(capsys):
     assert _script("benchmarks", "page_faults").main(["--kb", "64", "--calls", "2"]) == 0
     (row,) = _json_lines(capsys.readouterr().out)
     assert row["kb_each"] == 64 and row["us_fresh"] > 0 and row["us_kept"] > 0
+
+
+def test_interface_claim(state, capsys, numba_threads):
+    """The prototype's two sweeps agree bit for bit (it exits otherwise), on one thread too: there the
+    second iteration of the parallel loop claims the interface."""
+    assert _script("benchmarks", "interface_claim").main([state, "--threads", "1", "--sweeps", "3", "--rounds", "1"]) == 0
+    (row,) = _json_lines(capsys.readouterr().out)
+    assert row["waiting_us_per_sweep"] > 0 and row["claimed_us_per_sweep"] > 0
+    assert row["contacts"]["interface"] > 0

@@ -20,6 +20,8 @@ def strip_walk(strip, z):
     n = strip.shape[0]
     n_strips = 0
     for i in range(n):
+        if strip[i] < 0:
+            raise ValueError("strip_walk: strip numbers must be >= 0")
         n_strips = max(n_strips, strip[i] + 1)
     start = np.zeros(n_strips + 1, np.int64)
     for i in range(n):
@@ -45,11 +47,14 @@ def strip_walk(strip, z):
 def relabel(ci, cj, pn, pt, new_of_old, n):
     """Contacts (ci, cj; impulses pn, pt) under a new numbering of the n beads (bead b becomes
     new_of_old[b]; walls, j >= n, keep theirs), each pair as (min, max), sorted by (i, j).  Returns
-    (i, j, pn, pt), new arrays.  The pairs must be distinct (a contact list's are)."""
+    (i, j, pn, pt), new arrays.  The pairs must be distinct (a contact list's are); an index out of
+    range raises ValueError."""
     m = ci.shape[0]
     a = np.empty(m, np.int64)
     b = np.empty(m, np.int64)
     for c in range(m):
+        if ci[c] < 0 or ci[c] >= n or cj[c] < 0:
+            raise ValueError("relabel: a contact's bead index is out of range (i in [0, n), j >= 0)")
         u = new_of_old[ci[c]]
         v = cj[c] if cj[c] >= n else new_of_old[cj[c]]
         a[c] = min(u, v)

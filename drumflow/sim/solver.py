@@ -234,14 +234,16 @@ class Solver:
         """
         x = self.state.position
         width = 4.0 * 2.0 * float(self.state.radius.mean())
-        strip = np.floor((x[:, 0] - self.geometry.box[0]) / width).astype(np.int64)
-        z = np.where(strip % 2 == 0, x[:, 1], -x[:, 1])
-        if not strip.size:
+        f = np.floor((x[:, 0] - self.geometry.box[0]) / width)  # each bead's strip
+        if not f.size:
             return np.empty(0, np.int64)
-        strip -= strip.min()  # the same order, from strip 0
-        if strip.max() > 4 * strip.size:  # a bead far out (the guard stops the run after this chunk)
-            return np.lexsort((z, strip))
-        return _numbering.strip_walk(strip, z)  # np.lexsort((z, strip)), as a counting sort
+        with np.errstate(invalid="ignore"):  # a non-finite x: its strip's parity is moot
+            z = np.where(f % 2 == 0, x[:, 1], -x[:, 1])
+        if not np.isfinite(f).all() or f.max() - f.min() > 4 * f.size:
+            # a bead far out, or not finite (a diverged state, which the guard stops after this
+            # chunk): numpy's sort, which takes any key; the counting sort needs few strips
+            return np.lexsort((z, f))
+        return _numbering.strip_walk((f - f.min()).astype(np.int64), z)  # np.lexsort((z, f)), as a counting sort
 
     @staticmethod
     def _relabel(ci, cj, pn, pt, new_of_old, n):

@@ -31,7 +31,7 @@ def _problem(rng, m):
     V[:n] = rng.normal(0.0, 0.1, (n, 3))
     rb = np.append(rng.uniform(1e-3, 2e-3, n), np.zeros(n_walls))
     gap = rng.normal(0.0, 1e-4, m)  # about half the contacts end the step overlapping
-    gap[7] = np.nan  # not counted, as before the sums went by blocks
+    gap[7] = np.nan  # a NaN gap leaves no overlap (max(0, NaN) is 0 in the kernel), counted nowhere
     perm = rng.permutation(m)  # sweep position a holds contact perm[a]
     table = _nlgs.SweepTable(perm=perm, C=C[perm], i=ci[perm], j=cj[perm])
     x_m = rng.uniform(0.0, 0.1, (n, 2))
@@ -64,6 +64,7 @@ def test_finish_statistics_by_blocks_in_list_order(m):
     want = np.empty(m)
     want[perm] = np.maximum(0.0, -(gap[perm] + p.h * p.theta * un))
     ok = np.isfinite(gap)
+    assert overlap[7] == 0.0
     assert np.allclose(overlap[ok], want[ok], rtol=1e-12, atol=1e-18)
     assert np.array_equal(pn[perm], C[:, _nlgs.PN]) and np.array_equal(pt[perm], C[:, _nlgs.PT])
     assert np.array_equal(x, x_m + p.h * p.theta * V[: x_m.shape[0], :2])

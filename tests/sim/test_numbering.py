@@ -4,6 +4,7 @@ run_steps' work arrays, kept from one call to the next, change no trajectory."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from drumflow.sim import Solver, _numbering, simulate
@@ -20,7 +21,28 @@ def test_strip_walk_is_lexsort(n, n_strips, seed, ties):
     z = np.round(rng.normal(0.0, 2.0, n)) * 0.5 if ties else rng.normal(0.0, 1.0, n)
     if ties and n:
         z[rng.integers(0, n, max(1, n // 5))] = -0.0
+        z[rng.integers(0, n, max(1, n // 20))] = np.nan  # sorted last in its strip, as by numpy
     np.testing.assert_array_equal(_numbering.strip_walk(strip, z), np.lexsort((z, strip)))
+
+
+def test_strip_walk_refuses_negative_strips():
+    with pytest.raises(ValueError, match="strip"):
+        _numbering.strip_walk(np.array([0, -1, 2]), np.zeros(3))
+
+
+@pytest.mark.parametrize("far", [1e9, np.nan, np.inf])
+def test_ordering_with_a_bead_far_out_or_not_finite(far):
+    """The solver's bead order with one bead far out or at a non-finite x (a diverged state): numpy's
+    sort of the strips, no counting sort over a huge or wrapped range (which would write out of
+    bounds); the other beads keep the order they have without it."""
+    sim = simulate(small_pile())
+    solver = sim.solver
+    normal = solver._ordering()
+    solver.state.position[5, 0] = far
+    order = solver._ordering()
+    assert sorted(order) == list(range(solver.state.position.shape[0]))
+    rest = [i for i in order if i != 5]
+    assert rest == [i for i in normal if i != 5]
 
 
 def _relabel_numpy(ci, cj, pn, pt, new_of_old, n):
@@ -29,6 +51,12 @@ def _relabel_numpy(ci, cj, pn, pt, new_of_old, n):
     i, j = np.minimum(a, b), np.maximum(a, b)
     order = np.lexsort((j, i))
     return i[order], j[order], pn[order], pt[order]
+
+
+def test_relabel_refuses_a_bead_out_of_range():
+    ci, cj = np.array([0, 1]), np.array([1, 5])
+    with pytest.raises(ValueError, match="out of range"):
+        _numbering.relabel(ci + np.array([0, 3]), cj, np.zeros(2), np.zeros(2), np.arange(3), 3)
 
 
 @settings(max_examples=60, deadline=None)
@@ -67,3 +95,26 @@ def test_work_arrays_kept_between_calls_change_nothing(short_stretches, monkeypa
     new = run()
     for a, b in zip(kept, new):
         np.testing.assert_array_equal(a, b)
+
+    def poisoned(self, bodies, splits, accelerate):
+        """The kept arrays, every float in them NaN: a value one call left and the next read would
+        reach the velocities."""
+        ws = keep(self, bodies, splits, accelerate)
+        for a in _arrays(ws):
+            if a.dtype.kind == "f":
+                a.fill(np.nan)
+        return ws
+
+    monkeypatch.setattr(Solver, "_workspace", poisoned)
+    new = run()
+    for a, b in zip(kept, new):
+        np.testing.assert_array_equal(a, b)
+
+
+def _arrays(item):
+    """The numpy arrays in a (nested) namedtuple of them."""
+    if isinstance(item, np.ndarray):
+        yield item
+    elif isinstance(item, tuple):
+        for part in item:
+            yield from _arrays(part)
