@@ -269,7 +269,8 @@ def test_page_faults(capsys):
 def test_interface_claim(state, capsys, numba_threads):
     """The prototype's two sweeps agree bit for bit (it exits otherwise), on one thread too: there the
     second iteration of the parallel loop claims the interface."""
-    assert _script("benchmarks", "interface_claim").main([state, "--threads", "1", "--sweeps", "3", "--rounds", "1"]) == 0
+    claim = _script("benchmarks", "interface_claim")
+    assert claim.main([state, "--threads", "1", "--sweeps", "3", "--rounds", "1"]) == 0
     (row,) = _json_lines(capsys.readouterr().out)
     assert row["waiting_us_per_sweep"] > 0 and row["claimed_us_per_sweep"] > 0
     assert row["contacts"]["interface"] > 0
