@@ -39,8 +39,8 @@ def main(argv=None) -> int:
     from numba.core import cgutils
     from numba.extending import intrinsic
 
-    from drumflow.sim import _nlgs, _packets
-    from drumflow.sim.step_problem import rebuild_step, warm_impulses, with_warm_start
+    from drumflow.sim import _packets
+    from drumflow.sim.step_problem import domain_split, packets_of, warm_started
 
     @intrinsic
     def cycles(typingctx):
@@ -65,18 +65,9 @@ def main(argv=None) -> int:
             cyc[it, n_dom] = cycles() - t0
 
     numba.set_num_threads(args.threads)
-    p = rebuild_step(args.state)
-    pn, pt, _ = warm_impulses(p, p.last)
-    C0, V0 = with_warm_start(p, pn, pt)
-    splits = np.quantile(p.x_m[:, 0], np.arange(1, args.domains) / args.domains)
-    perm, starts = _nlgs.domain_order(p.ci, p.cj, p.x_m, splits, p.n, _nlgs.ORDER_LIST, 0.0, 1.0, 4,
-                                      p.solver.MIN_STRETCH)
-    ps = _packets.packet_starts(starts)
-    pk = _packets.packet_scratch(int(ps[-1]))
-    _packets.build(starts, ps, perm, C0, p.ci, p.cj, _nlgs.Bodies(x=None, V=None, rb=p.rb, im=p.im, iI=p.iI),
-                   p.n, pk)
-    V4 = np.zeros((V0.shape[0], 4))
-    _packets.pad_velocities(V0, V4)
+    p, C0, V0 = warm_started(args.state)
+    perm, starts = domain_split(p, args.domains)
+    ps, pk, V4 = packets_of(p, C0, V0, perm, starts)
     cyc = np.zeros((max(args.sweeps, 2), args.domains + 1), np.int64)
     timed_sweeps(2, ps, pk, V4, cyc, args.swap)  # compiles
     for _ in range(args.repeat):

@@ -46,8 +46,8 @@ def main(argv=None) -> int:
     from numba import njit, prange, types
     from numba.extending import intrinsic
 
-    from drumflow.sim import _nlgs, _packets
-    from drumflow.sim.step_problem import rebuild_step, warm_impulses, with_warm_start
+    from drumflow.sim import _packets
+    from drumflow.sim.step_problem import domain_split, packets_of, warm_started
 
     @intrinsic
     def fetch_add(typingctx, a, k, v):
@@ -112,12 +112,8 @@ def main(argv=None) -> int:
                 # finding both done, sweeps the interface (on one thread: iteration 1, after 0)
 
     numba.set_num_threads(args.threads)
-    p = rebuild_step(args.state)
-    pn, pt, _ = warm_impulses(p, p.last)
-    C0, V0 = with_warm_start(p, pn, pt)
-    splits = np.quantile(p.x_m[:, 0], [0.5])
-    perm, starts = _nlgs.domain_order(p.ci, p.cj, p.x_m, splits, p.n, _nlgs.ORDER_LIST, 0.0, 1.0, 4,
-                                      p.solver.MIN_STRETCH)
+    p, C0, V0 = warm_started(args.state)
+    perm, starts = domain_split(p, 2)
     iface = perm[starts[2]:starts[3]]
     touched = np.zeros(p.V.shape[0], bool)
     touched[p.ci[iface]] = True
@@ -131,12 +127,7 @@ def main(argv=None) -> int:
     groups.append(iface)
     order = np.concatenate(groups)
     starts5 = np.concatenate([[0], np.cumsum([g.size for g in groups])]).astype(np.int64)
-    ps = _packets.packet_starts(starts5)
-    pk0 = _packets.packet_scratch(int(ps[-1]))
-    _packets.build(starts5, ps, order, C0, p.ci, p.cj, _nlgs.Bodies(x=None, V=None, rb=p.rb, im=p.im, iI=p.iI),
-                   p.n, pk0)
-    V4 = np.zeros((V0.shape[0], 4))
-    _packets.pad_velocities(V0, V4)
+    ps, pk0, V4 = packets_of(p, C0, V0, order, starts5)
     flags = np.zeros(4 * _LINE, np.int64)
 
     def fresh():

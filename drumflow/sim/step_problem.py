@@ -1,8 +1,8 @@
 """One solver step's contact problem, rebuilt from a cached flowing state with the solver's own kernels.
 
 Public, for studying and timing the contact solver (NLGS) outside it: studies/criterion_trace.py,
-sweep_order_study.py, warm_start_study.py and benchmarks/step_phases.py, sweep_kernel.py sweep one
-step's problem built here.  The state is an ``.npz`` cached by benchmarks/bench_sim.py: the arrays
+sweep_order_study.py, warm_start_study.py and benchmarks/step_phases.py, sweep_kernel.py,
+packet_sweep.py, domain_balance.py, interface_claim.py sweep one step's problem built here.  The state is an ``.npz`` cached by benchmarks/bench_sim.py: the arrays
 and attributes of :meth:`drumflow.sim.Simulation.checkpoint`.  It is in the package, not beside the
 scripts, because it calls the solver's private kernels (``_detect``, ``_nlgs``, the solver's packing):
 it must change with them, in the same source tree, so that a benchmark run with ``PYTHONPATH`` on
@@ -18,11 +18,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from . import _accelerate, _detect, _nlgs
+from . import _accelerate, _detect, _nlgs, _packets
 from .run import RunCheckpoint, Simulation
 
-__all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "one_step_problem", "serial_sweeps",
-           "ContactProblem"]
+__all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "warm_started", "domain_split",
+           "packets_of", "one_step_problem", "serial_sweeps", "ContactProblem"]
 
 
 def load_state(state_file):
@@ -94,6 +94,37 @@ def with_warm_start(p, pn, pt):
     V = p.V.copy()
     _nlgs.apply_warm_start(C, _nlgs.ContactList(p.ci, p.cj, pn, pt), _nlgs.Bodies(p.x, V, p.rb, p.im, p.iI), 1)
     return C, V
+
+
+def warm_started(state_file):
+    """(p, C, V): the step after the cached state (:func:`rebuild_step`), its warm start applied
+    (:func:`warm_impulses` of the state's last contacts, :func:`with_warm_start`)."""
+    p = rebuild_step(state_file)
+    pn, pt, _ = warm_impulses(p, p.last)
+    C, V = with_warm_start(p, pn, pt)
+    return p, C, V
+
+
+def domain_split(p, domains, interleave=4):
+    """(perm, starts) of problem p cut into ``domains`` domains along x at the beads' quantiles (as the
+    solver cuts them), each group in list order interleaved from ``interleave`` stretches (the
+    solver's sweep order, drumflow.sim._nlgs.domain_order)."""
+    splits = np.quantile(p.x_m[:, 0], np.arange(1, domains) / domains)
+    return _nlgs.domain_order(p.ci, p.cj, p.x_m, splits, p.n, _nlgs.ORDER_LIST, 0.0, 1.0, interleave,
+                              p.solver.MIN_STRETCH)
+
+
+def packets_of(p, C, V, order, starts):
+    """(ps, pk, V4): the packets of the sweep order ``order`` (sweep position a is contact order[a] of
+    p's list-ordered table C) grouped at ``starts`` (the domains, then the interface), and the
+    velocities V padded as the packet sweep takes them (drumflow.sim._packets)."""
+    ps = _packets.packet_starts(starts)
+    pk = _packets.packet_scratch(int(ps[-1]))
+    _packets.build(starts, ps, order, C, p.ci, p.cj, _nlgs.Bodies(x=None, V=None, rb=p.rb, im=p.im, iI=p.iI), p.n,
+                   pk)
+    V4 = np.zeros((V.shape[0], 4))
+    _packets.pad_velocities(V, V4)
+    return ps, pk, V4
 
 
 def one_step_problem(state_file):
