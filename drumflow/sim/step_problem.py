@@ -2,8 +2,9 @@
 
 Public, for studying and timing the contact solver (NLGS) outside it: studies/criterion_trace.py,
 sweep_order_study.py, warm_start_study.py and benchmarks/step_phases.py, sweep_kernel.py,
-packet_sweep.py, domain_balance.py, interface_claim.py sweep one step's problem built here.  The state is an ``.npz`` cached by benchmarks/bench_sim.py: the arrays
-and attributes of :meth:`drumflow.sim.Simulation.checkpoint`.  It is in the package, not beside the
+packet_sweep.py, domain_balance.py, interface_claim.py sweep one step's problem built here.  The
+state is an ``.npz`` cached by benchmarks/bench_sim.py: the arrays and attributes of
+:meth:`drumflow.sim.Simulation.checkpoint`.  It is in the package, not beside the
 scripts, because it calls the solver's private kernels (``_detect``, ``_nlgs``, the solver's packing):
 it must change with them, in the same source tree, so that a benchmark run with ``PYTHONPATH`` on
 another tree rebuilds the step with that tree's kernels, and a change of their signatures fails the
