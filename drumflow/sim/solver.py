@@ -184,6 +184,9 @@ class Solver:
         self._cand_state = np.array([1, 0], np.int64)  # [rebuild now, rebuilds so far]
         self._cand_alert = 0.0
         self._cand_perm = np.empty(0, np.int64)
+        # run_steps' work arrays (_nlgs.Workspace), kept from call to call, and what they were made for
+        self._work = None
+        self._work_key = None
         # fraction of an overlap removed per step (settling only; 0 = plain NSCD)
         self.restore = 0.0
         self.restore_free = 0.005 * 2.0 * float(state.radius.mean())  # overlaps below 0.5% d are left alone
@@ -385,7 +388,7 @@ class Solver:
         n, nb = bodies.x.shape[0], bodies.V.shape[0]
         n_domains = splits.shape[0] + 1 if splits.shape[0] > 0 else 0
         key = (n, nb, n_domains, int(self.lanes), accelerate is not None)
-        if getattr(self, "_work_key", None) != key or getattr(self, "_work", None) is None:
+        if self._work is None or self._work_key != key:
             self._work = _nlgs.workspace(n, nb, n_domains, int(self.lanes), accelerate)
             self._work_key = key
         return self._work
