@@ -85,9 +85,10 @@ def image(dx, period):
 
 @njit(cache=True, inline="always")
 def _partners(i, x, r, alert, ncx, ncz, period, cell_of, counts, order, out, cap):
-    """Partners j > i of bead i within gap ``alert``, written sorted into out[:k]; returns k
-    (k > cap: the buffer was too small and out holds only its first cap entries, unsorted).
-    out has cap + 1 entries: the last one takes the writes of the non-partners."""
+    """Partners j > i of bead i within gap ``alert``, written into out[:k] in the cells' order
+    (unsorted: :func:`_copy_sorted` sorts them as it copies); returns k (k > cap: the buffer was too
+    small and out holds only its first cap entries).  out has cap + 1 entries: the last one takes
+    the writes of the non-partners."""
     k = 0
     icx = cell_of[i] % ncx
     icz = cell_of[i] // ncx
@@ -113,17 +114,35 @@ def _partners(i, x, r, alert, ncx, ncz, period, cell_of, counts, order, out, cap
                 # written to the next free slot, which is kept only when j is a partner
                 out[min(k, cap)] = j
                 k += (j > i) & (dx * dx + dz * dz < lim * lim)
-    if k > 32 and k <= cap:
-        out[:k].sort()
-    elif k <= cap:
-        for a in range(1, k):  # insertion sort: a handful of entries
-            v = out[a]
-            b = a - 1
-            while b >= 0 and out[b] > v:
-                out[b + 1] = out[b]
-                b -= 1
-            out[b + 1] = v
     return k
+
+
+_RANKED = 8  # rows of up to this many partners are sorted by rank (a fixed 8 x 8 comparison)
+
+
+@njit(cache=True, inline="always")
+def _copy_sorted(row, k, i, ci, cj, o):
+    """Write the pairs (i, row[a]) for a < k to ci, cj[o:o + k], sorted by partner.  The partners
+    are distinct; up to _RANKED of them each goes to its rank (how many are smaller), counted over a
+    fixed 8 x 8 comparison with the unused entries above every bead, which has no branch to
+    mispredict (an insertion sort's branches are a coin toss on near-random partners, and cost a
+    third of the search); more are sorted in place first."""
+    if k <= _RANKED:
+        big = np.iinfo(np.int64).max
+        for a in range(k, _RANKED):  # row has cap + 1 >= _RANKED + 1 entries
+            row[a] = big
+        for a in range(_RANKED):
+            rank = 0
+            for b in range(_RANKED):
+                rank += row[b] < row[a]
+            if a < k:
+                ci[o + rank] = i
+                cj[o + rank] = row[a]
+    else:
+        row[:k].sort()
+        for a in range(k):
+            ci[o + a] = i
+            cj[o + a] = row[a]
 
 
 @njit(cache=True, inline="always")
@@ -204,9 +223,7 @@ def candidate_pairs_into(x, r, walls, period, x0, z0, ncx, ncz, width, alert, ce
     cj = np.empty(m, np.int64)
     for i in prange(n):
         o = start[i]
-        for a in range(k_of[i]):
-            ci[o + a] = i
-            cj[o + a] = part[i, a]
+        _copy_sorted(part[i], k_of[i], i, ci, cj, o)
         o += k_of[i]
         if n_wall[i] > 0:
             for w in range(n_walls):

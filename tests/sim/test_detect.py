@@ -184,3 +184,28 @@ def test_bead_blocks_cut_the_list_where_their_beads_start(n, n_walls, parts, see
         reach = np.nonzero((cj >= b0) & (cj < b1))[0]
         assert np.all((reach < a1) & ((reach >= a0) | (ci[reach] < b0)))
     assert (b_end, a_end) == (n, ci.shape[0])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.integers(0, 10**6), unique=True, max_size=24), st.integers(0, 5), st.integers(0, 10**5))
+def test_partners_are_copied_sorted_by_rank_or_sort(partners, o, i):
+    """_copy_sorted writes (i, j) for a row's partners sorted by j into exactly its k places, for
+    rows short enough for the rank count (8 or fewer) and longer ones (numpy's sort): compared with
+    sorted()."""
+    from numba import njit
+
+    from drumflow.sim._detect import _PER_BEAD, _copy_sorted
+
+    @njit
+    def copy(row, k, i, ci, cj, o):
+        _copy_sorted(row, k, i, ci, cj, o)
+
+    k = len(partners)
+    row = np.full(_PER_BEAD + 1, -7, np.int64)
+    row[:k] = partners
+    ci = np.full(o + k + 3, -1, np.int64)
+    cj = np.full(o + k + 3, -1, np.int64)
+    copy(row, k, i, ci, cj, o)
+    np.testing.assert_array_equal(cj[o:o + k], sorted(partners))
+    np.testing.assert_array_equal(ci[o:o + k], i)
+    assert np.all(ci[:o] == -1) and np.all(cj[:o] == -1) and np.all(ci[o + k:] == -1) and np.all(cj[o + k:] == -1)
