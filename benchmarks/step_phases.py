@@ -80,11 +80,16 @@ def main(argv=None) -> int:
     overlap = np.empty(nc)
     table = _nlgs.SweepTable(perm=perm, C=Cp, i=cip, j=cjp)
     x_out = x.copy()
+    walls = _detect.wall_table_of_drum(0.0, 0.0, s.R)
+    grid = _detect.grid_of((-s.R, -s.R, s.R, s.R), d_max + alert + s.skin, 0.0)
+    part = np.empty((n, _detect._PER_BEAD + 1), np.int64)
     kernels = {
         "predict": lambda: _nlgs.predict(bodies._replace(x=x.copy(), V=V.copy()), x_m.copy(), V0, prm),
         "max_displacement": lambda: _detect.max_displacement(x_m, x),
-        "candidate_pairs (one rebuild)": lambda: _detect.candidate_pairs(
-            x_m, rb, 0.0, 0.0, s.R, alert + s.skin, d_max + alert + s.skin),
+        # the solver's call: its scratch kept from one rebuild to the next (a fresh one costs a page
+        # fault per 4 kB, 0.6 ms here)
+        "candidate_pairs (one rebuild)": lambda: _detect.candidate_pairs_into(
+            x_m, rb, walls, 0.0, *grid, alert + s.skin, d_max + alert + s.skin, part),
         "filter_candidates": lambda: _detect.filter_candidates(x_m, rb, 0.0, 0.0, s.R, alert, cand_i, cand_j),
         "warm_start (match)": lambda: _detect.warm_start(ci, cj, *prev, pn, pt),
         "assemble": assemble,
