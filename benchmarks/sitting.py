@@ -10,6 +10,11 @@ a cell and its range.
     python benchmarks/sitting.py benchmarks/.cache/flow_7183_*.npz --trees /tmp/old . \
         --cells 1,1,1 1,2,1 2,2,1 2,2,4 --rounds 4 --out sitting.jsonl
 
+With ``--probe`` the machine itself is asked before and after each run what 2 threads give over one
+on work that shares no data and keeps the floating-point units busy (``thread_probe.py --kernel
+throughput``): a solver's thread scaling is then read against what the machine allowed in the same
+minute.
+
 With ``--split-us X`` a parallel region is timed before and after each run (``parallel_overhead.py``), and
 the table is given again for the runs with both below X and both above: on a virtual machine whose two
 cores move between placements (near: sharing a cache; apart: 2-3x the cost of a region) the codes are
@@ -60,6 +65,16 @@ def region_cost() -> float:
     return float(json.loads(p.stdout.strip().splitlines()[-1])["us_per_region_median"])
 
 
+def machine_two_over_one() -> float:
+    """What 2 threads give over one on this machine now, on work that shares no data and keeps the core's
+    floating-point units busy (thread_probe.py's throughput kernel): 2 on two free cores, less while the
+    second virtual core shares its core's units with other work (issue 30, ninth session: 1.0-1.6x in
+    some minutes), which no code can win back."""
+    cmd = [sys.executable, str(HERE / "thread_probe.py"), "--kernel", "throughput", "--repeat", "5"]
+    p = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return float(json.loads(p.stdout.strip().splitlines()[-1])["two_over_one"])
+
+
 def by_placement(runs: dict, cut: float) -> tuple[dict, dict]:
     """The runs of each cell split by the cost of a parallel region around them: (near, apart), those
     with both probes below ``cut`` us and those with both at or above it (a run whose placement
@@ -74,9 +89,10 @@ def by_placement(runs: dict, cut: float) -> tuple[dict, dict]:
 def _table(runs: dict, title: str | None = None) -> None:
     if title:
         print(f"\n{title}\n")
+    probed = any("machine_two_over_one_before" in r for rows in runs.values() for r in rows)
     print("| tree | threads | domains | interleave | acceleration | lanes | ms/step, median (range) | runs | "
-          "sweeps/step | ns per contact update |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "sweeps/step | ns per contact update |" + (" machine's 2 threads / 1, median (range) |" if probed else ""))
+    print("|---|---|---|---|---|---|---|---|---|---|" + ("---|" if probed else ""))
     for (tree, threads, domains, k, acc, lanes), rows in runs.items():
         if not rows:
             continue
@@ -84,8 +100,12 @@ def _table(runs: dict, title: str | None = None) -> None:
         sweeps = float(np.mean([r["sweeps"] for r in rows]))
         contacts = float(np.mean([r["contacts"] for r in rows]))
         med = float(np.median(ms))
-        print(f"| {tree} | {threads} | {domains} | {k} | {acc} | {lanes} | {med:.2f} ({ms.min():.2f}-{ms.max():.2f}) | "
-              f"{ms.size} | {sweeps:.1f} | {1e6 * med / (sweeps * contacts):.2f} |")
+        line = (f"| {tree} | {threads} | {domains} | {k} | {acc} | {lanes} | {med:.2f} "
+                f"({ms.min():.2f}-{ms.max():.2f}) | {ms.size} | {sweeps:.1f} | {1e6 * med / (sweeps * contacts):.2f} |")
+        if probed:
+            m = np.array([r[f"machine_two_over_one_{w}"] for r in rows for w in ("before", "after")])
+            line += f" {np.median(m):.2f} ({m.min():.2f}-{m.max():.2f}) |"
+        print(line)
 
 
 def main(argv=None) -> int:
@@ -102,6 +122,9 @@ def main(argv=None) -> int:
     ap.add_argument("--split-us", type=float, default=None,
                     help="time a parallel region before and after each run (region_cost) and give the table "
                          "also for the runs with both below and both above this many microseconds")
+    ap.add_argument("--probe", action="store_true",
+                    help="measure what 2 threads give over one on work that shares no data before and after each "
+                         "run (machine_two_over_one), a column of the tables")
     args = ap.parse_args(argv)
     cells = []
     for c in args.cells:
@@ -114,6 +137,7 @@ def main(argv=None) -> int:
             for tree in args.trees:
                 for threads, domains, k, acc, lanes in cells:
                     before = region_cost() if args.split_us is not None else None
+                    probe_before = machine_two_over_one() if args.probe else None
                     row = run_cell(tree, args.state, threads, domains, k, args.steps, args.repeat, args.warmup, acc,
                                    lanes)
                     if row is None:
@@ -121,6 +145,9 @@ def main(argv=None) -> int:
                     row.update(tree=str(tree), round=r, cell=f"{threads},{domains},{k},{acc},{lanes}")
                     if before is not None:
                         row.update(region_us_before=before, region_us_after=region_cost())
+                    if probe_before is not None:
+                        row.update(machine_two_over_one_before=probe_before,
+                                   machine_two_over_one_after=machine_two_over_one())
                     out.write(json.dumps(row) + "\n")
                     out.flush()
                     runs.setdefault((str(tree), threads, domains, k, acc, lanes), []).append(row)

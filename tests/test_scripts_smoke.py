@@ -212,12 +212,14 @@ def test_sitting_passes_every_setting_and_splits_by_placement(state, tmp_path, c
     out = tmp_path / "sitting.jsonl"
     assert _script("benchmarks", "sitting").main(
         [state, "--trees", str(REPO), "--cells", "1,1,1", "1,1,4,anderson,4", "--rounds", "1", "--repeat", "1",
-         "--steps", "2", "--warmup", "1", "--out", str(out), "--split-us", "1e9"]) == 0
+         "--steps", "2", "--warmup", "1", "--out", str(out), "--split-us", "1e9", "--probe"]) == 0
     rows = _json_lines(out.read_text())
     assert [(r["interleave"], r["acceleration"], r["lanes"]) for r in rows] == [(1, "none", 1), (4, "anderson", 4)]
     assert all(r["region_us_before"] > 0 and r["region_us_after"] > 0 for r in rows)
+    assert all(r["machine_two_over_one_before"] > 0 and r["machine_two_over_one_after"] > 0 for r in rows)
     text = capsys.readouterr().out
     assert "(the two cores near)" in text and "(the two cores apart)" in text
+    assert "machine's 2 threads / 1" in text
 
 
 def test_sitting_splits_the_runs_by_the_cost_of_a_region_around_them():
@@ -239,7 +241,10 @@ def test_domain_balance(state, capsys, numba_threads):
 def test_thread_probe(capsys, numba_threads):
     assert _script("benchmarks", "thread_probe").main(["--scale", "1e-3", "--repeat", "1"]) == 0
     rows = _json_lines(capsys.readouterr().out)
-    assert len(rows) == 3 and all(r["s_1_thread"] > 0 and r["s_2_threads"] > 0 for r in rows)
+    assert len(rows) == 4 and all(r["s_1_thread"] > 0 and r["s_2_threads"] > 0 for r in rows)
+    assert _script("benchmarks", "thread_probe").main(["--scale", "1e-3", "--repeat", "1", "--kernel", "cache"]) == 0
+    (row,) = _json_lines(capsys.readouterr().out)
+    assert row["kernel"].startswith("random reads")
 
 
 def test_convergence_run_of_a_tiny_drum(tmp_path):
