@@ -9,6 +9,10 @@ the mean over the sweeps of (slowest domain / mean of the domains), the time los
 
     NUMBA_THREADING_LAYER=omp python benchmarks/domain_balance.py benchmarks/.cache/flow_7183_*.npz --threads 2
 
+``--swap`` gives each thread the other's domain (a slowness that follows the thread is its core's), and
+``--packets N`` sweeps only each domain's first N packets (a slowness that stays when the table fits the
+core's cache is not the cache's).
+
 The cycle counter ticks at the constant TSC rate, not the core's clock; compare within one line.
 """
 
@@ -31,6 +35,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--swap", action="store_true",
                     help="thread t sweeps domain D-1-t: a slow domain that follows its thread is the core's")
+    ap.add_argument("--packets", type=int, default=0,
+                    help="sweep only the first N packets of each domain (its table N x 672 bytes): does a thread's "
+                         "slowness go when its table fits its cache? (0: all)")
     args = ap.parse_args(argv)
 
     import numba
@@ -51,13 +58,13 @@ def main(argv=None) -> int:
         return types.int64(), codegen
 
     @njit(parallel=True)
-    def timed_sweeps(n_sweeps, ps, pk, V, cyc, swap):
+    def timed_sweeps(n_sweeps, ps, ends, pk, V, cyc, swap):
         n_dom = ps.shape[0] - 2
         for it in range(n_sweeps):
             for t in prange(n_dom):
                 k = n_dom - 1 - np.int64(t) if swap else np.int64(t)  # the loop index is unsigned
                 t0 = cycles()
-                _packets._sweep_packets(ps[k], ps[k + 1], False, pk, V, 1.0, False, 0.0, True)
+                _packets._sweep_packets(ps[k], ends[k], False, pk, V, 1.0, False, 0.0, True)
                 cyc[it, k] = cycles() - t0
             t0 = cycles()
             _packets._prefetch_bodies(ps[n_dom], ps[n_dom + 1], pk, V)
@@ -68,11 +75,13 @@ def main(argv=None) -> int:
     p, C0, V0 = warm_started(args.state)
     perm, starts = domain_split(p, args.domains)
     ps, pk, V4 = packets_of(p, C0, V0, perm, starts)
+    ends = np.array([min(ps[k] + args.packets, ps[k + 1]) if args.packets > 0 else ps[k + 1]
+                     for k in range(args.domains)], np.int64)
     cyc = np.zeros((max(args.sweeps, 2), args.domains + 1), np.int64)
-    timed_sweeps(2, ps, pk, V4, cyc, args.swap)  # compiles
+    timed_sweeps(2, ps, ends, pk, V4, cyc, args.swap)  # compiles
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        timed_sweeps(args.sweeps, ps, pk, V4, cyc, args.swap)
+        timed_sweeps(args.sweeps, ps, ends, pk, V4, cyc, args.swap)
         wall = (time.perf_counter() - t0) / args.sweeps
         c = cyc[1:args.sweeps].astype(float)  # the first sweep of a call warms the caches
         dom = c[:, :args.domains]
@@ -81,6 +90,7 @@ def main(argv=None) -> int:
             "domains": args.domains, "swap": args.swap,
             "contacts": [int(starts[k + 1] - starts[k]) for k in range(args.domains + 1)],
             "wall_us_per_sweep": round(1e6 * wall, 2),
+            "packets_per_domain": [int(ends[k] - ps[k]) for k in range(args.domains)],
             "domain_kcycles": [round(float(x) / 1e3, 1) for x in dom.mean(axis=0)],
             "interface_kcycles": round(float(c[:, -1].mean()) / 1e3, 2),
             "slowest_over_mean": round(float((dom.max(axis=1) / dom.mean(axis=1)).mean()), 3)}))

@@ -236,6 +236,10 @@ def test_domain_balance(state, capsys, numba_threads):
     (row,) = _json_lines(capsys.readouterr().out)
     assert row["domains"] == 2 and row["swap"] and len(row["domain_kcycles"]) == 2
     assert sum(row["contacts"]) > 0 and row["slowest_over_mean"] >= 1.0
+    assert _script("benchmarks", "domain_balance").main([state, "--threads", "1", "--sweeps", "3", "--repeat", "1",
+                                                         "--packets", "5"]) == 0
+    (row,) = _json_lines(capsys.readouterr().out)
+    assert row["packets_per_domain"] == [5, 5]
 
 
 def test_thread_probe(capsys, numba_threads):
