@@ -116,7 +116,8 @@ def main(argv=None) -> int:
     table = rng.random((22_000, 9))  # the paper drum's contact table: 22k rows of 9 doubles
     index = rng.integers(0, table.shape[0], max(64, int(2_000_000 * args.scale)))
     m = max(1, int(8_000_000 * args.scale))
-    big = [np.zeros(m), rng.random(m), rng.random(m)]  # 3 x 64 MB
+    # 3 x 64 MB, made only for the memory kernel
+    big = [np.zeros(m), rng.random(m), rng.random(m)] if "memory" in args.kernel else []
     kernels = {
         "registers (no shared resource)": ("registers", lambda: _registers(64, max(1, int(2_000_000 * args.scale)))),
         "throughput (the core's floating-point units)": (

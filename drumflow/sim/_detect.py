@@ -123,10 +123,11 @@ _RANKED = 8  # rows of up to this many partners are sorted by rank (a fixed 8 x 
 @njit(cache=True, inline="always")
 def _copy_sorted(row, k, i, ci, cj, o):
     """Write the pairs (i, row[a]) for a < k to ci, cj[o:o + k], sorted by partner.  The partners
-    are distinct; up to _RANKED of them each goes to its rank (how many are smaller), counted over a
-    fixed 8 x 8 comparison with the unused entries above every bead, which has no branch to
-    mispredict (an insertion sort's branches are a coin toss on near-random partners, and cost a
-    third of the search); more are sorted in place first."""
+    must be distinct (a bead is in one cell, a row's cells are distinct).  Up to _RANKED of them each
+    goes to its rank (how many are smaller), counted over a fixed 8 x 8 comparison with the unused
+    entries above every bead, which has no branch to mispredict (an insertion sort's branches are a
+    coin toss on near-random partners, and cost a third of the search); more are sorted in place
+    first."""
     if k <= _RANKED:
         big = np.iinfo(np.int64).max
         for a in range(k, _RANKED):  # row has cap + 1 >= _RANKED + 1 entries
@@ -194,6 +195,8 @@ def candidate_pairs_into(x, r, walls, period, x0, z0, ncx, ncz, width, alert, ce
     :func:`grid_of`; period (m) of periodic x, 0 for none.  part (N, _PER_BEAD + 1) is scratch
     (reused from one search to the next).  Each bead's partners are searched in parallel (the
     list does not depend on the thread count)."""
+    if period > 0.0 and ncx < 3:  # fewer columns would show a bead twice to a wrapped row (grid_of refuses them)
+        raise ValueError("candidate_pairs_into: a periodic grid needs at least 3 columns")
     n = x.shape[0]
     n_walls = walls.shape[0]
     cell_of, counts, order = _bin_beads(x, x0, z0, ncx, ncz, width, cell, period)

@@ -2,7 +2,7 @@
 distance is found once, sorted by (i, j), with unit normals from j to i."""
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from drumflow.sim._detect import candidate_pairs_into, detect_contacts, grid_of, warm_start
 
@@ -188,6 +188,9 @@ def test_bead_blocks_cut_the_list_where_their_beads_start(n, n_walls, parts, see
 
 @settings(max_examples=80, deadline=None)
 @given(st.lists(st.integers(0, 10**6), unique=True, max_size=24), st.integers(0, 5), st.integers(0, 10**5))
+@example([], 0, 3)
+@example([9, 3, 7, 1, 8, 2, 6, 4], 2, 5)  # exactly the rank's 8
+@example([9, 3, 7, 1, 8, 2, 6, 4, 0], 1, 5)  # one more: the sort
 def test_partners_are_copied_sorted_by_rank_or_sort(partners, o, i):
     """_copy_sorted writes (i, j) for a row's partners sorted by j into exactly its k places, for
     rows short enough for the rank count (8 or fewer) and longer ones (numpy's sort): compared with
@@ -209,3 +212,14 @@ def test_partners_are_copied_sorted_by_rank_or_sort(partners, o, i):
     np.testing.assert_array_equal(cj[o:o + k], sorted(partners))
     np.testing.assert_array_equal(ci[o:o + k], i)
     assert np.all(ci[:o] == -1) and np.all(cj[:o] == -1) and np.all(ci[o + k:] == -1) and np.all(cj[o + k:] == -1)
+
+
+def test_candidate_search_refuses_a_periodic_grid_of_two_columns():
+    """Two columns would show a bead twice to a wrapped row; the search refuses them (as grid_of does)."""
+    import pytest
+
+    x = np.array([[0.001, 0.001], [0.003, 0.001]])
+    r = np.full(2, 0.001)
+    with pytest.raises(ValueError, match="at least 3 columns"):
+        candidate_pairs_into(x, r, np.zeros((0, 7)), 0.004, 0.0, -0.01, 2, 4, 0.002, 1e-4, 0.0025,
+                             np.empty((2, 25), np.int64))
