@@ -3,32 +3,12 @@ import json
 import sys
 import time
 
-import numba
 import numpy as np
-from llvmlite import ir
-from numba import njit, prange, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from _sweep_cycles import packet_sweeps, rdtsc, two_domains  # this directory
+from numba import njit, prange
 
-from drumflow.sim import _nlgs, _packets
-from drumflow.sim.step_problem import domain_split, packets_of, warm_started
+from drumflow.sim import _nlgs
 
-
-@intrinsic
-def rdtsc(typingctx):
-    def codegen(context, builder, sig, args):
-        fnty = ir.FunctionType(ir.IntType(64), [])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
-        return builder.call(fn, [])
-    return types.int64(), codegen
-
-@njit(parallel=True)
-def packet_sweeps(n, ps, pk, V, cyc):
-    for it in range(n):
-        for k in prange(2):
-            t0 = rdtsc()
-            _packets._sweep_packets(ps[k], ps[k + 1], False, pk, V, 1.0, False, 0.0, True)
-            cyc[it, k] = rdtsc() - t0
 
 @njit(parallel=True)
 def scalar_sweeps(n, starts, ci, cj, C, V, rb, im, iI, fd, cyc):
@@ -38,10 +18,7 @@ def scalar_sweeps(n, starts, ci, cj, C, V, rb, im, iI, fd, cyc):
             _nlgs._sweep_extrapolated(starts[k], starts[k + 1], False, ci, cj, C, V, rb, im, iI, 1.0, False, 0.0, fd)
             cyc[it, k] = rdtsc() - t0
 
-numba.set_num_threads(2)
-p, C0, V0 = warm_started(sys.argv[1])
-perm, starts = domain_split(p, 2)
-ps, pk, V4 = packets_of(p, C0, V0, perm, starts)
+p, C0, V0, perm, starts, ps, pk, V4 = two_domains(sys.argv[1])
 nc = p.ci.shape[0]
 Cp, cip, cjp = np.empty_like(C0), np.empty_like(p.ci), np.empty_like(p.cj)
 _nlgs.gather(perm, C0, p.ci, p.cj, Cp, cip, cjp)
