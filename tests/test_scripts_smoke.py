@@ -242,6 +242,15 @@ def test_domain_balance(state, capsys, numba_threads):
     assert row["packets_per_domain"] == [5, 5]
 
 
+def test_claimed_domains(state, capsys, numba_threads):
+    """The prototype's claimed and two-ended sweeps give the one-thread velocities bit for bit."""
+    assert _script("benchmarks", "claimed_domains").main([state, "--domains", "4", "--threads", "1", "--sweeps", "2",
+                                                          "--rounds", "1", "--min-stretch", "4"]) == 0
+    sizes, two, timed = _json_lines(capsys.readouterr().out)
+    assert sizes["bit_for_bit_against_one_thread"] and two["two_ended_bit_for_bit_against_one_thread"]
+    assert sizes["contacts_in_domains"] > 0 and timed["claimed_4_us_per_sweep"] > 0
+
+
 def test_thread_probe(capsys, numba_threads):
     assert _script("benchmarks", "thread_probe").main(["--scale", "1e-3", "--repeat", "1"]) == 0
     rows = _json_lines(capsys.readouterr().out)
