@@ -62,28 +62,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import numba
-    from numba import njit, prange, types
-    from numba.extending import intrinsic
+    from numba import njit, prange
 
     from drumflow.sim import _nlgs, _packets
+    from drumflow.sim._atomics import fetch_add, take
     from drumflow.sim.step_problem import domain_split, packets_of, warm_started
-
-    @intrinsic
-    def fetch_add(typingctx, a, k, v):
-        """a[k] += v atomically; returns the old a[k] (int64 array)."""
-        def codegen(context, builder, sig, args_):
-            ary = context.make_array(sig.args[0])(context, builder, args_[0])
-            return builder.atomic_rmw("add", builder.gep(ary.data, [args_[1]]), args_[2], "monotonic")
-        return types.int64(a, types.intp, types.int64), codegen
-
-    @intrinsic
-    def take(typingctx, a, k):
-        """a[k] = 1 atomically; returns the old a[k] (0: the caller took it)."""
-        def codegen(context, builder, sig, args_):
-            ary = context.make_array(sig.args[0])(context, builder, args_[0])
-            one = context.get_constant(types.int64, 1)
-            return builder.atomic_rmw("xchg", builder.gep(ary.data, [args_[1]]), one, "monotonic")
-        return types.int64(a, types.intp), codegen
 
     @njit(parallel=True)
     def two_ended_sweeps(n_sweeps, ps, n_dom, n_even, n_odd, pk, V):

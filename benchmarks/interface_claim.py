@@ -43,27 +43,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import numba
-    from numba import njit, prange, types
-    from numba.extending import intrinsic
+    from numba import njit, prange
 
     from drumflow.sim import _packets
+    from drumflow.sim._atomics import fetch_add, load_acquire as load
     from drumflow.sim.step_problem import domain_split, packets_of, warm_started
-
-    @intrinsic
-    def fetch_add(typingctx, a, k, v):
-        """a[k] += v atomically (sequentially consistent); returns the old a[k] (int64 arrays)."""
-        def codegen(context, builder, sig, args_):
-            ary = context.make_array(sig.args[0])(context, builder, args_[0])
-            return builder.atomic_rmw("add", builder.gep(ary.data, [args_[1]]), args_[2], "seq_cst")
-        return types.int64(a, types.intp, types.int64), codegen
-
-    @intrinsic
-    def load(typingctx, a, k):
-        """a[k], read atomically (acquire)."""
-        def codegen(context, builder, sig, args_):
-            ary = context.make_array(sig.args[0])(context, builder, args_[0])
-            return builder.load_atomic(builder.gep(ary.data, [args_[1]]), "acquire", 8)
-        return types.int64(a, types.intp), codegen
 
     @njit(inline="always")
     def sweep(lo, hi, pk, V):
