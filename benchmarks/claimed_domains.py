@@ -34,8 +34,9 @@ def colour_groups(p, perm, starts, domains):
     """(order, starts, n_dom, n_even, n_odd): the sweep order of ``domains`` domains (perm, starts from
     step_problem.domain_split), its interface split by neighbour pair k|k+1 into the even k's groups, the
     odd k's groups, then one group of the contacts across more than one boundary."""
-    splits = np.quantile(p.x_m[:, 0], np.arange(1, domains) / domains)
-    dom = np.searchsorted(splits, p.x_m[:, 0])
+    from drumflow.sim.step_problem import bead_domains
+
+    dom = bead_domains(p, domains)
     face = perm[starts[domains]:starts[domains + 1]]
     di, dj = dom[p.ci[face]], dom[p.cj[face]]  # an interface contact joins two beads (walls go to a domain)
     lo = np.minimum(di, dj)
@@ -64,7 +65,7 @@ def main(argv=None) -> int:
     import numba
     from numba import njit, prange
 
-    from drumflow.sim import _nlgs, _packets
+    from drumflow.sim import _packets
     from drumflow.sim._atomics import fetch_add, take
     from drumflow.sim.step_problem import domain_split, packets_of, warm_started
 
@@ -118,9 +119,7 @@ def main(argv=None) -> int:
     p, C0, V0 = warm_started(args.state)
     perm2, starts2 = domain_split(p, 2)
     ps2, pk2, V2 = packets_of(p, C0, V0, perm2, starts2)
-    min_stretch = p.solver.MIN_STRETCH if args.min_stretch is None else args.min_stretch
-    splits = np.quantile(p.x_m[:, 0], np.arange(1, args.domains) / args.domains)
-    permD, startsD = _nlgs.domain_order(p.ci, p.cj, p.x_m, splits, p.n, _nlgs.ORDER_LIST, 0.0, 1.0, 4, min_stretch)
+    permD, startsD = domain_split(p, args.domains, min_stretch=args.min_stretch)
     order, starts, n_dom, n_even, n_odd = colour_groups(p, permD, startsD, args.domains)
     psD, pkD, VD = packets_of(p, C0, V0, order, starts)
 

@@ -60,9 +60,8 @@ def region_cost() -> float:
     """Microseconds per parallel region of 2 threads now (parallel_overhead.py): on a virtual machine
     whose two cores move between placements, it tells them apart (issue 30, seventh session: about
     0.85 us with the two sharing an L3 cache, 2.2 us apart)."""
-    cmd = [sys.executable, str(HERE / "parallel_overhead.py"), "--threads", "2", "--regions", "5000", "--repeat", "3"]
-    p = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    return float(json.loads(p.stdout.strip().splitlines()[-1])["us_per_region_median"])
+    return _probe("parallel_overhead.py", ["--threads", "2", "--regions", "5000", "--repeat", "3"],
+                  "us_per_region_median")
 
 
 def machine_two_over_one() -> float:
@@ -70,9 +69,14 @@ def machine_two_over_one() -> float:
     floating-point units busy (thread_probe.py's throughput kernel): 2 on two free cores, less while the
     second virtual core shares its core's units with other work (issue 30, ninth session: 1.0-1.6x in
     some minutes), which no code can win back."""
-    cmd = [sys.executable, str(HERE / "thread_probe.py"), "--kernel", "throughput", "--repeat", "5"]
-    p = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    return float(json.loads(p.stdout.strip().splitlines()[-1])["two_over_one"])
+    return _probe("thread_probe.py", ["--kernel", "throughput", "--repeat", "5"], "two_over_one")
+
+
+def _probe(script: str, args: list[str], key: str) -> float:
+    """Field ``key`` of the last JSON line that benchmarks/``script`` prints, run with ``args`` in a fresh
+    process."""
+    p = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True, text=True, check=True)
+    return float(json.loads(p.stdout.strip().splitlines()[-1])[key])
 
 
 def by_placement(runs: dict, cut: float) -> tuple[dict, dict]:

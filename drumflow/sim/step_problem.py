@@ -23,7 +23,7 @@ from . import _accelerate, _detect, _nlgs, _packets
 from .run import RunCheckpoint, Simulation
 
 __all__ = ["load_state", "rebuild_step", "warm_impulses", "with_warm_start", "warm_started", "domain_split",
-           "packets_of", "one_step_problem", "serial_sweeps", "ContactProblem"]
+           "bead_domains", "packets_of", "one_step_problem", "serial_sweeps", "ContactProblem"]
 
 
 def load_state(state_file):
@@ -106,13 +106,24 @@ def warm_started(state_file):
     return p, C, V
 
 
-def domain_split(p, domains, interleave=4):
+def _domain_splits(p, domains):
+    """The x (m) cutting problem p's beads into ``domains`` domains of equal count (as the solver cuts them)."""
+    return np.quantile(p.x_m[:, 0], np.arange(1, domains) / domains)
+
+
+def domain_split(p, domains, interleave=4, min_stretch=None):
     """(perm, starts) of problem p cut into ``domains`` domains along x at the beads' quantiles (as the
-    solver cuts them), each group in list order interleaved from ``interleave`` stretches (the
-    solver's sweep order, drumflow.sim._nlgs.domain_order)."""
-    splits = np.quantile(p.x_m[:, 0], np.arange(1, domains) / domains)
-    return _nlgs.domain_order(p.ci, p.cj, p.x_m, splits, p.n, _nlgs.ORDER_LIST, 0.0, 1.0, interleave,
-                              p.solver.MIN_STRETCH)
+    solver cuts them), each group in list order interleaved from ``interleave`` stretches of at least
+    ``min_stretch`` contacts (default: the solver's; the solver's sweep order,
+    drumflow.sim._nlgs.domain_order)."""
+    min_stretch = p.solver.MIN_STRETCH if min_stretch is None else min_stretch
+    return _nlgs.domain_order(p.ci, p.cj, p.x_m, _domain_splits(p, domains), p.n, _nlgs.ORDER_LIST, 0.0, 1.0,
+                              interleave, min_stretch)
+
+
+def bead_domains(p, domains):
+    """Each bead's domain under :func:`domain_split` (the rule of drumflow.sim._nlgs.domain_order)."""
+    return np.searchsorted(_domain_splits(p, domains), p.x_m[:, 0])
 
 
 def packets_of(p, C, V, order, starts):
