@@ -22,7 +22,8 @@ then compared placement by placement.
 
 A cell is "threads,domains,interleave", "threads,domains,interleave,acceleration" (solver.acceleration,
 "none" when left out) or "threads,domains,interleave,acceleration,lanes" (solver.lanes, 1 when left
-out).  A tree without the interleave (acceleration) setting is timed with its
+out), then ",interfaces" (solver.interfaces, "one" when left out) and ",min_stretch" (Solver.MIN_STRETCH,
+the solver's when left out).  A tree without the interleave (acceleration) setting is timed with its
 own sweep for interleave 1 (acceleration "none") and skipped otherwise.
 """
 
@@ -41,16 +42,20 @@ HERE = Path(__file__).resolve().parent
 
 
 def run_cell(tree: Path, state: str, threads: int, domains: int, interleave: int, steps: int,
-             repeat: int, warmup: int, acceleration: str = "none", lanes: int = 1) -> dict | None:
+             repeat: int, warmup: int, acceleration: str = "none", lanes: int = 1, interfaces: str = "one",
+             min_stretch: int | None = None) -> dict | None:
     cmd = [sys.executable, str(HERE / "time_from_cache.py"), state, "--threads", str(threads),
            "--domains", str(domains), "--steps", str(steps), "--repeat", str(repeat), "--warmup", str(warmup)]
     # every setting passed, also at its old default: a cached state keeps the configuration it was
     # run with, which a cell must not inherit
-    cmd += ["--interleave", str(interleave), "--acceleration", acceleration, "--lanes", str(lanes)]
+    cmd += ["--interleave", str(interleave), "--acceleration", acceleration, "--lanes", str(lanes),
+            "--interfaces", interfaces]
+    if min_stretch is not None:
+        cmd += ["--min-stretch", str(min_stretch)]
     env = dict(os.environ, PYTHONPATH=str(tree.resolve()))
     p = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if p.returncode != 0:
-        if any(f"no {k} setting" in p.stderr for k in ("interleave", "acceleration", "lanes")):
+        if any(f"no {k} setting" in p.stderr for k in ("interleave", "acceleration", "lanes", "interfaces")):
             return None
         raise SystemExit(f"{tree}: {' '.join(cmd)} failed:\n{p.stderr[-2000:]}")
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -94,7 +99,7 @@ def _table(runs: dict, title: str | None = None) -> None:
     if title:
         print(f"\n{title}\n")
     probed = any("machine_two_over_one_before" in r for rows in runs.values() for r in rows)
-    print("| tree | threads | domains | interleave | acceleration | lanes | ms/step, median (range) | runs | "
+    print("| tree | threads | domains | interleave | acceleration | lanes[,interfaces,min stretch] | ms/step, median (range) | runs | "
           "sweeps/step | ns per contact update |" + (" machine's 2 threads / 1, median (range) |" if probed else ""))
     print("|---|---|---|---|---|---|---|---|---|---|" + ("---|" if probed else ""))
     for (tree, threads, domains, k, acc, lanes), rows in runs.items():
@@ -134,19 +139,24 @@ def main(argv=None) -> int:
     for c in args.cells:
         parts = c.split(",")
         cells.append((int(parts[0]), int(parts[1]), int(parts[2]), parts[3] if len(parts) > 3 else "none",
-                      int(parts[4]) if len(parts) > 4 else 1))
+                      int(parts[4]) if len(parts) > 4 else 1, parts[5] if len(parts) > 5 else "one",
+                      int(parts[6]) if len(parts) > 6 else None))
     runs: dict = {}
     with args.out.open("a") as out:
         for r in range(args.rounds):
             for tree in args.trees:
-                for threads, domains, k, acc, lanes in cells:
+                for threads, domains, k, acc, lanes, faces, stretch in cells:
                     before = region_cost() if args.split_us is not None else None
                     probe_before = machine_two_over_one() if args.probe else None
                     row = run_cell(tree, args.state, threads, domains, k, args.steps, args.repeat, args.warmup, acc,
-                                   lanes)
+                                   lanes, faces, stretch)
                     if row is None:
                         continue
-                    row.update(tree=str(tree), round=r, cell=f"{threads},{domains},{k},{acc},{lanes}")
+                    # the cell as given: the interfaces and stretch floor only when set (older tables' keys)
+                    extra = f",{faces}" if faces != "one" or stretch is not None else ""
+                    extra += f",{stretch}" if stretch is not None else ""
+                    lanes_key = f"{lanes}{extra}"
+                    row.update(tree=str(tree), round=r, cell=f"{threads},{domains},{k},{acc},{lanes_key}")
                     if before is not None:
                         row.update(region_us_before=before, region_us_after=region_cost())
                     if probe_before is not None:
@@ -154,8 +164,8 @@ def main(argv=None) -> int:
                                    machine_two_over_one_after=machine_two_over_one())
                     out.write(json.dumps(row) + "\n")
                     out.flush()
-                    runs.setdefault((str(tree), threads, domains, k, acc, lanes), []).append(row)
-                    print(f"round {r} {tree} {threads},{domains},{k},{acc},{lanes}: {row['ms_per_step_runs']} ms/step, "
+                    runs.setdefault((str(tree), threads, domains, k, acc, lanes_key), []).append(row)
+                    print(f"round {r} {tree} {threads},{domains},{k},{acc},{lanes_key}: {row['ms_per_step_runs']} ms/step, "
                           f"{row['sweeps']:.1f} sweeps", file=sys.stderr, flush=True)
     _table(runs)
     if args.split_us is not None:

@@ -41,6 +41,10 @@ def main(argv=None) -> int:
                     help='solver.acceleration, "none" or "anderson" (default: the cached one)')
     ap.add_argument("--lanes", type=int, default=None,
                     help="solver.lanes: contacts solved at once by the sweep, 1 or 4 (default: the solver's)")
+    ap.add_argument("--interfaces", default=None,
+                    help='solver.interfaces, "one" or "coloured" (default: the cached one)')
+    ap.add_argument("--min-stretch", type=int, default=None,
+                    help="contacts per interleaved stretch at least (Solver.MIN_STRETCH; default: the solver's)")
     ap.add_argument("--profile", action="store_true", help="also report the solver's phase timers (ms per step)")
     ap.add_argument("--skin", type=float, default=None, help="Verlet skin in mean diameters (default: the solver's)")
     ap.add_argument("--chunk", type=int, default=None,
@@ -80,6 +84,11 @@ def main(argv=None) -> int:
             cfg["solver"]["acceleration"] = args.acceleration
         elif args.acceleration != "none":  # a tree from before the setting runs the plain sweeps
             raise SystemExit("--acceleration: this source tree's solver has no acceleration setting")
+    if args.interfaces is not None:
+        if "interfaces" in known:
+            cfg["solver"]["interfaces"] = args.interfaces
+        elif args.interfaces != "one":  # a tree from before the setting sweeps one interface
+            raise SystemExit("--interfaces: this source tree's solver has no interfaces setting")
     attrs["config"] = json.dumps(cfg)
     numba.set_num_threads(args.threads)
     walls = []
@@ -96,6 +105,8 @@ def main(argv=None) -> int:
             solver.measure_load = False
         if args.chunk is not None:
             solver.CHUNK = args.chunk
+        if args.min_stretch is not None:
+            solver.MIN_STRETCH = args.min_stretch
         solver.advance(args.warmup)
         solver.profile = args.profile  # the timers are still zero: the warm-up was not profiled
         rebuilds0 = getattr(solver, "list_rebuilds", -1)
@@ -123,6 +134,7 @@ def main(argv=None) -> int:
         "interleave": getattr(sim.config.solver, "interleave", 1),
         "acceleration": getattr(sim.config.solver, "acceleration", "none"),
         "lanes": getattr(sim.config.solver, "lanes", 1), "skin_d": solver.skin / d,
+        "interfaces": getattr(sim.config.solver, "interfaces", "one"), "min_stretch": solver.MIN_STRETCH,
         "contact_load": getattr(solver, "measure_load", False), "chunk": solver.CHUNK,
         "ms_per_step": 1e3 * wall / n, "ms_per_step_best": 1e3 * min(walls) / n,
         "ms_per_step_runs": [round(1e3 * w / n, 3) for w in walls],

@@ -36,6 +36,7 @@ from numba.core import cgutils
 from numba.core.errors import TypingError
 from numba.extending import intrinsic, overload
 
+from ._atomics import take
 from ._accelerate import begin, coefficient, extrapolation_scratch, group_beads, step_beads, step_velocities
 from ._detect import (
     _ARC,
@@ -128,6 +129,7 @@ StepParams = namedtuple("StepParams", [
     "interleave",          # K: each domain's sweep takes its contacts from K stretches in turn
     "min_stretch",         # ... but from no more stretches than leave each this many contacts
     "lanes",               # 1: the scalar sweep; 4: four contacts at a time (:mod:`._packets`)
+    "coloured",            # 1: the interface cut by boundary, in two colours swept in parallel (group_phases)
     "profile",             # 1: accumulate the wall time of each phase in the timers array (T_*)
 ])
 #: How the NLGS sweeps and when it stops (StepParams.nlgs).
@@ -137,7 +139,9 @@ SweepRule = namedtuple("SweepRule", [
     "relax",               # over-relaxation of the local solve (1 = plain Gauss-Seidel)
     "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
     "gamma_max",           # the extrapolation's step (when there is one): at most this many times the last change
-])
+    "two_ended",           # 1: phases of more than 2 groups shared out from both ends by 2 threads (the
+                           # caller's thread count: numba's get_num_threads in a kernel stops its caching)
+], defaults=(0,))
 #: The beads as the kernels see them: x (N, 2) m; V (N + W, 3) = (v_x, v_z, w), rows N.. the W walls;
 #: rb, im, iI (N + W,) radius (m), 1/m, 1/I; 1/m = 1/I = 0 for the walls, r = 0 but for glued beads.
 Bodies = namedtuple("Bodies", ["x", "V", "rb", "im", "iI"])
@@ -419,15 +423,17 @@ def _serial_of_type(table, bodies, rule, ext):
     return lambda table, bodies, rule, ext: _nlgs_serial_extrapolated(table, bodies, rule, ext)
 
 
-def _domains_of(starts, table, bodies, rule, ext):
+def _domains_of(starts, phases, table, bodies, rule, ext):
     """The sweeps of :func:`nlgs_domains` for ext's type (in compiled code only)."""
 
 
 @overload(_domains_of)
-def _domains_of_type(starts, table, bodies, rule, ext):
+def _domains_of_type(starts, phases, table, bodies, rule, ext):
     if isinstance(ext, types.NoneType):
-        return lambda starts, table, bodies, rule, ext: _nlgs_domains_plain(starts, table, bodies, rule)
-    return lambda starts, table, bodies, rule, ext: _nlgs_domains_extrapolated(starts, table, bodies, rule, ext)
+        return lambda starts, phases, table, bodies, rule, ext: _nlgs_domains_plain(starts, phases, table, bodies,
+                                                                                     rule)
+    return lambda starts, phases, table, bodies, rule, ext: _nlgs_domains_extrapolated(starts, phases, table, bodies,
+                                                                                        rule, ext)
 
 
 @njit(cache=True)
@@ -461,24 +467,41 @@ def _nlgs_serial_plain(table, bodies, rule):
     return it, err
 
 
+@njit(cache=True, inline="always")
+def _two_ended(n_groups, rule):
+    """Whether a phase of n_groups groups is handed out from both ends (:func:`_nlgs_domains_extrapolated`):
+    when the caller runs 2 threads (rule.two_ended), with more groups than threads (2 groups: one
+    each, as the static schedule gives)."""
+    return n_groups > 2 and rule.two_ended != 0
+
+
 @njit(cache=True, parallel=True)
-def _nlgs_domains_extrapolated(starts, table, bodies, rule, ext):
+def _nlgs_domains_extrapolated(starts, phases, table, bodies, rule, ext):
     """:func:`nlgs_domains` with the extrapolation between sweeps (:mod:`._accelerate`).
 
     With the beads grouped by domain (ext.bead_starts) each domain's thread steps its own beads'
     velocities before its sweep (the walls' never change); otherwise, and before a backward sweep
-    (interface first), one pass over the bodies does."""
+    (interface first), one pass over the bodies does.
+
+    A phase of more than 2 groups on 2 threads is handed out from both ends: thread 0 takes its
+    groups from the front, thread 1 from the back, each until it meets a group the other took
+    (flags, one cache line each, cleared after the phase); so each thread keeps sweeping the same
+    groups, in its cache, and only those where they meet follow the threads' speeds.  Which thread
+    sweeps a group does not change the result."""
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
     tol, max_it, relax, gamma_max = rule.tol, rule.max_it, rule.relax, rule.gamma_max
     symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
-    n_dom = starts.shape[0] - 2
-    nc = starts[n_dom + 1]
+    n_dom = phases[1]
+    n_groups = phases[-1]
+    n_phases = phases.shape[0] - 1
+    nc = starts[n_groups]
     velocity = criterion == CRIT_VELOCITY
     fd, vg, beads, bead_starts = ext.fd, ext.vg, ext.beads, ext.bead_starts
     grouped = bead_starts.shape[0] == n_dom + 1
-    part = np.zeros((n_dom + 1, 5))
+    part = np.zeros((n_groups, 5))
     total = np.zeros(5)
+    flags = np.zeros(8 * n_groups, np.int64)
     begin(nc, V, ext)
     gamma = 0.0
     err = 0.0
@@ -488,21 +511,35 @@ def _nlgs_domains_extrapolated(starts, table, bodies, rule, ext):
         by_domain = it > 1 and grouped and not backward
         if it > 1 and not by_domain:
             step_velocities(V, ext, gamma)
-        if backward:
-            put_sums(part, n_dom, _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI,
-                                                 relax, velocity, gamma, fd))
-        for k in prange(n_dom):
-            if by_domain:
-                step_beads(V, vg, beads, bead_starts[k], bead_starts[k + 1], gamma)
-            put_sums(part, k, _sweep_extrapolated(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
-                                             velocity, gamma, fd))
-        if not backward:
-            put_sums(part, n_dom, _sweep_extrapolated(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI,
-                                                 relax, velocity, gamma, fd))
+        for s in range(n_phases):
+            f = n_phases - 1 - s if backward else s
+            g0, g1 = phases[f], phases[f + 1]
+            if f > 0 and g1 - g0 < 2:  # one group (or none) on this thread
+                for g in range(g0, g1):
+                    put_sums(part, g, _sweep_extrapolated(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im,
+                                                          iI, relax, velocity, gamma, fd))
+            elif _two_ended(g1 - g0, rule):
+                for t in prange(2):
+                    for a in range(g1 - g0):
+                        g = g0 + a if t == 0 else g1 - 1 - a
+                        if take(flags, 8 * g) != 0:
+                            break
+                        if by_domain and g < n_dom:
+                            step_beads(V, vg, beads, bead_starts[g], bead_starts[g + 1], gamma)
+                        put_sums(part, g, _sweep_extrapolated(starts[g], starts[g + 1], backward, ci, cj, C, V, rb,
+                                                              im, iI, relax, velocity, gamma, fd))
+                for g in range(g0, g1):
+                    flags[8 * g] = 0
+            else:
+                for g in prange(g0, g1):
+                    if by_domain and g < n_dom:
+                        step_beads(V, vg, beads, bead_starts[g], bead_starts[g + 1], gamma)
+                    put_sums(part, g, _sweep_extrapolated(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im,
+                                                          iI, relax, velocity, gamma, fd))
         total[:] = 0.0
-        for k in range(n_dom + 1):  # in a fixed order: the sums do not depend on the thread count
+        for g in range(n_groups):  # in a fixed order: the sums do not depend on the thread count
             for q in range(5):
-                total[q] += part[k, q]
+                total[q] += part[g, q]
         gamma = coefficient(total[3], total[4], gamma_max) if it > 1 else 0.0
         err = stopping_measure(total[0], total[1], total[2], nc, criterion, v_ref)
         if err < tol:
@@ -511,69 +548,83 @@ def _nlgs_domains_extrapolated(starts, table, bodies, rule, ext):
 
 
 @njit(cache=True)
-def nlgs_domains(starts, table, bodies, rule, ext):
-    """NLGS with the contacts of the :data:`SweepTable` grouped by domain: contacts
-    starts[k]..starts[k+1]-1 of domain k (k < D) share no bead with another domain and are
-    swept in parallel; the interface group (k = D, last) is swept after them.
+def nlgs_domains(starts, phases, table, bodies, rule, ext):
+    """NLGS with the contacts of the :data:`SweepTable` grouped as :func:`domain_order` groups
+    them: group g is contacts starts[g]..starts[g+1]-1, the groups of a phase (:func:`group_phases`:
+    the domains, then the interface or its colours) share no bead and are swept in parallel, the
+    phases in turn.
 
-    A sweep is therefore the Gauss-Seidel sweep of the ordering (domain 0, ...,
-    domain D-1, interface), whatever the number of threads: results do not
-    depend on it.  With ``symmetric`` every second sweep runs that ordering
-    backwards (interface first).  The impulses already in C (warm start) must
-    already be in V.  Convergence: :func:`._sweep_sums.stopping_measure` < tol over a sweep.
-    bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`
+    A sweep is therefore the Gauss-Seidel sweep of the ordering (domain 0, ..., domain D-1, the
+    interface's groups), whatever the number of threads: results do not depend on it.  With
+    ``symmetric`` every second sweep runs that ordering backwards (interface first).  The impulses
+    already in C (warm start) must already be in V.  Convergence:
+    :func:`._sweep_sums.stopping_measure` < tol over a sweep, its sums added group by group in
+    order.  bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`
     (:func:`_nlgs_domains_extrapolated`).  Returns (sweeps, final norm).
     """
-    return _domains_of(starts, table, bodies, rule, ext)
+    return _domains_of(starts, phases, table, bodies, rule, ext)
 
 
 @njit(cache=True, parallel=True)
-def _nlgs_domains_plain(starts, table, bodies, rule):
-    """:func:`nlgs_domains` with the plain sweeps."""
+def _nlgs_domains_plain(starts, phases, table, bodies, rule):
+    """:func:`nlgs_domains` with the plain sweeps (the phases handed out as
+    :func:`_nlgs_domains_extrapolated` hands them out)."""
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
     tol, max_it, relax = rule.tol, rule.max_it, rule.relax
     symmetric, criterion, v_ref = rule.symmetric, rule.criterion, rule.v_ref
-    n_dom = starts.shape[0] - 2
-    nc = starts[n_dom + 1]
+    n_groups = phases[-1]
+    n_phases = phases.shape[0] - 1
+    nc = starts[n_groups]
     velocity = criterion == CRIT_VELOCITY
-    part = np.zeros((n_dom + 1, 3))
+    part = np.zeros((n_groups, 3))
+    flags = np.zeros(8 * n_groups, np.int64)
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
-        if backward:
-            num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], True, ci, cj, C, V, rb, im, iI, relax,
-                                      velocity)
-            part[n_dom, 0] = num
-            part[n_dom, 1] = den
-            part[n_dom, 2] = dv
-        for k in prange(n_dom):
-            num, den, dv = _sweep_any(starts[k], starts[k + 1], backward, ci, cj, C, V, rb, im, iI, relax,
-                                      velocity)
-            part[k, 0] = num
-            part[k, 1] = den
-            part[k, 2] = dv
-        if not backward:
-            num, den, dv = _sweep_any(starts[n_dom], starts[n_dom + 1], False, ci, cj, C, V, rb, im, iI, relax,
-                                      velocity)
-            part[n_dom, 0] = num
-            part[n_dom, 1] = den
-            part[n_dom, 2] = dv
+        for s in range(n_phases):
+            f = n_phases - 1 - s if backward else s
+            g0, g1 = phases[f], phases[f + 1]
+            if f > 0 and g1 - g0 < 2:
+                for g in range(g0, g1):
+                    _put3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+                                              velocity))
+            elif _two_ended(g1 - g0, rule):
+                for t in prange(2):
+                    for a in range(g1 - g0):
+                        g = g0 + a if t == 0 else g1 - 1 - a
+                        if take(flags, 8 * g) != 0:
+                            break
+                        _put3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI,
+                                                  relax, velocity))
+                for g in range(g0, g1):
+                    flags[8 * g] = 0
+            else:
+                for g in prange(g0, g1):
+                    _put3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+                                              velocity))
         num = 0.0
         den = 0.0
         dv = 0.0
-        for k in range(n_dom + 1):
-            num += part[k, 0]
-            den += part[k, 1]
-            dv += part[k, 2]
+        for g in range(n_groups):
+            num += part[g, 0]
+            den += part[g, 1]
+            dv += part[g, 2]
         err = stopping_measure(num, den, dv, nc, criterion, v_ref)
         if err < tol:
             break
     return it, err
 
 
-def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch):
+@njit(cache=True, inline="always")
+def _put3(part, g, sums):
+    part[g, 0] = sums[0]
+    part[g, 1] = sums[1]
+    part[g, 2] = sums[2]
+
+
+def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, coloured=False):
     """Permutation grouping the contacts by domain (beads split at x = splits), interface last.
 
     Within a group the contacts keep list order (``ORDER_LIST``) or run from the
@@ -581,17 +632,35 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_str
     order in which the weight of the pile is passed down).  With interleave = K > 1
     that order is then cut into equal stretches, taken one contact from each in turn
     (:func:`_interleave`): K of them, or fewer where a stretch would hold less than
-    min_stretch contacts.  Returns (perm, starts), starts of length D + 2.
+    min_stretch contacts.  With ``coloured`` the interface is cut by boundary
+    (:func:`group_phases`).  Returns (perm, starts): the groups' first contacts and the end,
+    D + 2 entries (2 D + 1 coloured).
     """
     nc = ci.shape[0]
     perm = np.empty(nc, np.int64)
     starts = domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch,
-                               np.empty(x_m.shape[0], np.int64), np.empty(nc, np.int64), perm)
+                               bool(coloured), np.empty(x_m.shape[0], np.int64), np.empty(nc, np.int64), perm)
     return perm, starts
 
 
+@njit(cache=True)
+def group_phases(n_dom, coloured):
+    """The phases of a sweep over the groups of :func:`domain_order`: phase f is groups
+    phases[f]..phases[f+1]-1, which share no bead and may be swept at once; the phases run in turn.
+
+    One interface (coloured False): the n_dom domains, then the interface (the contacts between
+    beads of two domains).  Coloured: the domains; then the boundaries between domains k and k+1 for
+    even k, which share no bead (a domain is wider than a contact), then those for odd k; then the
+    contacts across more than one boundary (a domain narrower than a contact), one group."""
+    if not coloured or n_dom < 2:
+        return np.array([0, n_dom, n_dom + 1], np.int64)
+    n_even = n_dom // 2  # boundaries 0, 2, ... of the n_dom - 1
+    return np.array([0, n_dom, n_dom + n_even, 2 * n_dom - 1, 2 * n_dom], np.int64)
+
+
 @njit(cache=True, parallel=True)
-def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, dom, group, perm):
+def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, coloured, dom, group,
+                      perm):
     """:func:`domain_order` into given arrays: dom (beads) and group (contacts) are scratch,
     the permutation goes to perm (as long as ci); returns starts.
 
@@ -601,33 +670,48 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
     nc = ci.shape[0]
     n_dom = splits.shape[0] + 1
     n = x_m.shape[0]
+    phases = group_phases(n_dom, coloured)
+    n_groups = phases[-1]
+    n_even = phases[2] - phases[1]
     for i in prange(n):  # each bead's domain
         dom[i] = np.searchsorted(splits, x_m[i, 0])
     n_chunks = (nc + _CHUNK - 1) // _CHUNK
-    place = np.zeros((n_chunks, n_dom + 1), np.int64)  # count, then first slot, per chunk and group
+    place = np.zeros((n_chunks, n_groups), np.int64)  # count, then first slot, per chunk and group
     for q in prange(n_chunks):
         for c in range(q * _CHUNK, min(nc, (q + 1) * _CHUNK)):
             gi = dom[_U(ci[c])]
             j = _U(cj[c])
-            g = gi if j >= _U(wall) or gi == dom[j] else n_dom
+            if j >= _U(wall) or gi == dom[j]:
+                g = gi
+            elif n_groups == n_dom + 1:
+                g = n_dom
+            else:
+                gj = dom[j]
+                lo = min(gi, gj)
+                if max(gi, gj) - lo != 1:
+                    g = n_groups - 1  # across more than one boundary
+                elif lo % 2 == 0:
+                    g = n_dom + lo // 2
+                else:
+                    g = n_dom + n_even + lo // 2
             group[c] = g
             place[q, g] += 1
-    starts = np.zeros(n_dom + 2, np.int64)
+    starts = np.zeros(n_groups + 1, np.int64)
     slot = 0
-    for g in range(n_dom + 1):
+    for g in range(n_groups):
         starts[g] = slot
         for q in range(n_chunks):
             count = place[q, g]
             place[q, g] = slot
             slot += count
-    starts[n_dom + 1] = slot
+    starts[n_groups] = slot
     for q in prange(n_chunks):
         for c in range(q * _CHUNK, min(nc, (q + 1) * _CHUNK)):
             g = group[c]
             perm[place[q, g]] = c
             place[q, g] += 1
     if order == ORDER_GRAVITY:
-        for g in range(n_dom + 1):
+        for g in range(n_groups):
             seg = perm[starts[g]:starts[g + 1]].copy()
             depth = np.empty(seg.shape[0])
             for a in range(seg.shape[0]):
@@ -640,11 +724,12 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
                 depth[a] = -hi_
             perm[starts[g]:starts[g + 1]] = seg[np.argsort(depth, kind="mergesort")]
     if interleave > 1:
-        # the domains in parallel, then the interface (a loop over all n_dom + 1 groups gave one
-        # thread both domains when the schedule cut 3 groups as 2 + 1)
+        # the domains in parallel, then the interface's groups (a loop over all n_dom + 1 groups gave
+        # one thread both domains when the schedule cut 3 groups as 2 + 1)
         for g in prange(n_dom):
             _interleave_group(perm, starts, g, interleave, min_stretch)
-        _interleave_group(perm, starts, n_dom, interleave, min_stretch)
+        for g in range(n_dom, n_groups):
+            _interleave_group(perm, starts, g, interleave, min_stretch)
     return starts
 
 
@@ -663,12 +748,12 @@ def _stretches(n, interleave, min_stretch):
 
 
 @njit(cache=True)
-def _packed(starts, interleave, min_stretch):
+def _packed(starts, n_dom, interleave, min_stretch):
     """Whether solver.lanes = 4 sweeps this step's groups (starts, as :func:`domain_order` returns
     them) in packets: when every domain's group is interleaved from at least LANES stretches, so that
     its packets are solved as vectors (the interface, small, is packed all the same); otherwise the
     scalar sweep of the same order runs, as with lanes = 1."""
-    for g in range(starts.shape[0] - 2):
+    for g in range(n_dom):
         if _stretches(starts[g + 1] - starts[g], interleave, min_stretch) < LANES:
             return False
     return True
@@ -997,18 +1082,19 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
             it, err = nlgs_serial(table, bodies, p.nlgs, ext)
         else:
             starts = domain_order_into(now.i, now.j, x_m, splits, n, p.order, upx, upz, p.interleave,
-                                       p.min_stretch, dom, work.group[:nc], perm)
+                                       p.min_stretch, p.coloured != 0, dom, work.group[:nc], perm)
+            phases = group_phases(splits.shape[0] + 1, p.coloured != 0)
             t = _lap(timers, T_ORDER, t, prof)
-            if p.lanes == LANES and _packed(starts, p.interleave, p.min_stretch):
+            if p.lanes == LANES and _packed(starts, phases[1], p.interleave, p.min_stretch):
                 # four contacts at a time (._packets): the same order and groups, cut into packets
                 ps = packet_starts(starts)
                 if ps[-1] > packets.first.shape[0]:
                     packets = packet_scratch(ps[-1] + ps[-1] // 4 + 256)
-                build(starts, ps, perm, C, now.i, now.j, bodies, n, packets)
+                build(starts, phases, ps, perm, C, now.i, now.j, bodies, n, packets)
                 pad_velocities(V, V4)
                 t = _lap(timers, T_GATHER, t, prof)
                 _group_beads(dom, ext)
-                it, err = nlgs_packets(ps, nc, packets, Bodies(x=x, V=V4, rb=rb, im=bodies.im, iI=bodies.iI),
+                it, err = nlgs_packets(ps, phases, nc, packets, Bodies(x=x, V=V4, rb=rb, im=bodies.im, iI=bodies.iI),
                                        p.nlgs, ext)
                 unpad_velocities(V4, V)
                 put_back(ps[-1], packets, perm, C)  # into the list-ordered table, which finish then reads
@@ -1022,7 +1108,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
                     it, err = nlgs_serial(table, bodies, p.nlgs, ext)
                 else:
                     _group_beads(dom, ext)
-                    it, err = nlgs_domains(starts, table, bodies, p.nlgs, ext)
+                    it, err = nlgs_domains(starts, phases, table, bodies, p.nlgs, ext)
         t = _lap(timers, T_NLGS, t, prof)
         max_overlap, sum_overlap, n_overlap = finish(table, bodies, x_m, found.gap, p, now.pn, now.pt,
                                                      work.overlap[:nc])

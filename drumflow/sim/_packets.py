@@ -38,6 +38,7 @@ from numba.core.errors import TypingError
 from numba.extending import intrinsic, overload
 
 from ._accelerate import coefficient, step_beads, step_velocities
+from ._atomics import take
 from ._detect import _U
 from ._sweep_sums import CRIT_VELOCITY, put_sums, stopping_measure
 
@@ -115,31 +116,42 @@ def _build_one(b, lo, hi, a0, perm, C, ci, cj, rb, im, iI, n, table, pi, pj, fir
 
 
 @njit(cache=True, parallel=True)
-def build(starts, ps, perm, C, ci, cj, bodies, n, pk):
+def build(starts, phases, ps, perm, C, ci, cj, bodies, n, pk):
     """Fill the packets pk (:data:`Packets`) of the sweep order perm (sweep position a is contact
-    perm[a] of the list-ordered table C, ci, cj), grouped at starts, packets ps (:func:`packet_starts`);
-    n beads (rows n.. are walls, never changed by a sweep).
+    perm[a] of the list-ordered table C, ci, cj), grouped at starts in the phases of
+    drumflow.sim._nlgs.group_phases, packets ps (:func:`packet_starts`); n beads (rows n.. are walls,
+    never changed by a sweep).
 
     Each domain's packets are filled in one task of a parallel loop over the domains, as the sweeps
     (:func:`nlgs_packets`) run them: with the OpenMP layer's static schedule (the one drumflow runs,
     drumflow/_threading_layer.py) a domain goes to the same thread in both loops, which then finds
     its packets in its own cache (filled by the other core, a table of a few MB would cross between
     the cores every step).  The packets are the same whichever thread fills them.
-    The interface's, swept after the domains, and a single domain's are filled in parallel."""
+    The interface's groups, swept after the domains, and a single domain's are filled in parallel
+    (one group: over its packets; more: over the groups)."""
     rb, im, iI = bodies.rb, bodies.im, bodies.iI
     table, pi, pj, first, real = pk.table, pk.i, pk.j, pk.first, pk.real
-    n_dom = starts.shape[0] - 2
+    n_dom = phases[1]
+    n_groups = phases[-1]
     by_domain = n_dom if n_dom > 1 else 0  # one domain is swept by one thread: its packets filled in parallel
     for g in prange(by_domain):
-        lo, hi = starts[g], starts[g + 1]
-        for b in range(ps[g], ps[g + 1]):
-            _build_one(b, lo, hi, lo + (b - ps[g]) * LANES, perm, C, ci, cj, rb, im, iI, n, table, pi, pj,
-                       first, real)
-    for g in range(by_domain, n_dom + 1):
-        lo, hi = starts[g], starts[g + 1]
-        for b in prange(ps[g], ps[g + 1]):
-            _build_one(b, lo, hi, lo + (b - ps[g]) * LANES, perm, C, ci, cj, rb, im, iI, n, table, pi, pj,
-                       first, real)
+        _build_group(g, starts, ps, perm, C, ci, cj, rb, im, iI, n, table, pi, pj, first, real)
+    if n_groups - by_domain > 1 and by_domain > 0:
+        for g in prange(by_domain, n_groups):
+            _build_group(g, starts, ps, perm, C, ci, cj, rb, im, iI, n, table, pi, pj, first, real)
+    else:
+        for g in range(by_domain, n_groups):
+            lo, hi = starts[g], starts[g + 1]
+            for b in prange(ps[g], ps[g + 1]):
+                _build_one(b, lo, hi, lo + (b - ps[g]) * LANES, perm, C, ci, cj, rb, im, iI, n, table, pi, pj,
+                           first, real)
+
+
+@njit(cache=True, inline="always")
+def _build_group(g, starts, ps, perm, C, ci, cj, rb, im, iI, n, table, pi, pj, first, real):
+    lo, hi = starts[g], starts[g + 1]
+    for b in range(ps[g], ps[g + 1]):
+        _build_one(b, lo, hi, lo + (b - ps[g]) * LANES, perm, C, ci, cj, rb, im, iI, n, table, pi, pj, first, real)
 
 
 @njit(cache=True, parallel=True)
@@ -485,33 +497,57 @@ def _sweep_packets(lo, hi, backward, pk, V, relax, velocity, gamma, extrapolated
     return _sweep_plain(lo, hi, backward, pk, V, relax)
 
 
+@njit(cache=True, inline="always")
+def _two_ended(n_groups, rule):
+    """Whether a phase of n_groups groups is handed out from both ends (drumflow.sim._nlgs's
+    _nlgs_domains_extrapolated): when the caller runs 2 threads (rule.two_ended), with more groups
+    than threads."""
+    return n_groups > 2 and rule.two_ended != 0
+
+
 @njit(cache=True, parallel=True)
-def _nlgs_packets_plain(ps, nc, pk, bodies, rule):
+def _nlgs_packets_plain(ps, phases, nc, pk, bodies, rule):
     """:func:`nlgs_packets` with the plain sweeps."""
     V = bodies.V
     tol, max_it, relax = rule.tol, rule.max_it, rule.relax
     symmetric, v_ref = rule.symmetric, rule.v_ref
     velocity = rule.criterion == CRIT_VELOCITY
-    n_dom = ps.shape[0] - 2
-    part = np.zeros((n_dom + 1, 5))
+    n_groups = phases[-1]
+    n_phases = phases.shape[0] - 1
+    part = np.zeros((n_groups, 5))
+    flags = np.zeros(8 * n_groups, np.int64)
     err = 0.0
     it = 0
     for it in range(1, max_it + 1):
         backward = symmetric != 0 and it % 2 == 0
-        if backward:
-            put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], True, pk, V, relax, velocity, 0.0, False))
-        for k in prange(n_dom):
-            put_sums(part, k, _sweep_packets(ps[k], ps[k + 1], backward, pk, V, relax, velocity, 0.0, False))
-        if not backward:
-            _prefetch_bodies(ps[n_dom], ps[n_dom + 1], pk, V)
-            put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], False, pk, V, relax, velocity, 0.0, False))
+        for s in range(n_phases):
+            f = n_phases - 1 - s if backward else s
+            g0, g1 = phases[f], phases[f + 1]
+            if f > 0 and g1 - g0 < 2:  # one group (or none) on this thread
+                for g in range(g0, g1):
+                    if not backward:
+                        _prefetch_bodies(ps[g], ps[g + 1], pk, V)
+                    put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, 0.0, False))
+            elif _two_ended(g1 - g0, rule):
+                for t in prange(2):
+                    for a in range(g1 - g0):
+                        g = g0 + a if t == 0 else g1 - 1 - a
+                        if take(flags, 8 * g) != 0:
+                            break
+                        put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, 0.0,
+                                                         False))
+                for g in range(g0, g1):
+                    flags[8 * g] = 0
+            else:
+                for g in prange(g0, g1):
+                    put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, 0.0, False))
         num = 0.0
         den = 0.0
         dv = 0.0
-        for k in range(n_dom + 1):  # in a fixed order: the sums do not depend on the thread count
-            num += part[k, 0]
-            den += part[k, 1]
-            dv += part[k, 2]
+        for g in range(n_groups):  # in a fixed order: the sums do not depend on the thread count
+            num += part[g, 0]
+            den += part[g, 1]
+            dv += part[g, 2]
         err = stopping_measure(num, den, dv, nc, rule.criterion, v_ref)
         if err < tol:
             break
@@ -519,18 +555,22 @@ def _nlgs_packets_plain(ps, nc, pk, bodies, rule):
 
 
 @njit(cache=True, parallel=True)
-def _nlgs_packets_extrapolated(ps, nc, pk, bodies, rule, ext):
+def _nlgs_packets_extrapolated(ps, phases, nc, pk, bodies, rule, ext):
     """:func:`nlgs_packets` with the extrapolation between sweeps (drumflow.sim._nlgs's
-    _nlgs_domains_extrapolated, the f and D rows in the packets)."""
+    _nlgs_domains_extrapolated, the f and D rows in the packets; the phases handed out as it hands
+    them out)."""
     V = bodies.V
     tol, max_it, relax, gamma_max = rule.tol, rule.max_it, rule.relax, rule.gamma_max
     symmetric, v_ref = rule.symmetric, rule.v_ref
     velocity = rule.criterion == CRIT_VELOCITY
-    n_dom = ps.shape[0] - 2
+    n_dom = phases[1]
+    n_groups = phases[-1]
+    n_phases = phases.shape[0] - 1
     vg, beads, bead_starts = ext.vg, ext.beads, ext.bead_starts
     grouped = bead_starts.shape[0] == n_dom + 1
-    part = np.zeros((n_dom + 1, 5))
+    part = np.zeros((n_groups, 5))
     total = np.zeros(5)
+    flags = np.zeros(8 * n_groups, np.int64)
     for i in prange(V.shape[0]):
         for q in range(3):
             vg[i, q] = V[i, q]
@@ -542,19 +582,35 @@ def _nlgs_packets_extrapolated(ps, nc, pk, bodies, rule, ext):
         by_domain = it > 1 and grouped and not backward
         if it > 1 and not by_domain:
             step_velocities(V, ext, gamma)
-        if backward:
-            put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], True, pk, V, relax, velocity, gamma, True))
-        for k in prange(n_dom):
-            if by_domain:
-                step_beads(V, vg, beads, bead_starts[k], bead_starts[k + 1], gamma)
-            put_sums(part, k, _sweep_packets(ps[k], ps[k + 1], backward, pk, V, relax, velocity, gamma, True))
-        if not backward:
-            _prefetch_bodies(ps[n_dom], ps[n_dom + 1], pk, V)
-            put_sums(part, n_dom, _sweep_packets(ps[n_dom], ps[n_dom + 1], False, pk, V, relax, velocity, gamma, True))
+        for s in range(n_phases):
+            f = n_phases - 1 - s if backward else s
+            g0, g1 = phases[f], phases[f + 1]
+            if f > 0 and g1 - g0 < 2:
+                for g in range(g0, g1):
+                    if not backward:
+                        _prefetch_bodies(ps[g], ps[g + 1], pk, V)
+                    put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, gamma, True))
+            elif _two_ended(g1 - g0, rule):
+                for t in prange(2):
+                    for a in range(g1 - g0):
+                        g = g0 + a if t == 0 else g1 - 1 - a
+                        if take(flags, 8 * g) != 0:
+                            break
+                        if by_domain and g < n_dom:
+                            step_beads(V, vg, beads, bead_starts[g], bead_starts[g + 1], gamma)
+                        put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, gamma,
+                                                         True))
+                for g in range(g0, g1):
+                    flags[8 * g] = 0
+            else:
+                for g in prange(g0, g1):
+                    if by_domain and g < n_dom:
+                        step_beads(V, vg, beads, bead_starts[g], bead_starts[g + 1], gamma)
+                    put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, gamma, True))
         total[:] = 0.0
-        for k in range(n_dom + 1):
+        for g in range(n_groups):
             for q in range(5):
-                total[q] += part[k, q]
+                total[q] += part[g, q]
         gamma = coefficient(total[3], total[4], gamma_max) if it > 1 else 0.0
         err = stopping_measure(total[0], total[1], total[2], nc, rule.criterion, v_ref)
         if err < tol:
@@ -562,26 +618,28 @@ def _nlgs_packets_extrapolated(ps, nc, pk, bodies, rule, ext):
     return it, err
 
 
-def _packets_of(ps, nc, pk, bodies, rule, ext):
+def _packets_of(ps, phases, nc, pk, bodies, rule, ext):
     """The sweeps of :func:`nlgs_packets` for ext's type (in compiled code only)."""
 
 
 @overload(_packets_of)
-def _packets_of_type(ps, nc, pk, bodies, rule, ext):
+def _packets_of_type(ps, phases, nc, pk, bodies, rule, ext):
     # chosen by the type of ext as numba compiles the caller (drumflow.sim._nlgs._serial_of)
     if isinstance(ext, types.NoneType):
-        return lambda ps, nc, pk, bodies, rule, ext: _nlgs_packets_plain(ps, nc, pk, bodies, rule)
-    return lambda ps, nc, pk, bodies, rule, ext: _nlgs_packets_extrapolated(ps, nc, pk, bodies, rule, ext)
+        return lambda ps, phases, nc, pk, bodies, rule, ext: _nlgs_packets_plain(ps, phases, nc, pk, bodies, rule)
+    return lambda ps, phases, nc, pk, bodies, rule, ext: _nlgs_packets_extrapolated(ps, phases, nc, pk, bodies, rule,
+                                                                                     ext)
 
 
 @njit(cache=True)
-def nlgs_packets(ps, nc, pk, bodies, rule, ext):
-    """NLGS over the packets pk of nc contacts grouped by domain as drumflow.sim._nlgs.nlgs_domains
-    groups its contacts: packets ps[k]..ps[k+1]-1 of domain k (k < D) share no bead with another
-    domain and are swept in parallel, the interface's (k = D, last) after them.  The same sweeps and
+def nlgs_packets(ps, phases, nc, pk, bodies, rule, ext):
+    """NLGS over the packets pk of nc contacts grouped as drumflow.sim._nlgs.nlgs_domains groups its
+    contacts: group g is packets ps[g]..ps[g+1]-1, the groups of a phase (phases, as
+    drumflow.sim._nlgs.group_phases gives them: the domains, then the interface or its colours)
+    share no bead and are swept in parallel, the phases in turn.  The same sweeps and
     stopping rule as nlgs_domains (rule: a SweepRule; ext: None, the plain sweeps, or the
     extrapolation's work arrays, whose vg, beads and bead_starts it uses).  bodies.V must be the
     velocities padded to 4 columns (:func:`pad_velocities`).  Returns (sweeps, norm)."""
     if bodies.V.shape[1] != 4:
         raise ValueError("nlgs_packets: the velocities must be padded to 4 columns")
-    return _packets_of(ps, nc, pk, bodies, rule, ext)
+    return _packets_of(ps, phases, nc, pk, bodies, rule, ext)

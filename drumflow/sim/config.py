@@ -149,6 +149,12 @@ class SolverConfig:
                   rounding; drums with fewer than 4 stretches per domain run the scalar sweep
                   either way; stored only when not 1, so that files written before the key keep
                   their config_hash and a stored configuration without it reads as 1
+    interfaces  : "one" sweeps the contacts between two domains' beads as one group after the
+                  domains, on one thread; "coloured" cuts them by boundary, and sweeps the boundaries
+                  between domains k and k+1 for even k in parallel, then those for odd k; on 2
+                  threads a phase of more than 2 groups is shared out from both ends, so that the
+                  faster thread sweeps more of them (drumflow/sim/_nlgs.py, group_phases); another
+                  sweep order, so other results; stored only when not "one"
     """
 
     dt: float = 1.0e-3
@@ -166,6 +172,7 @@ class SolverConfig:
     interleave: int = 4
     acceleration: str = "anderson"
     lanes: int = 4
+    interfaces: str = "one"
     guard_overlap: float = 0.5
     guard_capped_share: float = 0.9
 
@@ -302,7 +309,7 @@ class SimConfig:
 
 #: Keys added after files were written, and the value a stored configuration without them was run with:
 #: to_dict leaves them out at that value (a file's config_hash does not change with the key's arrival).
-_ABSENT_MEANS = {("solver", "acceleration"): "none", ("solver", "lanes"): 1}
+_ABSENT_MEANS = {("solver", "acceleration"): "none", ("solver", "lanes"): 1, ("solver", "interfaces"): "one"}
 #: Keys whose default changed after files that lack them were written: a stored configuration without
 #: the key was run with this value.  Unlike _ABSENT_MEANS, to_dict keeps them (every configuration
 #: written since the key's arrival holds it, and its config_hash with it).

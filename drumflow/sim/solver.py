@@ -18,6 +18,14 @@ from .config import SimConfig
 
 __all__ = ["BeadState", "Solver", "StepStats", "SimulationDiverged", "ContactLoad"]
 
+
+def _threads_now() -> int:
+    """The numba threads the kernels run on now (advance sets them for its call)."""
+    import numba
+
+    return numba.get_num_threads()
+
+
 _GUARD_MIN_STEPS = 200  # steps before the share of capped steps is judged
 
 
@@ -153,6 +161,7 @@ class Solver:
         self.symmetric = int(s.symmetric)
         self.interleave = int(s.interleave)
         self.lanes = int(s.lanes)
+        self.coloured = s.interfaces == "coloured"
         self.accelerate = s.acceleration == "anderson"
         # profile = True: self.timers accumulates the wall time (s) of each phase of a step
         # (a _nlgs.PhaseTimes); off by default (no clock is read)
@@ -322,7 +331,7 @@ class Solver:
         f = float
         rule = _nlgs.SweepRule(tol=f(self.tol), max_it=int(self.max_it), criterion=int(self.criterion),
                                v_ref=f(self.v_ref), relax=f(self.relax), symmetric=int(self.symmetric),
-                               gamma_max=f(self.GAMMA_MAX))
+                               gamma_max=f(self.GAMMA_MAX), two_ended=int(_threads_now() == 2))
         geo = self.geometry
         period = f(geo.period)
         cell = d_max + alert
@@ -337,7 +346,7 @@ class Solver:
             alert=f(alert), cell=f(cell), nlgs=rule, restore=f(self.restore),
             restore_free=f(self.restore_free), skin=f(self.skin), order=int(self.order),
             interleave=int(self.interleave), min_stretch=int(self.MIN_STRETCH), lanes=int(self.lanes),
-            profile=int(self.profile))
+            coloured=int(self.coloured), profile=int(self.profile))
 
     def _advance(self, n_steps: int) -> None:
         st = self.state

@@ -111,14 +111,15 @@ def _domain_splits(p, domains):
     return np.quantile(p.x_m[:, 0], np.arange(1, domains) / domains)
 
 
-def domain_split(p, domains, interleave=4, min_stretch=None):
+def domain_split(p, domains, interleave=4, min_stretch=None, coloured=False):
     """(perm, starts) of problem p cut into ``domains`` domains along x at the beads' quantiles (as the
     solver cuts them), each group in list order interleaved from ``interleave`` stretches of at least
-    ``min_stretch`` contacts (default: the solver's; the solver's sweep order,
-    drumflow.sim._nlgs.domain_order)."""
+    ``min_stretch`` contacts (default: the solver's), the interface one group or, ``coloured``, one per
+    boundary (the solver's sweep order, drumflow.sim._nlgs.domain_order; its phases:
+    drumflow.sim._nlgs.group_phases(domains, coloured))."""
     min_stretch = p.solver.MIN_STRETCH if min_stretch is None else min_stretch
     return _nlgs.domain_order(p.ci, p.cj, p.x_m, _domain_splits(p, domains), p.n, _nlgs.ORDER_LIST, 0.0, 1.0,
-                              interleave, min_stretch)
+                              interleave, min_stretch, coloured)
 
 
 def bead_domains(p, domains):
@@ -126,13 +127,15 @@ def bead_domains(p, domains):
     return np.searchsorted(_domain_splits(p, domains), p.x_m[:, 0])
 
 
-def packets_of(p, C, V, order, starts):
+def packets_of(p, C, V, order, starts, phases=None):
     """(ps, pk, V4): the packets of the sweep order ``order`` (sweep position a is contact order[a] of
-    p's list-ordered table C) grouped at ``starts`` (the domains, then the interface), and the
-    velocities V padded as the packet sweep takes them (drumflow.sim._packets)."""
+    p's list-ordered table C) grouped at ``starts`` in ``phases`` (default: the domains, then one
+    interface), and the velocities V padded as the packet sweep takes them (drumflow.sim._packets)."""
+    if phases is None:
+        phases = _nlgs.group_phases(starts.shape[0] - 2, False)
     ps = _packets.packet_starts(starts)
     pk = _packets.packet_scratch(int(ps[-1]))
-    _packets.build(starts, ps, order, C, p.ci, p.cj, _nlgs.Bodies(x=None, V=None, rb=p.rb, im=p.im, iI=p.iI), p.n,
+    _packets.build(starts, phases, ps, order, C, p.ci, p.cj, _nlgs.Bodies(x=None, V=None, rb=p.rb, im=p.im, iI=p.iI), p.n,
                    pk)
     V4 = np.zeros((V.shape[0], 4))
     _packets.pad_velocities(V, V4)

@@ -50,7 +50,7 @@ def _packets_of(ci, cj, C, rb, im, iI, n_beads):
     ps = _packets.packet_starts(starts)
     pk = _packets.packet_scratch(int(ps[-1]))
     bodies = _nlgs.Bodies(x=None, V=None, rb=rb, im=im, iI=iI)
-    _packets.build(starts, ps, np.arange(ci.shape[0]), C, ci, cj, bodies, n_beads, pk)
+    _packets.build(starts, _nlgs.group_phases(1, False), ps, np.arange(ci.shape[0]), C, ci, cj, bodies, n_beads, pk)
     return ps, pk
 
 
@@ -177,16 +177,17 @@ def test_packet_solver_is_the_domain_solver(extrapolated, symmetric, relax, crit
         return ext
 
     Cs, Vs = C.copy(), V.copy()
-    it_s, err_s = _nlgs.nlgs_domains(starts, _nlgs.SweepTable(np.arange(nc), Cs, ci, cj),
+    phases = _nlgs.group_phases(starts.shape[0] - 2, False)
+    it_s, err_s = _nlgs.nlgs_domains(starts, phases, _nlgs.SweepTable(np.arange(nc), Cs, ci, cj),
                                      _nlgs.Bodies(x=None, V=Vs, rb=rb, im=im, iI=iI), rule, scratch())
     ps = _packets.packet_starts(starts)
     pk = _packets.packet_scratch(int(ps[-1]))
-    _packets.build(starts, ps, perm, C_list, ci_list, cj_list,
+    _packets.build(starts, phases, ps, perm, C_list, ci_list, cj_list,
                    _nlgs.Bodies(x=None, V=None, rb=rb, im=im, iI=iI), rb.shape[0] - 3, pk)
     assert (pk.real[:ps[-1]] == 0).mean() > 0.5  # most packets solved as vectors
     V4 = np.zeros((nb, 4))
     _packets.pad_velocities(V, V4)
-    it_p, err_p = _packets.nlgs_packets(ps, nc, pk, _nlgs.Bodies(x=None, V=V4, rb=rb, im=im, iI=iI), rule,
+    it_p, err_p = _packets.nlgs_packets(ps, phases, nc, pk, _nlgs.Bodies(x=None, V=V4, rb=rb, im=im, iI=iI), rule,
                                         scratch())
     Vp = V.copy()
     _packets.unpad_velocities(V4, Vp)
