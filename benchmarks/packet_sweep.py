@@ -75,7 +75,8 @@ def main(argv=None) -> int:
         ps = _packets.packet_starts(starts)
         nb = int(ps[-1])
         pk0 = _packets.packet_scratch(nb)
-        _packets.build(starts, _nlgs.group_phases(1, False), ps, np.arange(cip.shape[0]), Cp, cip, cjp, bodies, p.n, pk0)
+        _packets.build(starts, _nlgs.group_phases(1, False), ps, np.arange(cip.shape[0]), Cp, cip, cjp, bodies, p.n,
+                       pk0)
         fd = np.zeros((cip.shape[0], 4))
 
         def padded(V):

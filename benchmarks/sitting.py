@@ -99,8 +99,9 @@ def _table(runs: dict, title: str | None = None) -> None:
     if title:
         print(f"\n{title}\n")
     probed = any("machine_two_over_one_before" in r for rows in runs.values() for r in rows)
-    print("| tree | threads | domains | interleave | acceleration | lanes[,interfaces,min stretch] | ms/step, median (range) | runs | "
-          "sweeps/step | ns per contact update |" + (" machine's 2 threads / 1, median (range) |" if probed else ""))
+    print("| tree | threads | domains | interleave | acceleration | lanes[,interfaces,min stretch] | "
+          "ms/step, median (range) | runs | sweeps/step | ns per contact update |"
+          + (" machine's 2 threads / 1, median (range) |" if probed else ""))
     print("|---|---|---|---|---|---|---|---|---|---|" + ("---|" if probed else ""))
     for (tree, threads, domains, k, acc, lanes), rows in runs.items():
         if not rows:
@@ -165,7 +166,8 @@ def main(argv=None) -> int:
                     out.write(json.dumps(row) + "\n")
                     out.flush()
                     runs.setdefault((str(tree), threads, domains, k, acc, lanes_key), []).append(row)
-                    print(f"round {r} {tree} {threads},{domains},{k},{acc},{lanes_key}: {row['ms_per_step_runs']} ms/step, "
+                    print(f"round {r} {tree} {threads},{domains},{k},{acc},{lanes_key}: "
+                          f"{row['ms_per_step_runs']} ms/step, "
                           f"{row['sweeps']:.1f} sweeps", file=sys.stderr, flush=True)
     _table(runs)
     if args.split_us is not None:

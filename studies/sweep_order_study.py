@@ -60,7 +60,8 @@ def main(argv=None) -> int:
             if domains == 1:
                 it, _ = _nlgs.nlgs_serial(table, bodies(Vq), rule(args.tolerance), NO_EXTRAPOLATION)
             else:
-                it, _ = _nlgs.nlgs_domains(starts, _nlgs.group_phases(domains, False), table, bodies(Vq), rule(args.tolerance), NO_EXTRAPOLATION)
+                it, _ = _nlgs.nlgs_domains(starts, _nlgs.group_phases(domains, False), table, bodies(Vq),
+                                           rule(args.tolerance), NO_EXTRAPOLATION)
             err = Vq[:n, :2] - Vb[:n, :2]
             errors[domains, interleave] = err
             base = errors[1, 1]

@@ -36,8 +36,8 @@ from numba.core import cgutils
 from numba.core.errors import TypingError
 from numba.extending import intrinsic, overload
 
-from ._atomics import take
 from ._accelerate import begin, coefficient, extrapolation_scratch, group_beads, step_beads, step_velocities
+from ._atomics import take
 from ._detect import (
     _ARC,
     _CHUNK,

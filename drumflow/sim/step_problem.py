@@ -135,8 +135,8 @@ def packets_of(p, C, V, order, starts, phases=None):
         phases = _nlgs.group_phases(starts.shape[0] - 2, False)
     ps = _packets.packet_starts(starts)
     pk = _packets.packet_scratch(int(ps[-1]))
-    _packets.build(starts, phases, ps, order, C, p.ci, p.cj, _nlgs.Bodies(x=None, V=None, rb=p.rb, im=p.im, iI=p.iI), p.n,
-                   pk)
+    _packets.build(starts, phases, ps, order, C, p.ci, p.cj,
+                   _nlgs.Bodies(x=None, V=None, rb=p.rb, im=p.im, iI=p.iI), p.n, pk)
     V4 = np.zeros((V.shape[0], 4))
     _packets.pad_velocities(V, V4)
     return ps, pk, V4
