@@ -10,7 +10,9 @@ on 2 threads, from both ends, thread 0 from the front and thread 1 from the back
 ("two_ended": each thread keeps sweeping the same groups, in its cache, and only those where they meet
 move with the threads' speeds).  The result
 does not depend on which thread sweeps which group (checked here against one thread, bit for bit), but
-the order differs from the 2-domain sweep's, so a solver built on it would change the trajectories.
+the order differs from the 2-domain sweep's.  The groups are the solver's own (``solver.interfaces =
+"coloured"``, whose sweep hands its phases out from both ends on 2 threads; its whole step timed against
+the default's: docs/results/performance.md 3o); this script times the packet sweep alone.
 
     NUMBA_THREADING_LAYER=omp python benchmarks/claimed_domains.py benchmarks/.cache/flow_7183_*.npz \
         --domains 8 --min-stretch 512
@@ -30,26 +32,6 @@ import time
 import numpy as np
 
 
-def colour_groups(p, perm, starts, domains):
-    """(order, starts, n_dom, n_even, n_odd): the sweep order of ``domains`` domains (perm, starts from
-    step_problem.domain_split), its interface split by neighbour pair k|k+1 into the even k's groups, the
-    odd k's groups, then one group of the contacts across more than one boundary."""
-    from drumflow.sim.step_problem import bead_domains
-
-    dom = bead_domains(p, domains)
-    face = perm[starts[domains]:starts[domains + 1]]
-    di, dj = dom[p.ci[face]], dom[p.cj[face]]  # an interface contact joins two beads (walls go to a domain)
-    lo = np.minimum(di, dj)
-    adjacent = np.abs(di - dj) == 1
-    groups = [perm[starts[k]:starts[k + 1]] for k in range(domains)]
-    even = [face[adjacent & (lo == k)] for k in range(0, domains - 1, 2)]
-    odd = [face[adjacent & (lo == k)] for k in range(1, domains - 1, 2)]
-    rest = face[~adjacent]
-    groups += even + odd + [rest]
-    new_starts = np.concatenate([[0], np.cumsum([g.shape[0] for g in groups])]).astype(np.int64)
-    return np.concatenate(groups).astype(np.int64), new_starts, domains, len(even), len(odd)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("state", help="a flowing state cached by bench_sim.py (.npz)")
@@ -65,7 +47,7 @@ def main(argv=None) -> int:
     import numba
     from numba import njit, prange
 
-    from drumflow.sim import _packets
+    from drumflow.sim import _nlgs, _packets
     from drumflow.sim._atomics import fetch_add, take
     from drumflow.sim.step_problem import domain_split, packets_of, warm_started
 
@@ -119,9 +101,12 @@ def main(argv=None) -> int:
     p, C0, V0 = warm_started(args.state)
     perm2, starts2 = domain_split(p, 2)
     ps2, pk2, V2 = packets_of(p, C0, V0, perm2, starts2)
-    permD, startsD = domain_split(p, args.domains, min_stretch=args.min_stretch)
-    order, starts, n_dom, n_even, n_odd = colour_groups(p, permD, startsD, args.domains)
-    psD, pkD, VD = packets_of(p, C0, V0, order, starts)
+    # the solver's coloured grouping (solver.interfaces = "coloured"): the domains, the even boundaries, the
+    # odd ones, then the contacts across more than one boundary
+    order, starts = domain_split(p, args.domains, min_stretch=args.min_stretch, coloured=True)
+    phases = _nlgs.group_phases(args.domains, True)
+    n_dom, n_even, n_odd = args.domains, int(phases[2] - phases[1]), int(phases[3] - phases[2])
+    psD, pkD, VD = packets_of(p, C0, V0, order, starts, phases)
 
     # the claimed sweep gives the same velocities on any thread count (bit for bit)
     numba.set_num_threads(1)
