@@ -127,8 +127,9 @@ CONFIG_KEYS: dict[str, Key] = {
                         lo=1, hi=4, allowed="1, 4"),
     "solver.interfaces": Key(str, 'the contacts between two domains: "one" group swept after the domains on one '
                                   'thread (default), or "coloured", one group per boundary, alternate boundaries '
-                                  "swept in parallel (with many domains on 2 threads, the faster thread sweeps more "
-                                  "domains)", choices=("one", "coloured")),
+                                  "swept in parallel (with many domains the faster of 2 threads sweeps more of them; "
+                                  "on the paper drum 8 such domains were slower than the default's 2, "
+                                  "docs/results/performance.md 3o)", choices=("one", "coloured")),
     "solver.guard_overlap": Key(float, "the run stops when an overlap or a bead's exit through the wall exceeds "
                                        "this fraction of d_min", **_FRACTION),
     "solver.guard_capped_share": Key(float, "the run stops when more than this share of the steps hit "
