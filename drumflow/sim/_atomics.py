@@ -1,7 +1,8 @@
 """Atomic operations on int64 arrays inside numba kernels: LLVM's atomic instructions through numba
 intrinsics, which numba does not offer itself.  For work handed between threads (a counter that gives
-out groups, a flag that one thread takes); the solver does not use them yet, the prototypes of
-benchmarks/interface_claim.py and benchmarks/claimed_domains.py do."""
+out groups, a flag that one thread takes): the sweep's phases shared out from both ends
+(drumflow.sim._sweep_sums.group_of) and the prototypes of benchmarks/interface_claim.py and
+benchmarks/claimed_domains.py."""
 
 from __future__ import annotations
 

@@ -37,7 +37,6 @@ from numba.core.errors import TypingError
 from numba.extending import intrinsic, overload
 
 from ._accelerate import begin, coefficient, extrapolation_scratch, group_beads, step_beads, step_velocities
-from ._atomics import take
 from ._detect import (
     _ARC,
     _CHUNK,
@@ -61,7 +60,17 @@ from ._packets import (
     unpad_velocities,
 )
 from ._stress import add_contact_load
-from ._sweep_sums import CRIT_IMPULSE, CRIT_VELOCITY, put_sums, stopping_measure  # noqa: F401 (CRIT_IMPULSE: _nlgs.CRIT_*)
+from ._sweep_sums import (  # noqa: F401 (CRIT_IMPULSE: _nlgs.CRIT_*)
+    CRIT_IMPULSE,
+    CRIT_VELOCITY,
+    SERIAL,
+    end_phase,
+    group_of,
+    phase_schedule,
+    phase_tasks,
+    put_sums,
+    stopping_measure,
+)
 
 # columns of the contact table C
 NX, NZ, WNN_INV, WTT_INV, MU, TARGET, WUT, PN, PT = range(9)
@@ -467,14 +476,6 @@ def _nlgs_serial_plain(table, bodies, rule):
     return it, err
 
 
-@njit(cache=True, inline="always")
-def _two_ended(n_groups, rule):
-    """Whether a phase of n_groups groups is handed out from both ends (:func:`_nlgs_domains_extrapolated`):
-    when the caller runs 2 threads (rule.two_ended), with more groups than threads (2 groups: one
-    each, as the static schedule gives)."""
-    return n_groups > 2 and rule.two_ended != 0
-
-
 @njit(cache=True, parallel=True)
 def _nlgs_domains_extrapolated(starts, phases, table, bodies, rule, ext):
     """:func:`nlgs_domains` with the extrapolation between sweeps (:mod:`._accelerate`).
@@ -483,11 +484,9 @@ def _nlgs_domains_extrapolated(starts, phases, table, bodies, rule, ext):
     velocities before its sweep (the walls' never change); otherwise, and before a backward sweep
     (interface first), one pass over the bodies does.
 
-    A phase of more than 2 groups on 2 threads is handed out from both ends: thread 0 takes its
-    groups from the front, thread 1 from the back, each until it meets a group the other took
-    (flags, one cache line each, cleared after the phase); so each thread keeps sweeping the same
-    groups, in its cache, and only those where they meet follow the threads' speeds.  Which thread
-    sweeps a group does not change the result."""
+    The groups of each phase are handed to the threads as :func:`._sweep_sums.phase_schedule` says
+    (a phase of more than 2 groups on 2 threads from both ends, :func:`._sweep_sums.group_of`); which
+    thread sweeps a group does not change the result."""
     ci, cj, C = table.i, table.j, table.C
     V, rb, im, iI = bodies.V, bodies.rb, bodies.im, bodies.iI
     tol, max_it, relax, gamma_max = rule.tol, rule.max_it, rule.relax, rule.gamma_max
@@ -514,28 +513,23 @@ def _nlgs_domains_extrapolated(starts, phases, table, bodies, rule, ext):
         for s in range(n_phases):
             f = n_phases - 1 - s if backward else s
             g0, g1 = phases[f], phases[f + 1]
-            if f > 0 and g1 - g0 < 2:  # one group (or none) on this thread
+            how = phase_schedule(f, g1 - g0, rule.two_ended)
+            if how == SERIAL:  # one group (or none) on this thread
                 for g in range(g0, g1):
                     put_sums(part, g, _sweep_extrapolated(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im,
                                                           iI, relax, velocity, gamma, fd))
-            elif _two_ended(g1 - g0, rule):
-                for t in prange(2):
-                    for a in range(g1 - g0):
-                        g = g0 + a if t == 0 else g1 - 1 - a
-                        if take(flags, 8 * g) != 0:
-                            break
-                        if by_domain and g < n_dom:
-                            step_beads(V, vg, beads, bead_starts[g], bead_starts[g + 1], gamma)
-                        put_sums(part, g, _sweep_extrapolated(starts[g], starts[g + 1], backward, ci, cj, C, V, rb,
-                                                              im, iI, relax, velocity, gamma, fd))
-                for g in range(g0, g1):
-                    flags[8 * g] = 0
-            else:
-                for g in prange(g0, g1):
+                continue
+            tasks, turns = phase_tasks(how, g1 - g0)
+            for t in prange(tasks):
+                for a in range(turns):
+                    g = group_of(how, t, a, g0, g1, flags)
+                    if g < 0:
+                        break
                     if by_domain and g < n_dom:
                         step_beads(V, vg, beads, bead_starts[g], bead_starts[g + 1], gamma)
                     put_sums(part, g, _sweep_extrapolated(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im,
                                                           iI, relax, velocity, gamma, fd))
+            end_phase(how, g0, g1, flags)
         total[:] = 0.0
         for g in range(n_groups):  # in a fixed order: the sums do not depend on the thread count
             for q in range(5):
@@ -586,24 +580,21 @@ def _nlgs_domains_plain(starts, phases, table, bodies, rule):
         for s in range(n_phases):
             f = n_phases - 1 - s if backward else s
             g0, g1 = phases[f], phases[f + 1]
-            if f > 0 and g1 - g0 < 2:
+            how = phase_schedule(f, g1 - g0, rule.two_ended)
+            if how == SERIAL:
                 for g in range(g0, g1):
                     _put3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI, relax,
                                               velocity))
-            elif _two_ended(g1 - g0, rule):
-                for t in prange(2):
-                    for a in range(g1 - g0):
-                        g = g0 + a if t == 0 else g1 - 1 - a
-                        if take(flags, 8 * g) != 0:
-                            break
-                        _put3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI,
-                                                  relax, velocity))
-                for g in range(g0, g1):
-                    flags[8 * g] = 0
-            else:
-                for g in prange(g0, g1):
+                continue
+            tasks, turns = phase_tasks(how, g1 - g0)
+            for t in prange(tasks):
+                for a in range(turns):
+                    g = group_of(how, t, a, g0, g1, flags)
+                    if g < 0:
+                        break
                     _put3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI, relax,
                                               velocity))
+            end_phase(how, g0, g1, flags)
         num = 0.0
         den = 0.0
         dv = 0.0

@@ -38,9 +38,17 @@ from numba.core.errors import TypingError
 from numba.extending import intrinsic, overload
 
 from ._accelerate import coefficient, step_beads, step_velocities
-from ._atomics import take
 from ._detect import _U
-from ._sweep_sums import CRIT_VELOCITY, put_sums, stopping_measure
+from ._sweep_sums import (
+    CRIT_VELOCITY,
+    SERIAL,
+    end_phase,
+    group_of,
+    phase_schedule,
+    phase_tasks,
+    put_sums,
+    stopping_measure,
+)
 
 LANES = 4
 # columns of the packet table (each holds LANES values): the contact table's (drumflow.sim._nlgs C)
@@ -497,14 +505,6 @@ def _sweep_packets(lo, hi, backward, pk, V, relax, velocity, gamma, extrapolated
     return _sweep_plain(lo, hi, backward, pk, V, relax)
 
 
-@njit(cache=True, inline="always")
-def _two_ended(n_groups, rule):
-    """Whether a phase of n_groups groups is handed out from both ends (drumflow.sim._nlgs's
-    _nlgs_domains_extrapolated): when the caller runs 2 threads (rule.two_ended), with more groups
-    than threads."""
-    return n_groups > 2 and rule.two_ended != 0
-
-
 @njit(cache=True, parallel=True)
 def _nlgs_packets_plain(ps, phases, nc, pk, bodies, rule):
     """:func:`nlgs_packets` with the plain sweeps."""
@@ -523,24 +523,21 @@ def _nlgs_packets_plain(ps, phases, nc, pk, bodies, rule):
         for s in range(n_phases):
             f = n_phases - 1 - s if backward else s
             g0, g1 = phases[f], phases[f + 1]
-            if f > 0 and g1 - g0 < 2:  # one group (or none) on this thread
+            how = phase_schedule(f, g1 - g0, rule.two_ended)
+            if how == SERIAL:  # one group (or none) on this thread
                 for g in range(g0, g1):
                     if not backward:
                         _prefetch_bodies(ps[g], ps[g + 1], pk, V)
                     put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, 0.0, False))
-            elif _two_ended(g1 - g0, rule):
-                for t in prange(2):
-                    for a in range(g1 - g0):
-                        g = g0 + a if t == 0 else g1 - 1 - a
-                        if take(flags, 8 * g) != 0:
-                            break
-                        put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, 0.0,
-                                                         False))
-                for g in range(g0, g1):
-                    flags[8 * g] = 0
-            else:
-                for g in prange(g0, g1):
+                continue
+            tasks, turns = phase_tasks(how, g1 - g0)
+            for t in prange(tasks):
+                for a in range(turns):
+                    g = group_of(how, t, a, g0, g1, flags)
+                    if g < 0:
+                        break
                     put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, 0.0, False))
+            end_phase(how, g0, g1, flags)
         num = 0.0
         den = 0.0
         dv = 0.0
@@ -585,28 +582,23 @@ def _nlgs_packets_extrapolated(ps, phases, nc, pk, bodies, rule, ext):
         for s in range(n_phases):
             f = n_phases - 1 - s if backward else s
             g0, g1 = phases[f], phases[f + 1]
-            if f > 0 and g1 - g0 < 2:
+            how = phase_schedule(f, g1 - g0, rule.two_ended)
+            if how == SERIAL:
                 for g in range(g0, g1):
                     if not backward:
                         _prefetch_bodies(ps[g], ps[g + 1], pk, V)
                     put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, gamma, True))
-            elif _two_ended(g1 - g0, rule):
-                for t in prange(2):
-                    for a in range(g1 - g0):
-                        g = g0 + a if t == 0 else g1 - 1 - a
-                        if take(flags, 8 * g) != 0:
-                            break
-                        if by_domain and g < n_dom:
-                            step_beads(V, vg, beads, bead_starts[g], bead_starts[g + 1], gamma)
-                        put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, gamma,
-                                                         True))
-                for g in range(g0, g1):
-                    flags[8 * g] = 0
-            else:
-                for g in prange(g0, g1):
+                continue
+            tasks, turns = phase_tasks(how, g1 - g0)
+            for t in prange(tasks):
+                for a in range(turns):
+                    g = group_of(how, t, a, g0, g1, flags)
+                    if g < 0:
+                        break
                     if by_domain and g < n_dom:
                         step_beads(V, vg, beads, bead_starts[g], bead_starts[g + 1], gamma)
                     put_sums(part, g, _sweep_packets(ps[g], ps[g + 1], backward, pk, V, relax, velocity, gamma, True))
+            end_phase(how, g0, g1, flags)
         total[:] = 0.0
         for g in range(n_groups):
             for q in range(5):
