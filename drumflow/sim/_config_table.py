@@ -127,7 +127,8 @@ CONFIG_KEYS: dict[str, Key] = {
                         lo=1, hi=4, allowed="1, 4"),
     "solver.interfaces": Key(str, 'the contacts between two domains: "one" group swept after the domains on one '
                                   'thread (default), or "coloured", one group per boundary, alternate boundaries '
-                                  "swept in parallel (with many domains the faster of 2 threads sweeps more of them; "
+                                  "swept in parallel (it acts from 3 domains: with 2 there is one boundary; with many "
+                                  "domains the faster of 2 threads sweeps more of them; "
                                   "on the paper drum 8 such domains were slower than the default's 2, "
                                   "docs/results/performance.md 3o)", choices=("one", "coloured")),
     "solver.guard_overlap": Key(float, "the run stops when an overlap or a bead's exit through the wall exceeds "

@@ -149,7 +149,9 @@ SweepRule = namedtuple("SweepRule", [
     "symmetric",           # 1: every second sweep runs backwards (symmetric Gauss-Seidel)
     "gamma_max",           # the extrapolation's step (when there is one): at most this many times the last change
     "two_ended",           # 1: phases of more than 2 groups shared out from both ends by 2 threads (the
-                           # caller's thread count: numba's get_num_threads in a kernel stops its caching)
+                           # caller's thread count: numba's get_num_threads in a kernel stops its caching;
+                           # the solver sets it for solver.interfaces = "coloured" only, so that the one-
+                           # interface layout keeps the static schedule the packet fill relies on)
 ], defaults=(0,))
 #: The beads as the kernels see them: x (N, 2) m; V (N + W, 3) = (v_x, v_z, w), rows N.. the W walls;
 #: rb, im, iI (N + W,) radius (m), 1/m, 1/I; 1/m = 1/I = 0 for the walls, r = 0 but for glued beads.
@@ -556,6 +558,8 @@ def nlgs_domains(starts, phases, table, bodies, rule, ext):
     order.  bodies: :data:`Bodies`; rule: :data:`SweepRule`; ext: as for :func:`nlgs_serial`
     (:func:`_nlgs_domains_extrapolated`).  Returns (sweeps, final norm).
     """
+    if phases[-1] != starts.shape[0] - 1:
+        raise ValueError("nlgs_domains: phases must end at the number of groups in starts")
     return _domains_of(starts, phases, table, bodies, rule, ext)
 
 

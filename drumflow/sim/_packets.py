@@ -141,6 +141,8 @@ def build(starts, phases, ps, perm, C, ci, cj, bodies, n, pk):
     table, pi, pj, first, real = pk.table, pk.i, pk.j, pk.first, pk.real
     n_dom = phases[1]
     n_groups = phases[-1]
+    if n_groups != starts.shape[0] - 1:
+        raise ValueError("build: phases must end at the number of groups in starts")
     by_domain = n_dom if n_dom > 1 else 0  # one domain is swept by one thread: its packets filled in parallel
     for g in prange(by_domain):
         _build_group(g, starts, ps, perm, C, ci, cj, rb, im, iI, n, table, pi, pj, first, real)
@@ -634,4 +636,6 @@ def nlgs_packets(ps, phases, nc, pk, bodies, rule, ext):
     velocities padded to 4 columns (:func:`pad_velocities`).  Returns (sweeps, norm)."""
     if bodies.V.shape[1] != 4:
         raise ValueError("nlgs_packets: the velocities must be padded to 4 columns")
+    if phases[-1] != ps.shape[0] - 1:
+        raise ValueError("nlgs_packets: phases must end at the number of groups in ps")
     return _packets_of(ps, phases, nc, pk, bodies, rule, ext)

@@ -153,8 +153,9 @@ class SolverConfig:
                   domains, on one thread; "coloured" cuts them by boundary, and sweeps the boundaries
                   between domains k and k+1 for even k in parallel, then those for odd k; on 2
                   threads a phase of more than 2 groups is shared out from both ends, so that the
-                  faster thread sweeps more of them (drumflow/sim/_nlgs.py, group_phases); another
-                  sweep order, so other results; stored only when not "one"
+                  faster thread sweeps more of them (drumflow/sim/_nlgs.py, group_phases); with 3
+                  domains or more another sweep order, so other results (with 2, the order of
+                  "one": a single boundary); stored only when not "one"
     """
 
     dt: float = 1.0e-3

@@ -331,7 +331,7 @@ class Solver:
         f = float
         rule = _nlgs.SweepRule(tol=f(self.tol), max_it=int(self.max_it), criterion=int(self.criterion),
                                v_ref=f(self.v_ref), relax=f(self.relax), symmetric=int(self.symmetric),
-                               gamma_max=f(self.GAMMA_MAX), two_ended=int(_threads_now() == 2))
+                               gamma_max=f(self.GAMMA_MAX), two_ended=int(self.coloured and _threads_now() == 2))
         geo = self.geometry
         period = f(geo.period)
         cell = d_max + alert

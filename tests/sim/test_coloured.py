@@ -86,13 +86,18 @@ def _local_problem(rng, n_beads=2400, nc=20000):
 
 @pytest.mark.parametrize("lanes", [1, 4])
 @pytest.mark.parametrize("symmetric", [0, 1])
-def test_shared_out_sweep_is_the_serial_sweep_of_its_order(lanes, symmetric):
+@pytest.mark.parametrize("extrapolated", [False, True])
+def test_shared_out_sweep_is_the_serial_sweep_of_its_order(lanes, symmetric, extrapolated):
     """8 domains, coloured: the parallel sweep with its phases shared out from both ends (on 1 and 2
-    threads) or by the static schedule gives, after 30 plain sweeps, the velocities of the one-thread serial
-    Gauss-Seidel sweep over the same order (nlgs_serial on the permuted table): bit for bit for the
-    scalar sweep; for the packets (lanes = 4), bit for bit between the thread counts, and the scalar
-    sweep's to rounding (test_packets.py)."""
+    threads) or by the static schedule gives, after 30 sweeps, the velocities of the one-thread serial
+    Gauss-Seidel sweep over the same order (nlgs_serial on the permuted table): bit for bit between the
+    thread counts and schedules always; against the serial sweep bit for bit for the plain scalar
+    sweep, to rounding for the packets (lanes = 4, test_packets.py) and with the extrapolation (its
+    beads stepped domain by domain before each domain's sweep, its coefficient from sums added group by
+    group: another rounding of the same arithmetic)."""
     import numba
+
+    from drumflow.sim import _accelerate
 
     rng = np.random.default_rng(11)
     ci, cj, C, V, rb, im, iI, x = _local_problem(rng)
@@ -105,11 +110,22 @@ def test_shared_out_sweep_is_the_serial_sweep_of_its_order(lanes, symmetric):
     rule = _nlgs.SweepRule(tol=0.0, max_it=30, criterion=_nlgs.CRIT_IMPULSE, v_ref=1.0, relax=1.0,
                            symmetric=symmetric, gamma_max=2.0)
     Cs, cis, cjs = C[perm].copy(), ci[perm].copy(), cj[perm].copy()
+    nc, nb = cis.shape[0], V.shape[0]
+    dom = np.searchsorted(splits, x[:, 0])
+
+    def scratch(grouped):
+        if not extrapolated:
+            return None
+        ext = _accelerate.extrapolation_scratch(nc, nb, n_dom if grouped else 0)
+        if grouped:
+            _accelerate.group_beads(dom, ext)
+        return ext
+
     Vs = V.copy()
     # symmetric: the serial kernel's backward sweep runs the whole order backwards, as the domain
     # kernel's does (the phases in reverse, each group backwards)
-    _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(cis.shape[0]), Cs.copy(), cis, cjs),
-                      _nlgs.Bodies(x=None, V=Vs, rb=rb, im=im, iI=iI), rule, None)
+    _nlgs.nlgs_serial(_nlgs.SweepTable(np.arange(nc), Cs.copy(), cis, cjs),
+                      _nlgs.Bodies(x=None, V=Vs, rb=rb, im=im, iI=iI), rule, scratch(False))
     # (threads, shared out from both ends): on one thread both ends are one thread's turns
     cases = [(1, 1)] + ([(2, 1), (2, 0)] if numba.config.NUMBA_NUM_THREADS >= 2 else [])
     before = numba.get_num_threads()
@@ -120,8 +136,8 @@ def test_shared_out_sweep_is_the_serial_sweep_of_its_order(lanes, symmetric):
             rule = rule._replace(two_ended=two_ended)
             if lanes == 1:
                 Vt = V.copy()
-                _nlgs.nlgs_domains(starts, phases, _nlgs.SweepTable(np.arange(cis.shape[0]), Cs.copy(), cis, cjs),
-                                   _nlgs.Bodies(x=None, V=Vt, rb=rb, im=im, iI=iI), rule, None)
+                _nlgs.nlgs_domains(starts, phases, _nlgs.SweepTable(np.arange(nc), Cs.copy(), cis, cjs),
+                                   _nlgs.Bodies(x=None, V=Vt, rb=rb, im=im, iI=iI), rule, scratch(True))
             else:
                 ps = _packets.packet_starts(starts)
                 pk = _packets.packet_scratch(int(ps[-1]))
@@ -129,8 +145,8 @@ def test_shared_out_sweep_is_the_serial_sweep_of_its_order(lanes, symmetric):
                                _nlgs.Bodies(x=None, V=None, rb=rb, im=im, iI=iI), n, pk)
                 V4 = np.zeros((V.shape[0], 4))
                 _packets.pad_velocities(V, V4)
-                _packets.nlgs_packets(ps, phases, cis.shape[0], pk, _nlgs.Bodies(x=None, V=V4, rb=rb, im=im, iI=iI),
-                                      rule, None)
+                _packets.nlgs_packets(ps, phases, nc, pk, _nlgs.Bodies(x=None, V=V4, rb=rb, im=im, iI=iI), rule,
+                                      scratch(True))
                 Vt = V.copy()
                 _packets.unpad_velocities(V4, Vt)
             out.append(Vt)
@@ -138,11 +154,11 @@ def test_shared_out_sweep_is_the_serial_sweep_of_its_order(lanes, symmetric):
         numba.set_num_threads(before)
     for Vt in out[1:]:
         np.testing.assert_array_equal(Vt, out[0])
-    if lanes == 1:
+    if lanes == 1 and not extrapolated:
         np.testing.assert_array_equal(out[0], Vs)
     else:
         np.testing.assert_allclose(out[0], Vs, rtol=0, atol=1e-8 * np.abs(Vs).max())
-        assert not np.array_equal(out[0], V)
+    assert not np.allclose(out[0], V)  # the sweeps moved the velocities
 
 
 def test_coloured_run_is_thread_independent_and_another_order(short_stretches):
