@@ -48,26 +48,28 @@ def main(argv=None) -> int:
     from numba import njit, prange
 
     from drumflow.sim import _nlgs, _packets
-    from drumflow.sim._atomics import fetch_add, take
+    from drumflow.sim._atomics import fetch_add
+    from drumflow.sim._sweep_sums import TWO_ENDED, end_phase, group_of
     from drumflow.sim.step_problem import domain_split, packets_of, warm_started
 
     @njit(parallel=True)
     def two_ended_sweeps(n_sweeps, ps, n_dom, n_even, n_odd, pk, V):
         """2 threads: thread 0 takes the groups of a phase from the front, thread 1 from the back, each
-        until it meets a group the other took; so each sweeps the same groups sweep after sweep (its
-        cache keeps them), and only the groups where they meet move with the threads' speeds."""
-        n_groups = ps.shape[0] - 1
-        flags = np.zeros(n_sweeps * n_groups * 8, np.int64)  # one cache line per group and sweep
+        until it meets a group the other took (the solver's own claim, _sweep_sums.group_of); so each
+        sweeps the same groups sweep after sweep (its cache keeps them), and only the groups where they
+        meet move with the threads' speeds."""
+        flags = np.zeros((ps.shape[0] - 1) * 8, np.int64)  # one cache line per group
         phases = ((0, n_dom), (n_dom, n_dom + n_even), (n_dom + n_even, n_dom + n_even + n_odd))
-        for it in range(n_sweeps):
+        for _ in range(n_sweeps):
             for f in range(3):
                 first, end = phases[f]
                 for t in prange(2):
                     for a in range(end - first):
-                        g = first + a if t == 0 else end - 1 - a
-                        if take(flags, (it * n_groups + g) * 8) != 0:
+                        g = group_of(TWO_ENDED, t, a, first, end, flags)
+                        if g < 0:
                             break
                         sweep(ps, g, pk, V)
+                end_phase(TWO_ENDED, first, end, flags)
             sweep(ps, ps.shape[0] - 2, pk, V)
 
     @njit(inline="always")

@@ -69,6 +69,7 @@ from ._sweep_sums import (  # noqa: F401 (CRIT_IMPULSE: _nlgs.CRIT_*)
     phase_schedule,
     phase_tasks,
     put_sums,
+    put_sums3,
     stopping_measure,
 )
 
@@ -587,7 +588,7 @@ def _nlgs_domains_plain(starts, phases, table, bodies, rule):
             how = phase_schedule(f, g1 - g0, rule.two_ended)
             if how == SERIAL:
                 for g in range(g0, g1):
-                    _put3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+                    put_sums3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI, relax,
                                               velocity))
                 continue
             tasks, turns = phase_tasks(how, g1 - g0)
@@ -596,7 +597,7 @@ def _nlgs_domains_plain(starts, phases, table, bodies, rule):
                     g = group_of(how, t, a, g0, g1, flags)
                     if g < 0:
                         break
-                    _put3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI, relax,
+                    put_sums3(part, g, _sweep_any(starts[g], starts[g + 1], backward, ci, cj, C, V, rb, im, iI, relax,
                                               velocity))
             end_phase(how, g0, g1, flags)
         num = 0.0
@@ -610,13 +611,6 @@ def _nlgs_domains_plain(starts, phases, table, bodies, rule):
         if err < tol:
             break
     return it, err
-
-
-@njit(cache=True, inline="always")
-def _put3(part, g, sums):
-    part[g, 0] = sums[0]
-    part[g, 1] = sums[1]
-    part[g, 2] = sums[2]
 
 
 def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, coloured=False):
@@ -634,7 +628,8 @@ def domain_order(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_str
     nc = ci.shape[0]
     perm = np.empty(nc, np.int64)
     starts = domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch,
-                               bool(coloured), np.empty(x_m.shape[0], np.int64), np.empty(nc, np.int64), perm)
+                               group_phases(splits.shape[0] + 1, bool(coloured)), np.empty(x_m.shape[0], np.int64),
+                               np.empty(nc, np.int64), perm)
     return perm, starts
 
 
@@ -654,10 +649,11 @@ def group_phases(n_dom, coloured):
 
 
 @njit(cache=True, parallel=True)
-def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, coloured, dom, group,
+def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, min_stretch, phases, dom, group,
                       perm):
-    """:func:`domain_order` into given arrays: dom (beads) and group (contacts) are scratch,
-    the permutation goes to perm (as long as ci); returns starts.
+    """:func:`domain_order` into given arrays, for the groups' phases (:func:`group_phases` of the
+    splits' domains): dom (beads) and group (contacts) are scratch, the permutation goes to perm (as
+    long as ci); returns starts.
 
     The contacts are counted per group in chunks in parallel, and each chunk writes its
     contacts to its place in every group (list order is kept within a group).
@@ -665,7 +661,6 @@ def domain_order_into(ci, cj, x_m, splits, wall, order, upx, upz, interleave, mi
     nc = ci.shape[0]
     n_dom = splits.shape[0] + 1
     n = x_m.shape[0]
-    phases = group_phases(n_dom, coloured)
     n_groups = phases[-1]
     n_even = phases[2] - phases[1]
     for i in prange(n):  # each bead's domain
@@ -1032,6 +1027,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     ext = ws.ext
     packets = ws.packets
     V4 = ws.V4  # the velocities as the packet sweeps hold them (rows only with lanes = 4)
+    phases = group_phases(splits.shape[0] + 1, p.coloured != 0)  # the sweep's groups: the same every step
     for k in range(n_steps):
         t = _clock(prof)
         predict(bodies, x_m, V0, p)
@@ -1077,8 +1073,7 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
             it, err = nlgs_serial(table, bodies, p.nlgs, ext)
         else:
             starts = domain_order_into(now.i, now.j, x_m, splits, n, p.order, upx, upz, p.interleave,
-                                       p.min_stretch, p.coloured != 0, dom, work.group[:nc], perm)
-            phases = group_phases(splits.shape[0] + 1, p.coloured != 0)
+                                       p.min_stretch, phases, dom, work.group[:nc], perm)
             t = _lap(timers, T_ORDER, t, prof)
             if p.lanes == LANES and _packed(starts, phases[1], p.interleave, p.min_stretch):
                 # four contacts at a time (._packets): the same order and groups, cut into packets

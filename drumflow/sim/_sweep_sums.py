@@ -35,6 +35,14 @@ def put_sums(part, k, sums):
     part[k, 4] = sums[4]
 
 
+@njit(cache=True, inline="always")
+def put_sums3(part, k, sums):
+    """Row k of part takes a plain sweep's three sums (:func:`put_sums` without the extrapolation's)."""
+    part[k, 0] = sums[0]
+    part[k, 1] = sums[1]
+    part[k, 2] = sums[2]
+
+
 # how the groups of a phase are swept (phase_schedule): on the calling thread, one parallel task per
 # group (the OpenMP layer's static schedule), or by 2 tasks from both ends
 SERIAL = 0
