@@ -83,9 +83,14 @@ def main(argv=None) -> int:
     walls = _detect.wall_table_of_drum(0.0, 0.0, s.R)
     grid = _detect.grid_of((-s.R, -s.R, s.R, s.R), d_max + alert + s.skin, 0.0)
     part = np.empty((n, _detect._PER_BEAD + 1), np.int64)
+    x_shifted = x_m - 0.6 * s.skin / np.sqrt(2.0)
     kernels = {
         "predict": lambda: _nlgs.predict(bodies._replace(x=x.copy(), V=V.copy()), x_m.copy(), V0, prm),
         "max_displacement": lambda: _detect.max_displacement(x_m, x),
+        # the list's test where the largest displacement is past half the skin (every bead moved by
+        # 0.6 skin the same way: the binned bound over all cells, which holds)
+        "verlet_holds (binned)": lambda: _detect.verlet_holds(
+            x_m, x_shifted, rb, walls, 0.0, *grid, d_max + alert + s.skin, alert, s.skin),
         # the solver's call: its scratch kept from one rebuild to the next (a fresh one costs a page
         # fault per 4 kB, 0.6 ms here)
         "candidate_pairs (one rebuild)": lambda: _detect.candidate_pairs_into(

@@ -394,3 +394,81 @@ def max_displacement(x, x_ref):
         if d > dmax:
             dmax = d
     return np.sqrt(dmax)
+
+
+#: the bound of the list's test is taken this much below the skin, against the rounding of its sums
+_SKIN_MARGIN = 1e-9
+
+
+@njit(cache=True)
+def verlet_holds(x, x_ref, r, walls, period, x0, z0, ncx, ncz, width, cell, alert, skin):
+    """Whether the candidate pairs searched at positions x_ref within alert + skin (m) still hold
+    every pair within ``alert`` at x: a pair's gap can have shrunk since by at most the length of
+    the difference of its two beads' displacements (a wall's, by the bead's own), so the list holds
+    while that difference stays below the skin for every pair near enough to touch.  Those pairs
+    are in the same or neighbouring cells of the search's grid (x0, z0, ncx, ncz, width; rows of
+    ``cell``; :func:`grid_of`) at x, so the differences are bounded over each cell and its
+    neighbours by the extremes of the displacements in them.  Beads of a flowing layer move
+    together: that bound stays below the skin for several steps after the largest displacement has
+    passed half the skin, the rule that suffices when any two beads may move towards each other
+    (tested first, as it costs no binning).  The answer is a sufficient test: a True never lets a
+    contact be missed, so the contacts found are those of a search at x."""
+    n = x.shape[0]
+    lim = skin * (1.0 - _SKIN_MARGIN)
+    d2_max = 0.0
+    for i in range(n):
+        dx = x[i, 0] - x_ref[i, 0]
+        dz = x[i, 1] - x_ref[i, 1]
+        d2_max = max(d2_max, dx * dx + dz * dz)
+    if d2_max < 0.25 * lim * lim:
+        return True
+    n_cells = ncx * ncz
+    # per cell the extremes of its beads' displacements: min dx, max dx, min dz, max dz
+    ext = np.empty((n_cells, 4))
+    ext[:, 0] = np.inf
+    ext[:, 1] = -np.inf
+    ext[:, 2] = np.inf
+    ext[:, 3] = -np.inf
+    n_walls = walls.shape[0]
+    for i in range(n):
+        dx = x[i, 0] - x_ref[i, 0]
+        dz = x[i, 1] - x_ref[i, 1]
+        if dx * dx + dz * dz >= lim * lim:  # far enough to have reached a wall unlisted
+            for w in range(n_walls):
+                g, _, _, _ = wall_gap(walls, w, x[i, 0], x[i, 1], r[i], period)
+                if g < alert:
+                    return False
+        if period > 0.0:
+            ix = int(np.floor((x[i, 0] - x0) / width)) % ncx
+        else:
+            ix = min(max(int((x[i, 0] - x0) / width), 0), ncx - 1)
+        iz = min(max(int((x[i, 1] - z0) / cell), 0), ncz - 1)
+        c = iz * ncx + ix
+        ext[c, 0] = min(ext[c, 0], dx)
+        ext[c, 1] = max(ext[c, 1], dx)
+        ext[c, 2] = min(ext[c, 2], dz)
+        ext[c, 3] = max(ext[c, 3], dz)
+    lim2 = lim * lim
+    for c in range(n_cells):
+        if ext[c, 1] < ext[c, 0]:  # no bead
+            continue
+        ix = c % ncx
+        iz = c // ncx
+        # the cell itself and its neighbours ahead (each neighbouring pair of cells once)
+        for a in range(5):
+            jx = ix + (0, 1, -1, 0, 1)[a]
+            jz = iz + (0, 0, 1, 1, 1)[a]
+            if jz >= ncz:
+                continue
+            if period > 0.0:
+                jx = (jx + ncx) % ncx
+            elif jx < 0 or jx >= ncx:
+                continue
+            e = jz * ncx + jx
+            if ext[e, 1] < ext[e, 0]:
+                continue
+            sx = max(ext[c, 1], ext[e, 1]) - min(ext[c, 0], ext[e, 0])
+            sz = max(ext[c, 3], ext[e, 3]) - min(ext[c, 2], ext[e, 2])
+            if sx * sx + sz * sz >= lim2:
+                return False
+    return True

@@ -46,7 +46,7 @@ from ._detect import (
     bead_block,
     candidate_pairs_into,
     filter_into,
-    max_displacement,
+    verlet_holds,
     warm_start,
 )
 from ._packets import (
@@ -996,8 +996,9 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
     splits (D - 1,) cut the beads into D domains along x for the parallel sweep
     (:func:`nlgs_domains`); empty: one serial sweep.  Contacts come from a Verlet list
     (:data:`Verlet`): the candidate pairs within alert + skin (m) of each other at the
-    positions x_build, rebuilt (cell list) when state[0] != 0 or a bead has moved by more
-    than skin / 2 since; state[1] counts the rebuilds.  Row k of stats (n_steps, N_STATS)
+    positions x_build, rebuilt (cell list) when state[0] != 0 or two beads near enough to touch
+    may have moved by more than the skin from each other since (:func:`._detect.verlet_holds`);
+    state[1] counts the rebuilds.  Row k of stats (n_steps, N_STATS)
     receives the columns S_* of step k.  With p.profile, timers (N_PHASES,) accumulates the
     wall time (s) of each phase T_* (:class:`PhaseTimes`).  Each step's contact forces are added
     to ``load`` (a :data:`Load`; empty arrays: not measured).  accelerate: None, the plain sweeps, or
@@ -1032,10 +1033,11 @@ def run_steps(n_steps, bodies, p, splits, prev, stats, verlet, timers, load, acc
         t = _clock(prof)
         predict(bodies, x_m, V0, p)
         t = _lap(timers, T_PREDICT, t, prof)
-        # Verlet list: candidates within alert + skin of each other at x_build stay valid
-        # while every bead has moved less than skin / 2 from x_build
-        if cand_state[0] != 0 or max_displacement(x_m, x_build) > 0.5 * p.skin:
-            gx0, gz0, ncx, ncz, width = p.grid
+        # Verlet list: candidates within alert + skin of each other at x_build stay valid while no
+        # two beads near enough to touch have moved by more than the skin from each other
+        gx0, gz0, ncx, ncz, width = p.grid
+        if cand_state[0] != 0 or not verlet_holds(x_m, x_build, rb, p.walls, p.period, gx0, gz0, ncx, ncz, width,
+                                                  p.cell + p.skin, p.alert, p.skin):
             cand_i, cand_j = candidate_pairs_into(x_m, rb, p.walls, p.period, gx0, gz0, ncx, ncz, width,
                                                   p.alert + p.skin, p.cell + p.skin, part)
             x_build[:, :] = x_m
