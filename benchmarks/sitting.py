@@ -123,7 +123,8 @@ def main(argv=None) -> int:
     ap.add_argument("state", help="a flowing state cached by bench_sim.py (.npz)")
     ap.add_argument("--trees", nargs="+", type=Path, required=True, help="source trees (PYTHONPATH) to compare")
     ap.add_argument("--cells", nargs="+", default=["1,1,1", "1,2,1", "2,2,1", "2,2,4"],
-                    help='"threads,domains,interleave[,acceleration]" per cell')
+                    help='"threads,domains,interleave[,acceleration[,lanes[,interfaces[,min stretch]]]]" per cell; '
+                         'a suffix "@0+2" runs the cell only on those trees (their places in --trees)')
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--repeat", type=int, default=2, help="timed runs per cell and round")
     ap.add_argument("--steps", type=int, default=300)
@@ -137,16 +138,23 @@ def main(argv=None) -> int:
                          "run (machine_two_over_one), a column of the tables")
     args = ap.parse_args(argv)
     cells = []
+    only: list = []  # per cell, the places of the trees it runs on (None: all)
     for c in args.cells:
-        parts = c.split(",")
+        spec, _, on = c.partition("@")
+        parts = spec.split(",")
         cells.append((int(parts[0]), int(parts[1]), int(parts[2]), parts[3] if len(parts) > 3 else "none",
                       int(parts[4]) if len(parts) > 4 else 1, parts[5] if len(parts) > 5 else "one",
                       int(parts[6]) if len(parts) > 6 else None))
+        only.append({int(k) for k in on.split("+")} if on else None)
+        if on and not only[-1] <= set(range(len(args.trees))):
+            ap.error(f"--cells {c}: the trees are 0..{len(args.trees) - 1}")
     runs: dict = {}
     with args.out.open("a") as out:
         for r in range(args.rounds):
-            for tree in args.trees:
-                for threads, domains, k, acc, lanes, faces, stretch in cells:
+            for place, tree in enumerate(args.trees):
+                for (threads, domains, k, acc, lanes, faces, stretch), on in zip(cells, only):
+                    if on is not None and place not in on:
+                        continue
                     before = region_cost() if args.split_us is not None else None
                     probe_before = machine_two_over_one() if args.probe else None
                     row = run_cell(tree, args.state, threads, domains, k, args.steps, args.repeat, args.warmup, acc,
