@@ -107,8 +107,16 @@ def main(argv=None) -> int:
             solver.CHUNK = args.chunk
         if args.min_stretch is not None:
             solver.MIN_STRETCH = args.min_stretch
+        # the warm-up profiled too, then its times dropped: the first clock read of a process enters
+        # Python once (objmode), 40-55 ms, which the timed steps' "other" would take as theirs
+        solver.profile = args.profile
         solver.advance(args.warmup)
-        solver.profile = args.profile  # the timers are still zero: the warm-up was not profiled
+        if args.profile:
+            t = solver.timers
+            if dataclasses.is_dataclass(t):
+                solver.timers = type(t)()
+            else:  # older trees: an array
+                t[:] = 0.0
         rebuilds0 = getattr(solver, "list_rebuilds", -1)
         s0 = (solver.stats.steps, solver.stats.iterations, solver.stats.contacts)
         t0 = time.perf_counter()
