@@ -48,6 +48,18 @@ def grid_of(box, cell, period):
     return bx0 - cell, z0, int((bx1 - bx0 + 2.0 * cell) / cell) + 1, ncz, cell
 
 
+@njit(cache=True, inline="always")
+def _cell(px, pz, x0, z0, ncx, ncz, width, cell, period):
+    """The cell-list cell of a point (m): columns of ``width`` from x0, wrapped when period > 0,
+    rows of ``cell`` from z0, points beyond the grid in its edge cells."""
+    if period > 0.0:
+        ix = int(np.floor((px - x0) / width)) % ncx
+    else:
+        ix = min(max(int((px - x0) / width), 0), ncx - 1)
+    iz = min(max(int((pz - z0) / cell), 0), ncz - 1)
+    return iz * ncx + ix
+
+
 @njit(cache=True)
 def _bin_beads(x, x0, z0, ncx, ncz, width, cell, period):
     """Cell list: (cell_of, counts, order) with the beads of cell c at order[counts[c]:counts[c+1]];
@@ -57,12 +69,7 @@ def _bin_beads(x, x0, z0, ncx, ncz, width, cell, period):
     cell_of = np.empty(n, np.int64)
     counts = np.zeros(ncx * ncz + 1, np.int64)
     for i in range(n):
-        if period > 0.0:
-            ix = int(np.floor((x[i, 0] - x0) / width)) % ncx
-        else:
-            ix = min(max(int((x[i, 0] - x0) / width), 0), ncx - 1)
-        iz = min(max(int((x[i, 1] - z0) / cell), 0), ncz - 1)
-        c = iz * ncx + ix
+        c = _cell(x[i, 0], x[i, 1], x0, z0, ncx, ncz, width, cell, period)
         cell_of[i] = c
         counts[c + 1] += 1
     for c in range(ncx * ncz):
@@ -438,12 +445,7 @@ def verlet_holds(x, x_ref, r, walls, period, x0, z0, ncx, ncz, width, cell, aler
                 g, _, _, _ = wall_gap(walls, w, x[i, 0], x[i, 1], r[i], period)
                 if g < alert:
                     return False
-        if period > 0.0:
-            ix = int(np.floor((x[i, 0] - x0) / width)) % ncx
-        else:
-            ix = min(max(int((x[i, 0] - x0) / width), 0), ncx - 1)
-        iz = min(max(int((x[i, 1] - z0) / cell), 0), ncz - 1)
-        c = iz * ncx + ix
+        c = _cell(x[i, 0], x[i, 1], x0, z0, ncx, ncz, width, cell, period)
         ext[c, 0] = min(ext[c, 0], dx)
         ext[c, 1] = max(ext[c, 1], dx)
         ext[c, 2] = min(ext[c, 2], dz)
