@@ -193,6 +193,7 @@ class Solver:
         self._cand_state = np.array([1, 0], np.int64)  # [rebuild now, rebuilds so far]
         self._cand_alert = 0.0
         self._cand_perm = np.empty(0, np.int64)
+        self._cand_geometry = None  # the geometry whose walls the list's wall pairs (j = N + w) index
         # run_steps' work arrays (_nlgs.Workspace), kept from call to call, and what they were made for
         self._work = None
         self._work_key = None
@@ -359,10 +360,14 @@ class Solver:
             perm, inv, bodies = self._packed()
             x, V = bodies.x, bodies.V
             pi, pj, ppn, ppt = self._relabel(self.prev_i, self.prev_j, self.prev_pn, self.prev_pt, inv, n)
-            if alert != self._cand_alert or not np.array_equal(perm, self._cand_perm):
-                self._cand_state[0] = 1  # the Verlet list holds for one alert distance and numbering
+            if (alert != self._cand_alert or not np.array_equal(perm, self._cand_perm)
+                    or self.geometry is not self._cand_geometry):
+                # the Verlet list holds for one alert distance, numbering and wall table (a silo's
+                # outlet opens after settling: a wall fewer)
+                self._cand_state[0] = 1
                 self._cand_alert = alert
                 self._cand_perm = perm
+                self._cand_geometry = self.geometry
             rows = np.zeros((k, _nlgs.N_STATS))
             seconds = np.zeros(_nlgs.N_PHASES)  # the phases' wall time in this call (with profile)
             verlet = _nlgs.Verlet(cand_i=self._cand_i, cand_j=self._cand_j, x_build=self._x_build,

@@ -175,3 +175,22 @@ def test_the_solver_finds_the_contacts_of_a_search_every_step():
 
 if __name__ == "__main__":  # pragma: no cover
     pytest.main([__file__, "-q"])
+
+
+def test_a_new_geometry_searches_the_list_again():
+    """The list's wall pairs index the wall table (j = N + w): when the solver is handed another
+    geometry (the silo's outlet opens after settling, a wall fewer), the next step searches again,
+    even where the beads, the numbering and the alert are those of the last search."""
+    from dataclasses import replace
+
+    sim = simulate(small_pile(**{"drum.rpm": 0.0, "protocol.settle_speed": 1e-4}))
+    sim.settle()
+    solver = sim.solver
+    solver.advance(1)
+    before = solver.list_rebuilds
+    solver.advance(1)
+    if solver.list_rebuilds != before:  # the numbering moved: the case needs a pile at rest
+        pytest.skip("the settled pile was renumbered between calls")
+    solver.geometry = replace(solver.geometry)  # the same walls, another object
+    solver.advance(1)
+    assert solver.list_rebuilds == before + 1
