@@ -410,23 +410,30 @@ _SKIN_MARGIN = 1e-9
 @njit(cache=True)
 def verlet_holds(x, x_ref, r, walls, period, x0, z0, ncx, ncz, width, cell, alert, skin):
     """Whether the candidate pairs searched at positions x_ref within alert + skin (m) still hold
-    every pair within ``alert`` at x: a pair's gap can have shrunk since by at most the length of
-    the difference of its two beads' displacements (a wall's, by the bead's own), so the list holds
-    while that difference stays below the skin for every pair near enough to touch.  Those pairs
-    are in the same or neighbouring cells of the search's grid (x0, z0, ncx, ncz, width; rows of
-    ``cell``; :func:`grid_of`) at x, so the differences are bounded over each cell and its
-    neighbours by the extremes of the displacements in them.  Beads of a flowing layer move
-    together: that bound stays below the skin for several steps after the largest displacement has
-    passed half the skin, the rule that suffices when any two beads may move towards each other
-    (tested first, as it costs no binning).  The answer is a sufficient test: a True never lets a
-    contact be missed, so the contacts found are those of a search at x."""
+    every pair within ``alert`` at x, for the same radii r, walls, period and alert as that search
+    (walls fixed in place and shape; x - x_ref taken as it is, so a bead taken back into the period
+    counts as moved by it, which only forces a search).  A pair's gap can have shrunk since by at
+    most the length of the difference of its two beads' displacements, so the pairs hold while that
+    difference stays below the skin for every pair near enough to touch.  Those pairs are in the
+    same or neighbouring cells of the search's grid (x0, z0, ncx, ncz, width; rows of ``cell``;
+    :func:`grid_of`, cells at least 2 r_max + alert wide) at x, so the differences are bounded over
+    each cell and its neighbours by the extremes of the displacements in them.  The walls are not
+    bounded: a bead that moved by the skin or more is tested against each wall at x.  Beads of a
+    flowing layer move together: the bound stays below the skin for several steps after the largest
+    displacement has passed half the skin, the rule that suffices when any two beads may move
+    towards each other (tested first, as it costs no binning).  A sufficient test: a True never
+    lets a contact be missed (filter_into then keeps the contacts a fresh search at x would give);
+    a NaN position gives False."""
     n = x.shape[0]
     lim = skin * (1.0 - _SKIN_MARGIN)
     d2_max = 0.0
     for i in range(n):
         dx = x[i, 0] - x_ref[i, 0]
         dz = x[i, 1] - x_ref[i, 1]
-        d2_max = max(d2_max, dx * dx + dz * dz)
+        d2 = dx * dx + dz * dz
+        if d2 != d2:  # a NaN position (max would drop it)
+            return False
+        d2_max = max(d2_max, d2)
     if d2_max < 0.25 * lim * lim:
         return True
     n_cells = ncx * ncz

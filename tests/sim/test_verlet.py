@@ -52,10 +52,26 @@ def _within(x, r, walls, period, alert):
                 dx -= period * np.floor(dx / period + 0.5)
             if np.hypot(dx, x[i, 1] - x[j, 1]) - r[i] - r[j] < alert:
                 out.add((i, j))
-        for w in range(walls.shape[0]):  # the drum's arc, seen from inside
-            if walls[w, 5] - np.hypot(x[i, 0] - walls[w, 1], x[i, 1] - walls[w, 2]) - r[i] < alert:
+        for w in range(walls.shape[0]):
+            if _wall_gap(walls[w], x[i], r[i], period) < alert:
                 out.add((i, n + w))
     return out
+
+
+def _wall_gap(wall, p, ri, period):
+    """A bead's gap (m) to one row of the wall table: an arc seen from inside, a segment, a glued
+    bead (nearest periodic image)."""
+    kind, ax, az, bx, bz, radius = wall[:6]
+    if kind == 0:
+        return radius - np.hypot(p[0] - ax, p[1] - az) - ri
+    if kind == 1:
+        e = np.array([bx - ax, bz - az])
+        s = np.clip(np.dot(p - (ax, az), e) / np.dot(e, e), 0.0, 1.0)
+        return np.hypot(*(p - (ax, az) - s * e)) - ri
+    dx = p[0] - ax
+    if period > 0:
+        dx -= period * np.floor(dx / period + 0.5)
+    return np.hypot(dx, p[1] - az) - ri - radius
 
 
 @settings(max_examples=120, deadline=None)
@@ -89,26 +105,36 @@ def test_a_list_said_to_hold_has_every_contact_in_a_drum(n, seed, alert, skin_d,
         assert holds
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(n=st.integers(2, 60), seed=st.integers(0, 2**31 - 1), cells=st.integers(3, 7), alert=st.floats(1e-4, 1e-3),
-       shift=st.floats(0.0, 2.0), noise=st.floats(0.0, 0.6))
-def test_a_list_said_to_hold_has_every_contact_across_periodic_x(n, seed, cells, alert, shift, noise):
-    """The same in a periodic strip (pairs by their nearest image, rows that wrap around x), the
-    beads moved together by up to 2 skins (none taken back into the period) and by noise."""
+       shift=st.floats(0.0, 2.0), noise=st.floats(0.0, 0.7), wraps=st.integers(0, 3), walls=st.booleans())
+def test_a_list_said_to_hold_has_every_contact_across_periodic_x(n, seed, cells, alert, shift, noise, wraps, walls):
+    """The same in a periodic strip (pairs and glued beads by their nearest image, rows that wrap
+    around x), beads also beyond the period and the grid's rows, with or without walls (two glued
+    beads anywhere along x, across the period's ends among them, and a flat lid), moved together by
+    up to 2 skins and by noise, a few taken back into the period (moved by a whole period)."""
     rng = np.random.default_rng(seed)
     r = rng.uniform(1.5e-3, 1.8e-3, n)
     skin = 0.5 * 2 * r.mean()
     cell = 2 * r.max() + alert + skin
     period = cells * cell * rng.uniform(1.0, 1.3)
-    x_ref = np.column_stack([rng.uniform(0.0, period, n), rng.uniform(0.0, 0.03, n)])
-    cands, grid, cell = _search(x_ref, r, NO_WALLS, period, (0.0, 0.0, period, 0.03), alert, skin)
+    height = 0.012
+    table = NO_WALLS
+    if walls:
+        table = np.array([[2, rng.uniform(0, period), -1e-3, 0, 0, 2e-3, 0],
+                          [2, rng.uniform(0, period), -1e-3, 0, 0, 1.5e-3, 0],
+                          [1, -1.0, height, 1.0, height, 0, 0]])
+    x_ref = np.column_stack([rng.uniform(-0.3, 1.3, n) * period, rng.uniform(-0.004, height + 0.004, n)])
+    cands, grid, cell = _search(x_ref, r, table, period, (0.0, 0.0, period, height), alert, skin)
     ang = rng.uniform(0, 2 * np.pi)
     x = x_ref + skin * (shift * np.array([np.cos(ang), np.sin(ang)]) + noise * rng.uniform(-1, 1, (n, 2)))
-    if verlet_holds(x, x_ref, r, NO_WALLS, period, *grid, cell, alert, skin):
-        assert _within(x, r, NO_WALLS, period, alert) <= cands
+    for i in rng.choice(n, size=min(wraps, n), replace=False):
+        x[i, 0] += period * rng.choice([-1, 1])
+    if verlet_holds(x, x_ref, r, table, period, *grid, cell, alert, skin):
+        assert _within(x, r, table, period, alert) <= cands
 
 
-def _packed_strip(period_cells=6):
+def _packed_strip():
     """Beads on a square lattice of spacing 1.02 d in a periodic strip (every bead touching distance
     of its four neighbours), with the strip's search."""
     d = 2e-3
@@ -121,7 +147,7 @@ def _packed_strip(period_cells=6):
 
 def test_beads_moving_together_keep_the_list_past_half_the_skin():
     """The whole packing moved by 0.9 skin: no two beads came closer, the list holds (the half-skin
-    rule would search again); a shear of 0.9 skin between neighbouring rows also holds, 1.1 does not."""
+    rule would search again); a shear of 0.3 skin between neighbouring rows also holds, 1.1 does not."""
     x, r, period = _packed_strip()
     alert, skin = 1e-4, 1e-3
     cands, grid, cell = _search(x, r, NO_WALLS, period, (0.0, 0.0, period, x[:, 1].max() + 1e-3), alert, skin)
@@ -173,9 +199,6 @@ def test_the_solver_finds_the_contacts_of_a_search_every_step():
     assert searches[None] < searches[0.0] / 4  # measured: 29 searches against 410
 
 
-if __name__ == "__main__":  # pragma: no cover
-    pytest.main([__file__, "-q"])
-
 
 def test_a_new_geometry_searches_the_list_again():
     """The list's wall pairs index the wall table (j = N + w): when the solver is handed another
@@ -194,3 +217,33 @@ def test_a_new_geometry_searches_the_list_again():
     solver.geometry = replace(solver.geometry)  # the same walls, another object
     solver.advance(1)
     assert solver.list_rebuilds == before + 1
+
+
+def test_a_position_gone_to_nan_forces_a_search():
+    """A NaN position (a run gone bad) never passes for a list that holds, even when every other
+    bead has stayed put."""
+    rng = np.random.default_rng(5)
+    x_ref, r = _drum_beads(rng, 30)
+    walls = wall_table_of_drum(0.0, 0.0, R)
+    alert, skin = 1e-4, 1e-3
+    _, grid, cell = _search(x_ref, r, walls, 0.0, (-R, -R, R, R), alert, skin)
+    assert verlet_holds(x_ref.copy(), x_ref, r, walls, 0.0, *grid, cell, alert, skin)
+    x = x_ref.copy()
+    x[7, 0] = np.nan
+    assert not verlet_holds(x, x_ref, r, walls, 0.0, *grid, cell, alert, skin)
+
+
+def test_a_lone_bead_reaching_a_glued_bead_across_the_period_forces_a_search():
+    """A glued bead (an incline's base) at the start of a periodic strip, a lone bead near its end
+    moving towards the glued bead's image across the period's end: the list holds while the bead
+    stays clear of it, and not once it is within the alert."""
+    period, alert, skin = 0.02, 1e-4, 1e-3
+    r = np.array([1.6e-3])
+    glued = np.array([[2, 0.5e-3, 0.0, 0, 0, 1.5e-3, 0]])
+    cell = 2 * r.max() + alert + skin
+    grid = grid_of((0.0, -0.005, period, 0.005), cell, period)
+    reach = r[0] + 1.5e-3 + alert  # centre distance at which the gap is the alert
+    start = np.array([[0.5e-3 + period - reach - 2.5 * skin, 0.0]])  # 2.5 skins short of the alert
+    for step, expect in ((1.0, True), (2.45, True), (2.55, False)):
+        x = start + [[step * skin, 0.0]]
+        assert verlet_holds(x, start, r, glued, period, *grid, cell, alert, skin) == expect
