@@ -135,8 +135,8 @@ def test_a_list_said_to_hold_has_every_contact_across_periodic_x(n, seed, cells,
 
 
 def _packed_strip():
-    """Beads on a square lattice of spacing 1.02 d in a periodic strip (every bead touching distance
-    of its four neighbours), with the strip's search."""
+    """Beads on a square lattice of spacing 1.02 d in a periodic strip (every bead within touching
+    distance of its four neighbours): (positions, radii, period)."""
     d = 2e-3
     a = 1.02 * d
     nx, nz = 24, 6
@@ -150,11 +150,11 @@ def test_beads_moving_together_keep_the_list_past_half_the_skin():
     rule would search again); a shear of 0.3 skin between neighbouring rows also holds, 1.1 does not."""
     x, r, period = _packed_strip()
     alert, skin = 1e-4, 1e-3
-    cands, grid, cell = _search(x, r, NO_WALLS, period, (0.0, 0.0, period, x[:, 1].max() + 1e-3), alert, skin)
+    _, grid, cell = _search(x, r, NO_WALLS, period, (0.0, 0.0, period, x[:, 1].max() + 1e-3), alert, skin)
     assert verlet_holds(x + 0.9 * skin / np.sqrt(2), x, r, NO_WALLS, period, *grid, cell, alert, skin)
     row = np.rint(x[:, 1] / (x[1, 0] - x[0, 0]) - 0.5)  # 0..5
-    # neighbouring cells hold rows up to a cell height apart: a row step of s gives at most about 2 s
-    # across two cells of ~1.4 rows each, so the shears are taken per cell row
+    # a cell is about 1.5 rows high, so two neighbouring cells span at most 2 row steps: 0.3 skin a
+    # row stays below the skin across them, 1.1 skins a row exceed it within one cell
     for s, expect in ((0.3, True), (1.1, False)):
         shifted = x.copy()
         shifted[:, 0] += s * skin * row
