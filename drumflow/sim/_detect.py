@@ -392,12 +392,14 @@ def bead_block(ci, n, parts, p):
 
 @njit(cache=True)
 def max_displacement(x, x_ref):
-    """Largest distance (m) between matching rows of x and x_ref."""
+    """Largest distance (m) between matching rows of x and x_ref; NaN if a row holds a NaN."""
     dmax = 0.0
     for i in range(x.shape[0]):
         dx = x[i, 0] - x_ref[i, 0]
         dz = x[i, 1] - x_ref[i, 1]
         d = dx * dx + dz * dz
+        if d != d:
+            return np.nan
         if d > dmax:
             dmax = d
     return np.sqrt(dmax)
@@ -426,15 +428,10 @@ def verlet_holds(x, x_ref, r, walls, period, x0, z0, ncx, ncz, width, cell, aler
     a NaN position gives False."""
     n = x.shape[0]
     lim = skin * (1.0 - _SKIN_MARGIN)
-    d2_max = 0.0
-    for i in range(n):
-        dx = x[i, 0] - x_ref[i, 0]
-        dz = x[i, 1] - x_ref[i, 1]
-        d2 = dx * dx + dz * dz
-        if d2 != d2:  # a NaN position (max would drop it)
-            return False
-        d2_max = max(d2_max, d2)
-    if d2_max < 0.25 * lim * lim:
+    d_max = max_displacement(x, x_ref)
+    if d_max != d_max:  # a NaN position
+        return False
+    if d_max < 0.5 * lim:
         return True
     n_cells = ncx * ncz
     # per cell the extremes of its beads' displacements: min dx, max dx, min dz, max dz
